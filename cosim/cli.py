@@ -1,0 +1,136 @@
+"""The ``cosim`` command: one entry point with subcommands.
+
+    cosim run [--config NAME|PATH] [--seed N] [--out DIR] [--plant FMU]   the main job
+    cosim info --config NAME [--json]                                     network summary
+    cosim build-fmu [--force] [--out FMU]                                 build the plant FMU
+    cosim demo [--out DIR]                                                open-loop plant demo
+
+Errors a user can cause (bad configuration, missing FMU, malformed protocol) are reported in
+one line on stderr with exit status 2, without a traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def _cmd_build_fmu(args) -> int:
+    from plant_fmu.build import build_fmu
+
+    path = build_fmu(Path(args.out) if args.out else None, force=args.force)
+    print(path)
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    from .demo import run_open_loop_demo
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(run_open_loop_demo(out))
+    return 0
+
+
+def _cmd_info(args) -> int:
+    from brain import load_config
+    from brain.summary import format_summary, network_summary
+
+    summary = network_summary(load_config(args.config))
+    print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
+    return 0
+
+
+def _cmd_run(args) -> int:
+    from .experiment import run_trial
+    from .protocols import load_protocol
+
+    overrides = {}
+    if args.train_targets is not None:
+        overrides["training_targets"] = args.train_targets
+    if args.presentation_s is not None:
+        overrides["training_presentation_s"] = args.presentation_s
+    if args.center_out_reps is not None:
+        overrides["center_out_repetitions"] = args.center_out_reps
+    protocol = load_protocol(args.protocol, **overrides)
+    summary = run_trial(args.config, args.seed, args.out, plant_path=args.plant,
+                        protocol=protocol, progress=not args.no_progress,
+                        ablate=frozenset(args.ablate or ()))
+    keys = ("config", "seed", "learned", "error_last4_m", "failed_reaches",
+            "center_out_error_cm", "simulated_s", "wall_s")
+    print(json.dumps({k: summary.get(k) for k in keys}, indent=2))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="cosim", description=(
+        "Co-simulation of a planar arm FMU and the self-configuring neural feedback loop of "
+        "Verduzco-Flores & De Schutter (2022)."))
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="train the arm to reach, then center-out (the main job)")
+    run.add_argument("--config", default="spinal",
+                     help="spinal|cortical|static|synergistic|mixed, 1-5, or a TOML path")
+    run.add_argument("--seed", type=_positive_int, default=1)
+    run.add_argument("--out", default=None, help="results folder (default results/CONFIG_seedN)")
+    run.add_argument("--plant", default=None, help="plant FMU (default: models/arm6.fmu, built if stale)")
+    run.add_argument("--protocol", default=None, help="protocol TOML (default models/protocols/paper.toml)")
+    run.add_argument("--train-targets", type=_positive_int, default=None,
+                     help="override the number of training presentations")
+    run.add_argument("--presentation-s", type=float, default=None,
+                     help="override the training presentation length (s)")
+    run.add_argument("--center-out-reps", type=_positive_int, default=None,
+                     help="override the repetitions of each center-out target")
+    run.add_argument("--ablate", action="append",
+                     choices=["act", "noise", "dh", "ic", "ia_ib", "agonist_antagonist"],
+                     help="remove an element of the model (repeatable)")
+    run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.set_defaults(func=_cmd_run)
+
+    info = sub.add_parser("info", help="summary of a configuration's network")
+    info.add_argument("--config", default="spinal")
+    info.add_argument("--json", action="store_true")
+    info.set_defaults(func=_cmd_info)
+
+    build = sub.add_parser("build-fmu", help="build the plant FMU with gcc")
+    build.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    build.add_argument("--out", default=None, help="FMU path (default models/arm6.fmu)")
+    build.set_defaults(func=_cmd_build_fmu)
+
+    demo = sub.add_parser("demo", help="drive the plant open loop and plot it")
+    demo.add_argument("--out", default="results/demo")
+    demo.set_defaults(func=_cmd_demo)
+    return parser
+
+
+def _user_errors() -> tuple[type[BaseException], ...]:
+    """Exception types that mean bad input, reported without a traceback."""
+    errors: list[type[BaseException]] = [FileNotFoundError]
+    for module, name in (("brain", "ConfigError"), ("cosim.plant", "PlantError"),
+                         ("cosim.protocols", "ProtocolError"), ("cosim.loop", "CoSimulationError")):
+        try:
+            errors.append(getattr(__import__(module, fromlist=[name]), name))
+        except (ImportError, AttributeError):
+            pass
+    return tuple(errors)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except _user_errors() as exc:
+        print(f"cosim {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,71 @@
+"""The co-simulation master: the 10 ms exchange between the plant FMU and the brain.
+
+Scheme (Jacobi): over each exchange interval [t_k, t_k + h) the brain and the plant advance
+side by side. The brain receives the afferents the plant output at t_k; the plant holds the
+motoneuron activity the brain produced one exchange earlier.
+
+Delays. The paper's afferent→A and α→muscle connections have 20 ms transmission delays. Every
+signal crossing the FMI boundary is sampled at an exchange instant and held for one exchange
+interval h = 10 ms, which by itself delays the signal by h/2 = 5 ms on average (zero-order hold).
+The brain therefore applies the remaining ``20 ms - h/2 = 15 ms`` itself
+(``exchange_hold_compensation``), so that the mean effective delay, counting the exchange, is the
+paper's 20 ms on each path (with a ±h/2 jitter that a 10 ms exchange cannot avoid):
+
+* afferents: the sample taken at t_k drives A from t_k + 15 ms to t_k + 25 ms (mean 20 ms);
+* motor: the plant holds, on [t_k, t_k + h), the α activity of t_k - 15 ms (mean delay 20 ms).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+class CoSimulationError(RuntimeError):
+    """The closed loop cannot continue (non-finite brain output, plant failure)."""
+
+
+class ClosedLoop:
+    """Advance a plant (``cosim.plant.Plant``) and a brain (``brain.Network``) together.
+
+    ``writer`` (a ``cosim.record.RunWriter`` or None) receives one row per exchange.
+    """
+
+    def __init__(self, plant, brain, writer=None):
+        self.plant = plant
+        self.brain = brain
+        self.writer = writer
+        self.h = brain.block_dt
+        alpha_idx = brain.populations["alpha"]
+        # Before t = 0 the α history equals its initial activity.
+        self._alpha = np.array(brain.activities[alpha_idx], dtype=float)
+        self._afferents = np.array(plant.afferents(), dtype=float)
+        self.t = 0.0
+        self.blocks = 0
+
+    def run(self, n_blocks: int, *, target_xy=(math.nan, math.nan), sp=None, on_block=None):
+        """Run ``n_blocks`` exchanges with the current S_P target; record each one.
+
+        ``on_block(loop)`` is called after every exchange (progress bars use it sparsely).
+        """
+        plant, brain, writer, h = self.plant, self.brain, self.writer, self.h
+        target = np.asarray(target_xy, dtype=float)
+        sp_row = np.full(6, np.nan) if sp is None else np.asarray(sp, dtype=float)
+        alpha = self._alpha
+        afferents = self._afferents
+        for _ in range(n_blocks):
+            alpha_next = brain.step_block(afferents)
+            if not math.isfinite(float(alpha_next.sum())):
+                raise CoSimulationError(
+                    f"brain produced non-finite motoneuron output {alpha_next} at t = {self.t:.3f} s")
+            afferents = plant.exchange(alpha, h)
+            alpha = np.array(alpha_next, dtype=float)
+            self.blocks += 1
+            self.t = self.blocks * h
+            if writer is not None:
+                writer.append_block(self.t, brain.activities, brain.plastic_weights,
+                                    plant.recorded_outputs(), target, sp_row)
+            if on_block is not None:
+                on_block(self)
+        self._alpha = alpha
+        self._afferents = np.array(afferents, dtype=float)
