@@ -1,0 +1,86 @@
+"""The protocol file, its validation, and the schedule it expands into (notes §3.8)."""
+import math
+from collections import Counter
+
+import numpy as np
+import pytest
+
+from cosim.protocols import (ProtocolError, build_schedule, center_out_targets,
+                             forward_kinematics, inverse_kinematics, load_protocol)
+
+
+def test_paper_protocol_durations_match_the_paper():
+    p = load_protocol()
+    assert p.training_targets == 16 and p.training_presentation_s == 40.0
+    assert p.duration_s == pytest.approx(640 + 480)
+
+
+def test_schedule_has_training_then_alternating_center_out():
+    p = load_protocol()
+    schedule = build_schedule(p, np.random.default_rng(0))
+    phases = [s.phase for s in schedule]
+    assert phases[:16] == ["train"] * 16
+    assert phases[16:] == ["center", "target"] * 48
+    counts = Counter(s.target_id for s in schedule if s.phase == "target")
+    assert counts == {k: 6 for k in range(8)}
+    for s in schedule:
+        if s.phase == "target":
+            assert math.dist(s.target_xy, (0.3, 0.3)) == pytest.approx(0.1)
+        elif s.phase == "center":
+            assert s.target_xy == (0.3, 0.3)
+
+
+def test_training_targets_come_from_the_joint_ranges():
+    p = load_protocol()
+    schedule = build_schedule(p, np.random.default_rng(5))
+    for s in schedule[:16]:
+        q1, q2 = inverse_kinematics(*s.target_xy)
+        assert -0.09 <= q1 <= 0.81 + 1e-12 and 0.42 <= q2 <= 2.52 + 1e-12
+
+
+def test_same_rng_seed_same_schedule_and_different_seed_differs():
+    p = load_protocol()
+    a = build_schedule(p, np.random.default_rng(3))
+    b = build_schedule(p, np.random.default_rng(3))
+    c = build_schedule(p, np.random.default_rng(4))
+    assert a == b and a != c
+
+
+@pytest.mark.parametrize("q", [(0.0, math.pi / 2), (0.5, 1.2), (-0.09, 2.5), (0.8, 0.45)])
+def test_inverse_kinematics_inverts_forward_kinematics(q):
+    x, y = forward_kinematics(*q)
+    assert inverse_kinematics(x, y) == pytest.approx(q, abs=1e-9)
+
+
+def test_center_out_targets_start_at_zero_degrees():
+    targets = center_out_targets(load_protocol())
+    assert targets[0] == pytest.approx((0.4, 0.3)) and targets[2] == pytest.approx((0.3, 0.4))
+
+
+def test_unreachable_target_is_an_error():
+    with pytest.raises(ProtocolError, match="out of the arm's reach"):
+        inverse_kinematics(0.7, 0.0)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[training]\ntargetz = 3\n", "unknown key 'training.targetz'"),
+    ("[training]\ntargets = -1\n", "key 'training.targets': invalid value -1"),
+    ("[training]\npresentation_s = 'long'\n", "key 'training.presentation_s': invalid value 'long'"),
+    ("[training]\nelbow_range = [2.0, 1.0]\n", "key 'training.elbow_range'"),
+    ("[center_out]\nnoise = 1\n", "key 'center_out.noise': invalid value 1"),
+    ("[training\n", "not valid TOML"),
+])
+def test_bad_protocol_files_name_the_key_and_value(tmp_path, text, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ProtocolError, match=message.replace("[", r"\[").replace("(", r"\(")) as info:
+        load_protocol(path)
+    assert str(path) in str(info.value)
+
+
+def test_overrides_are_validated():
+    assert load_protocol(training_targets=2).training_targets == 2
+    with pytest.raises(ProtocolError, match="training_targets"):
+        load_protocol(training_targets=-3)
+    with pytest.raises(ProtocolError, match="unknown protocol override"):
+        load_protocol(nonsense=1)
