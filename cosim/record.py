@@ -1,0 +1,405 @@
+"""Results on disk: one HDF5 file per run, written incrementally, and ``load_run`` to read it back.
+
+File layout (``format = "cosim-run"``, ``format_version = 1``; every dataset carries ``columns``,
+``units`` and ``description`` attributes, so the file explains itself to h5py/HDFView users):
+
+==================  ==================  ====================================================
+dataset             shape               content
+==================  ==================  ====================================================
+``t``               (n,)                simulated time of the row (s), as passed by the loop
+``activities``      (n, n_units)        unit activities (A, S_A, S_P, S_PA, M, CE, CI, α, ...)
+``weights``         (n, P)              plastic weights, named ``weight_names``
+``plant``           (n, n_signals)      plant outputs (hand_x, hand_y, q_*, qd_*, muscle signals)
+``target_xy``       (n, 2)              hand target of the current presentation (m)
+``sp``              (n, 6)              the desired S_P pattern of the current presentation
+``presentations``   (m,) compound       index, phase, t_start, t_end, target_x, target_y, target_id
+==================  ==================  ====================================================
+
+Root attributes: ``meta_json`` (the run's ``meta`` dict as JSON: configuration name and TOML
+text, seed, package versions, protocol, rest-pose arm geometry, ...), ``block_dt``,
+``sample_every``, ``row_dt`` (= ``sample_every * block_dt``), and, updated at every flush,
+``rows_flushed``, ``blocks_flushed``, ``presentations_flushed`` and ``closed``.
+
+Sampling rate: the loop calls :meth:`RunWriter.append_block` once per exchange block
+(``block_dt``, 10 ms); one row in every ``sample_every`` blocks is kept (blocks 0, N, 2N, ...), so the
+row period is ``sample_every * block_dt`` (default 1 × 10 ms = 10 ms, i.e. the paper's 5 ms
+analysis sampling halved).
+
+Crash safety: rows are copied into preallocated in-memory chunks; HDF5 is touched only when a
+chunk fills or on :meth:`RunWriter.flush`, and each such write ends with an HDF5 file flush. A
+process killed between two writes (SIGKILL, OOM) therefore leaves a consistent file holding every
+row and presentation up to the last write; ``load_run`` reads it. (A kill *during* the write itself,
+a window of milliseconds, is not protected: HDF5 without SWMR is not journaled. Flushing does not
+fsync, so an OS crash may lose more.)
+"""
+from __future__ import annotations
+
+import difflib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+FORMAT_NAME = "cosim-run"
+FORMAT_VERSION = 1
+PHASES = ("train", "center", "target")
+# HDF5 1.8 file format: readable by every HDF5 >= 1.8, allows attributes > 64 KiB (long config
+# text), and has no "file open for writing" flag, so a killed writer's file opens without h5clear.
+_LIBVER = ("v108", "v108")
+_PRESENTATION_DTYPE = np.dtype([
+    ("index", "<i8"), ("phase", "S8"), ("t_start", "<f8"), ("t_end", "<f8"),
+    ("target_x", "<f8"), ("target_y", "<f8"), ("target_id", "<i8"),
+])
+_SP_NAMES = [f"S_P{i}" for i in range(6)]
+
+
+class RunFileError(ValueError):
+    """A results file is missing, unreadable or not a cosim run file; the message says which."""
+
+
+class RunWriter:
+    """Incremental writer of one run's results (HDF5). Use as a context manager.
+
+    Parameters
+    ----------
+    path : where the ``.h5`` file is created (an existing file is overwritten).
+    meta : JSON-serialisable dict stored with the data (config name and TOML text, seed, versions,
+        protocol parameters, rest-pose arm geometry ``{"shoulder", "elbow", "hand", "muscles"}``).
+    unit_names, weight_names, plant_signal_names : column names of ``activities``, ``weights`` and
+        ``plant``; they fix the row widths.
+    sample_every : keep one row every ``sample_every`` blocks (row period ``sample_every*block_dt``).
+    block_dt : duration of one exchange block (s); with ``sample_every`` it sets the row period.
+    chunk_rows : rows per in-memory chunk and per HDF5 chunk; a full chunk is written and flushed.
+    dtype : storage type of activities, weights, plant, target_xy and sp (``t`` is always float64).
+        float32 (default; relative resolution 6e-8, far below the model's noise) halves the file
+        (a full run, 112,000 rows × ~700 columns: 320 MB instead of 640 MB) and the recording time;
+        pass "float64" for bit-exact copies of the loop's arrays.
+    compression : HDF5 filter for the data sets (``None``, ``"gzip"`` or ``"lzf"``). Off by default:
+        on noisy activities gzip saves ~40 % of the size but makes recording ~7× slower.
+    """
+
+    def __init__(self, path, *, meta: dict, unit_names: list[str], weight_names: list[str],
+                 plant_signal_names: list[str], sample_every: int = 1, block_dt: float = 0.01,
+                 chunk_rows: int = 500, dtype="float32", compression: str | None = None):
+        if not isinstance(sample_every, (int, np.integer)) or sample_every < 1:
+            raise ValueError(f"sample_every must be an integer >= 1, got {sample_every!r}")
+        if not (isinstance(block_dt, (int, float)) and np.isfinite(block_dt) and block_dt > 0):
+            raise ValueError(f"block_dt must be a finite number > 0 (s), got {block_dt!r}")
+        if not isinstance(chunk_rows, (int, np.integer)) or chunk_rows < 1:
+            raise ValueError(f"chunk_rows must be an integer >= 1, got {chunk_rows!r}")
+        if compression not in (None, "gzip", "lzf"):
+            raise ValueError(f"compression must be None, 'gzip' or 'lzf', got {compression!r}")
+        self.unit_names = _check_names("unit_names", unit_names)
+        self.weight_names = _check_names("weight_names", weight_names)
+        self.plant_signal_names = _check_names("plant_signal_names", plant_signal_names)
+        try:
+            meta_json = json.dumps(meta)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"meta must be JSON-serialisable: {exc}") from None
+        self.path = Path(path)
+        self.sample_every = int(sample_every)
+        self.block_dt = float(block_dt)
+        self.chunk_rows = int(chunk_rows)
+        dtype = np.dtype(dtype)
+
+        widths = {"activities": len(self.unit_names), "weights": len(self.weight_names),
+                  "plant": len(self.plant_signal_names), "target_xy": 2, "sp": 6}
+        # One preallocated chunk per data set: append_block only copies into these.
+        self._buffers = {"t": np.empty(self.chunk_rows, dtype=np.float64)}
+        for name, width in widths.items():
+            self._buffers[name] = np.empty((self.chunk_rows, width), dtype=dtype)
+        self._pending_rows = 0
+        self._pending_presentations: list[tuple] = []
+        self._blocks = 0
+        self._rows_written = 0
+        self._presentations_written = 0
+        self._closed = False
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = h5py.File(self.path, "w", libver=_LIBVER)
+        try:
+            self._create_layout(meta_json, widths, dtype, compression)
+            self._file.flush()
+        except BaseException:
+            self._file.close()
+            raise
+
+    def _create_layout(self, meta_json, widths, dtype, compression):
+        f = self._file
+        f.attrs.update({
+            "format": FORMAT_NAME, "format_version": FORMAT_VERSION, "meta_json": meta_json,
+            "block_dt": self.block_dt, "sample_every": self.sample_every,
+            "row_dt": self.sample_every * self.block_dt,
+            "rows_flushed": 0, "blocks_flushed": 0, "presentations_flushed": 0, "closed": False,
+            "description": "Results of one co-simulation run; load with cosim.record.load_run(path).",
+        })
+        columns = {"activities": self.unit_names, "weights": self.weight_names,
+                   "plant": self.plant_signal_names, "target_xy": ["x", "y"], "sp": _SP_NAMES}
+        descriptions = {
+            "activities": ("unit activities (firing rates, dimensionless)", "1"),
+            "weights": ("plastic synaptic weights, 'pre->post'", "1"),
+            "plant": ("plant outputs; see the column names for the quantities", "SI"),
+            "target_xy": ("hand target of the current presentation", "m"),
+            "sp": ("desired S_P pattern of the current presentation", "1"),
+        }
+        filters = {} if compression is None else {"compression": compression, "shuffle": True}
+        t = f.create_dataset("t", shape=(0,), maxshape=(None,), chunks=(self.chunk_rows,),
+                             dtype=np.float64, **filters)
+        t.attrs.update(units="s", columns=_string_array(["t"]),
+                       description="simulated time of each row (as passed to append_block)")
+        for name, width in widths.items():
+            # A zero-width fixed axis cannot be chunked; let it be resizable instead.
+            maxshape = (None, width) if width > 0 else (None, None)
+            ds = f.create_dataset(name, shape=(0, width), maxshape=maxshape,
+                                  chunks=(self.chunk_rows, max(width, 1)), dtype=dtype, **filters)
+            text, units = descriptions[name]
+            ds.attrs.update(description=text, units=units, columns=_string_array(columns[name]))
+        pres = f.create_dataset("presentations", shape=(0,), maxshape=(None,), chunks=(64,),
+                                dtype=_PRESENTATION_DTYPE)
+        pres.attrs.update(description="one record per presentation; a row belongs to a "
+                          "presentation when t_start <= t < t_end",
+                          units="index, -, s, s, m, m, - (target_id: -1 training, -2 center)")
+
+    # -- hot path -------------------------------------------------------------------------------
+    def append_block(self, t: float, activities, weights, plant, target_xy, sp) -> None:
+        """Record one exchange block (kept if it is one of every ``sample_every`` blocks).
+
+        Copies into the in-memory chunk; the HDF5 write happens only when the chunk is full.
+        """
+        if self._closed:
+            raise RuntimeError(f"RunWriter for {self.path} is closed; cannot append")
+        block = self._blocks
+        self._blocks = block + 1
+        if block % self.sample_every:
+            return
+        if block == 0:
+            self._check_row_shapes(activities, weights, plant, target_xy, sp)
+        row = self._pending_rows
+        b = self._buffers
+        try:
+            b["t"][row] = t
+            b["activities"][row] = activities
+            b["weights"][row] = weights
+            b["plant"][row] = plant
+            b["target_xy"][row] = target_xy
+            b["sp"][row] = sp
+        except (ValueError, TypeError) as exc:
+            self._blocks = block  # leave the writer as it was
+            raise ValueError(f"append_block at t = {t}: a row does not match the declared widths "
+                             f"({exc})") from None
+        self._pending_rows = row + 1
+        if self._pending_rows == self.chunk_rows:
+            self._write_pending()
+
+    def _check_row_shapes(self, activities, weights, plant, target_xy, sp):
+        expected = {"activities": len(self.unit_names), "weights": len(self.weight_names),
+                    "plant": len(self.plant_signal_names), "target_xy": 2, "sp": 6}
+        given = {"activities": activities, "weights": weights, "plant": plant,
+                 "target_xy": target_xy, "sp": sp}
+        for name, width in expected.items():
+            shape = np.shape(given[name])
+            if shape != (width,):
+                raise ValueError(f"append_block: {name} has shape {shape}, expected ({width},) "
+                                 f"from the names given to RunWriter")
+
+    # -- presentations, flushing ----------------------------------------------------------------
+    def add_presentation(self, *, index: int, phase: str, t_start: float, t_end: float,
+                         target_xy, target_id: int) -> None:
+        """Append one presentation (an S_P target held from ``t_start`` to ``t_end``) to the table.
+
+        ``phase`` is ``"train"``, ``"center"`` or ``"target"``; it reaches the file at the next
+        chunk write or flush.
+        """
+        if self._closed:
+            raise RuntimeError(f"RunWriter for {self.path} is closed; cannot add a presentation")
+        if phase not in PHASES:
+            raise ValueError(f"presentation {index}: phase must be one of {PHASES}, got {phase!r}")
+        if not (np.isfinite(t_start) and np.isfinite(t_end) and t_end >= t_start):
+            raise ValueError(f"presentation {index}: need finite t_start <= t_end, "
+                             f"got {t_start!r}, {t_end!r}")
+        if np.shape(target_xy) != (2,):
+            raise ValueError(f"presentation {index}: target_xy must be (x, y), got {target_xy!r}")
+        self._pending_presentations.append(
+            (int(index), phase.encode(), float(t_start), float(t_end),
+             float(target_xy[0]), float(target_xy[1]), int(target_id)))
+
+    def flush(self) -> None:
+        """Write the pending rows and presentations and flush the file: all of it survives a kill."""
+        if self._closed:
+            raise RuntimeError(f"RunWriter for {self.path} is closed; cannot flush")
+        self._write_pending()
+
+    def _write_pending(self):
+        f = self._file
+        n_new = self._pending_rows
+        if n_new:
+            start, stop = self._rows_written, self._rows_written + n_new
+            for name, buf in self._buffers.items():
+                ds = f[name]
+                ds.resize(stop, axis=0)
+                ds[start:stop] = buf[:n_new]
+            self._rows_written = stop
+            self._pending_rows = 0
+        if self._pending_presentations:
+            records = np.array(self._pending_presentations, dtype=_PRESENTATION_DTYPE)
+            ds = f["presentations"]
+            start = self._presentations_written
+            ds.resize(start + len(records), axis=0)
+            ds[start:] = records
+            self._presentations_written += len(records)
+            self._pending_presentations = []
+        f.attrs["rows_flushed"] = self._rows_written
+        f.attrs["blocks_flushed"] = self._blocks
+        f.attrs["presentations_flushed"] = self._presentations_written
+        f.flush()
+
+    def close(self) -> None:
+        """Write what is pending, mark the file complete and close it (idempotent)."""
+        if self._closed:
+            return
+        try:
+            self._write_pending()
+            self._file.attrs["closed"] = True
+        finally:
+            self._closed = True
+            self._file.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc is not None and not self._closed:
+            self._file.attrs["error"] = f"{exc_type.__name__}: {exc}"
+        self.close()
+        return False
+
+    @property
+    def rows(self) -> int:
+        """Rows recorded so far (written or pending)."""
+        return self._rows_written + self._pending_rows
+
+
+@dataclass
+class Run:
+    """One run loaded back from disk (see the module docstring for the meaning of each array)."""
+
+    meta: dict
+    t: np.ndarray
+    activities: np.ndarray
+    weights: np.ndarray
+    plant: np.ndarray
+    target_xy: np.ndarray
+    sp: np.ndarray
+    unit_names: list[str]
+    weight_names: list[str]
+    plant_signal_names: list[str]
+    presentations: list[dict]
+    block_dt: float = 0.01
+    sample_every: int = 1
+    blocks: int = 0
+    closed: bool = True
+    error: str | None = None
+    path: Path | None = None
+    _unit_index: dict = field(init=False, repr=False)
+    _signal_index: dict = field(init=False, repr=False)
+    _weight_index: dict = field(init=False, repr=False)
+
+    def __post_init__(self):
+        self._unit_index = {n: i for i, n in enumerate(self.unit_names)}
+        self._signal_index = {n: i for i, n in enumerate(self.plant_signal_names)}
+        self._weight_index = {n: i for i, n in enumerate(self.weight_names)}
+
+    @property
+    def row_dt(self) -> float:
+        """Row period (s): ``sample_every * block_dt``."""
+        return self.sample_every * self.block_dt
+
+    @property
+    def simulated_s(self) -> float:
+        """Simulated time covered by the file: blocks appended up to the last flush × block_dt."""
+        return self.blocks * self.block_dt
+
+    def has_unit(self, name: str) -> bool:
+        return name in self._unit_index
+
+    def unit(self, name: str) -> np.ndarray:
+        """Activity of unit ``name`` (e.g. ``"S_A0"``, ``"M7"``, ``"CE0"``) over time, shape (n,)."""
+        return self.activities[:, _lookup(self._unit_index, name, "unit")]
+
+    def signal(self, name: str) -> np.ndarray:
+        """Plant output ``name`` (e.g. ``"hand_x"``, ``"q_elbow"``, ``"tension_3"``), shape (n,)."""
+        return self.plant[:, _lookup(self._signal_index, name, "plant signal")]
+
+    def weight(self, name: str) -> np.ndarray:
+        """Plastic weight ``name`` (``"pre->post"``) over time, shape (n,)."""
+        return self.weights[:, _lookup(self._weight_index, name, "weight")]
+
+    @property
+    def hand(self) -> np.ndarray:
+        """Hand position (m), shape (n, 2): the plant signals hand_x, hand_y."""
+        return np.column_stack([self.signal("hand_x"), self.signal("hand_y")])
+
+
+def load_run(path) -> Run:
+    """Load a run file written by :class:`RunWriter`, complete or cut short by a crash.
+
+    Only flushed rows and presentations are returned (``rows_flushed``); ``run.closed`` says
+    whether the writer finished normally and ``run.error`` holds the exception that ended it, if any.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise RunFileError(f"no run file at {path}")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise RunFileError(f"cannot open {path} as HDF5 (is a writer still holding it, or was it "
+                           f"killed while writing?): {exc}") from None
+    with f:
+        if f.attrs.get("format") != FORMAT_NAME:
+            raise RunFileError(f"{path} is not a {FORMAT_NAME} file "
+                               f"(format attribute: {f.attrs.get('format')!r})")
+        version = int(f.attrs["format_version"])
+        if version > FORMAT_VERSION:
+            raise RunFileError(f"{path} has format_version {version}; this code reads up to "
+                               f"{FORMAT_VERSION}")
+        n = int(f.attrs["rows_flushed"])
+        m = int(f.attrs["presentations_flushed"])
+        arrays = {name: f[name][:n] for name in ("t", "activities", "weights", "plant",
+                                                 "target_xy", "sp")}
+        names = {name: [str(s) for s in f[name].attrs["columns"]]
+                 for name in ("activities", "weights", "plant")}
+        presentations = [
+            {"index": int(r["index"]), "phase": r["phase"].decode(), "t_start": float(r["t_start"]),
+             "t_end": float(r["t_end"]), "target_xy": (float(r["target_x"]), float(r["target_y"])),
+             "target_id": int(r["target_id"])}
+            for r in f["presentations"][:m]]
+        error = f.attrs.get("error")
+        return Run(meta=json.loads(f.attrs["meta_json"]), **arrays,
+                   unit_names=names["activities"], weight_names=names["weights"],
+                   plant_signal_names=names["plant"], presentations=presentations,
+                   block_dt=float(f.attrs["block_dt"]), sample_every=int(f.attrs["sample_every"]),
+                   blocks=int(f.attrs["blocks_flushed"]), closed=bool(f.attrs["closed"]),
+                   error=None if error is None else str(error), path=path)
+
+
+def _check_names(what: str, names) -> list[str]:
+    names = [str(n) for n in names]
+    if len(set(names)) != len(names):
+        dupes = sorted({n for n in names if names.count(n) > 1})
+        raise ValueError(f"{what} must be unique; repeated: {dupes}")
+    return names
+
+
+def _string_array(names):
+    return np.array(names, dtype=h5py.string_dtype())
+
+
+def _lookup(index: dict, name: str, what: str) -> int:
+    try:
+        return index[name]
+    except KeyError:
+        close = difflib.get_close_matches(name, list(index), n=3)
+        hint = f"; did you mean {close}?" if close else ""
+        raise KeyError(f"no {what} named {name!r} in this run{hint}") from None

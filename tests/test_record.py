@@ -1,0 +1,229 @@
+"""cosim.record: the results file round trip, decimation, crash safety (a real SIGKILL) and errors."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from cosim.record import RunFileError, RunWriter, load_run
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+UNIT_NAMES = ([f"A{i}" for i in range(18)] + [f"S_A{i}" for i in range(6)]
+              + [f"S_P{i}" for i in range(6)] + [f"S_PA{i}" for i in range(12)]
+              + [f"M{i}" for i in range(12)] + [f"CE{i}" for i in range(6)]
+              + [f"CI{i}" for i in range(6)] + [f"alpha{i}" for i in range(6)] + ["ACT0", "CHG0"])
+PLANT_NAMES = (["hand_x", "hand_y", "q_shoulder", "q_elbow", "qd_shoulder", "qd_elbow"]
+               + [f"{kind}_{i}" for kind in ("alpha", "length", "velocity", "tension")
+                  for i in range(6)])
+WEIGHT_NAMES = [f"M{j}->CE{i}" for i in range(6) for j in range(12)]
+META = {"config": "spinal", "config_toml": "[brain]\nM_slope = 1.5  # notes §3.9\n" * 50,
+        "seed": 7, "versions": {"numpy": np.__version__}, "protocol": {"training_targets": 16},
+        "geometry": {"shoulder": [0, 0], "elbow": [0.3, 0], "hand": [0.3, 0.3],
+                     "muscles": [[[-0.01, 0.04], [0.29, 0.03]]] * 6}}
+
+
+def random_rows(n_blocks: int, seed: int = 0) -> dict:
+    rng = np.random.default_rng(seed)
+    return {"t": 0.01 * np.arange(1, n_blocks + 1),
+            "activities": rng.random((n_blocks, len(UNIT_NAMES))),
+            "weights": rng.normal(0.1, 0.05, (n_blocks, len(WEIGHT_NAMES))),
+            "plant": rng.normal(0, 1, (n_blocks, len(PLANT_NAMES))),
+            "target_xy": rng.uniform(0, 0.6, (n_blocks, 2)),
+            "sp": rng.random((n_blocks, 6))}
+
+
+def write_rows(writer: RunWriter, rows: dict, blocks) -> None:
+    for k in blocks:
+        writer.append_block(rows["t"][k], rows["activities"][k], rows["weights"][k],
+                            rows["plant"][k], rows["target_xy"][k], rows["sp"][k])
+
+
+def new_writer(path, **kwargs) -> RunWriter:
+    return RunWriter(path, meta=META, unit_names=UNIT_NAMES, weight_names=WEIGHT_NAMES,
+                     plant_signal_names=PLANT_NAMES, **kwargs)
+
+
+PRESENTATIONS = [dict(index=0, phase="train", t_start=0.0, t_end=4.0, target_xy=(0.2, 0.4),
+                      target_id=-1),
+                 dict(index=1, phase="center", t_start=4.0, t_end=5.0, target_xy=(0.3, 0.3),
+                      target_id=-2),
+                 dict(index=2, phase="target", t_start=5.0, t_end=6.0, target_xy=(0.4, 0.3),
+                      target_id=0)]
+
+
+def test_round_trip_float64_is_exact(tmp_path):
+    # 1234 rows: two full 500-row chunks written from append_block, the rest at close.
+    rows = random_rows(1234)
+    with new_writer(tmp_path / "run.h5", dtype="float64", block_dt=0.01) as writer:
+        write_rows(writer, rows, range(1234))
+        for p in PRESENTATIONS:
+            writer.add_presentation(**p)
+    run = load_run(tmp_path / "run.h5")
+    for name, expected in rows.items():
+        np.testing.assert_array_equal(getattr(run, name), expected, err_msg=name)
+    assert run.meta == META
+    assert (run.unit_names, run.weight_names, run.plant_signal_names) == (
+        UNIT_NAMES, WEIGHT_NAMES, PLANT_NAMES)
+    assert run.presentations == PRESENTATIONS
+    assert run.closed and run.error is None
+    assert run.simulated_s == pytest.approx(12.34, abs=1e-12)
+    np.testing.assert_array_equal(run.unit("M7"), rows["activities"][:, UNIT_NAMES.index("M7")])
+    np.testing.assert_array_equal(run.signal("tension_3"),
+                                  rows["plant"][:, PLANT_NAMES.index("tension_3")])
+    np.testing.assert_array_equal(run.weight("M2->CE1"),
+                                  rows["weights"][:, WEIGHT_NAMES.index("M2->CE1")])
+    np.testing.assert_array_equal(run.hand, rows["plant"][:, :2])
+
+
+def test_default_storage_is_float32_with_float64_time(tmp_path):
+    rows = random_rows(300)
+    with new_writer(tmp_path / "run.h5") as writer:
+        write_rows(writer, rows, range(300))
+    run = load_run(tmp_path / "run.h5")
+    assert run.t.dtype == np.float64
+    np.testing.assert_array_equal(run.t, rows["t"])
+    for name in ("activities", "weights", "plant", "target_xy", "sp"):
+        assert getattr(run, name).dtype == np.float32
+        np.testing.assert_array_equal(getattr(run, name), rows[name].astype(np.float32))
+
+
+def test_file_is_self_describing(tmp_path):
+    with new_writer(tmp_path / "run.h5", sample_every=2, block_dt=0.005, chunk_rows=64) as w:
+        write_rows(w, random_rows(10), range(10))
+    with h5py.File(tmp_path / "run.h5", "r") as f:
+        assert f.attrs["format"] == "cosim-run"
+        assert f.attrs["row_dt"] == pytest.approx(0.01)
+        assert list(f["plant"].attrs["columns"]) == PLANT_NAMES
+        assert f["t"].attrs["units"] == "s"
+        assert f["activities"].chunks == (64, len(UNIT_NAMES))
+        assert f["activities"].maxshape == (None, len(UNIT_NAMES))
+        assert json.loads(f.attrs["meta_json"])["seed"] == 7
+
+
+def test_sample_every_keeps_one_block_in_n(tmp_path):
+    rows = random_rows(100)
+    with new_writer(tmp_path / "run.h5", sample_every=3, chunk_rows=7) as writer:
+        write_rows(writer, rows, range(100))
+    run = load_run(tmp_path / "run.h5")
+    kept = np.arange(0, 100, 3)  # blocks 0, 3, ..., 99
+    np.testing.assert_array_equal(run.t, rows["t"][kept])
+    np.testing.assert_array_equal(run.sp, rows["sp"][kept].astype(np.float32))
+    assert run.row_dt == pytest.approx(0.03)
+    assert run.simulated_s == pytest.approx(1.0)  # all 100 blocks, not just the kept ones
+
+
+def test_exception_in_with_block_keeps_rows_and_records_error(tmp_path):
+    rows = random_rows(40)
+    with pytest.raises(RuntimeError, match="plant diverged"):
+        with new_writer(tmp_path / "run.h5") as writer:
+            write_rows(writer, rows, range(40))
+            raise RuntimeError("plant diverged")
+    run = load_run(tmp_path / "run.h5")
+    assert len(run.t) == 40
+    assert run.error == "RuntimeError: plant diverged"
+
+
+def test_run_without_plastic_weights(tmp_path):
+    with RunWriter(tmp_path / "run.h5", meta={}, unit_names=["S_P0"], weight_names=[],
+                   plant_signal_names=["hand_x", "hand_y"], chunk_rows=4) as writer:
+        for k in range(10):
+            writer.append_block(0.01 * k, [k], [], [0.1 * k, 0.2], [0.3, 0.3], np.zeros(6))
+    run = load_run(tmp_path / "run.h5")
+    assert run.weights.shape == (10, 0)
+    np.testing.assert_allclose(run.hand[:, 0], 0.1 * np.arange(10), rtol=1e-6)
+
+
+_KILLED_WRITER = textwrap.dedent("""
+    import sys, time
+    import numpy as np
+    from cosim.record import RunWriter
+    n_units, path = 8, sys.argv[1]
+    def row(k):  # every value encodes its block index, so the reader can check them
+        return (0.01 * k, k + np.arange(n_units) / 10, np.full(3, -k), np.full(2, 2 * k),
+                np.array([k, -k]), np.full(6, k % 7))
+    w = RunWriter(path, meta={"seed": 3}, unit_names=[f"u{i}" for i in range(n_units)],
+                  weight_names=["a", "b", "c"], plant_signal_names=["hand_x", "hand_y"],
+                  chunk_rows=50, dtype="float64")
+    for k in range(275):            # full chunks are written at 50, 100, ..., 250 rows
+        w.append_block(*row(k))
+    w.add_presentation(index=0, phase="train", t_start=0.0, t_end=2.75, target_xy=(0.1, 0.2),
+                       target_id=-1)
+    w.flush()                       # 275 rows and 1 presentation are now on disk
+    for k in range(275, 305):       # 30 rows: less than a chunk, so they stay in memory
+        w.append_block(*row(k))
+    w.add_presentation(index=1, phase="center", t_start=2.75, t_end=3.05, target_xy=(0.3, 0.3),
+                       target_id=-2)
+    print("READY", flush=True)
+    time.sleep(60)
+""")
+
+
+def test_writer_killed_with_sigkill_leaves_file_readable_up_to_last_flush(tmp_path):
+    path = tmp_path / "killed.h5"
+    env = dict(os.environ, PYTHONPATH=str(REPO_ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    child = subprocess.Popen([sys.executable, "-c", _KILLED_WRITER, str(path)],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        line = child.stdout.readline()
+        assert line.strip() == "READY", child.stderr.read()
+        child.send_signal(signal.SIGKILL)
+        assert child.wait(timeout=10) == -signal.SIGKILL
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+    run = load_run(path)
+    k = np.arange(275)
+    np.testing.assert_array_equal(run.t, 0.01 * k)
+    np.testing.assert_array_equal(run.activities, k[:, None] + np.arange(8) / 10)
+    np.testing.assert_array_equal(run.weights, np.repeat(-k[:, None], 3, axis=1))
+    np.testing.assert_array_equal(run.hand, np.repeat(2 * k[:, None], 2, axis=1))
+    np.testing.assert_array_equal(run.target_xy, np.column_stack([k, -k]))
+    np.testing.assert_array_equal(run.sp, np.repeat((k % 7)[:, None], 6, axis=1))
+    assert [p["phase"] for p in run.presentations] == ["train"]
+    assert run.meta == {"seed": 3}
+    assert not run.closed
+    assert run.simulated_s == pytest.approx(2.75)
+
+
+def test_descriptive_errors(tmp_path):
+    with pytest.raises(TypeError, match="JSON-serialisable"):
+        RunWriter(tmp_path / "a.h5", meta={"x": object()}, unit_names=["u"], weight_names=[],
+                  plant_signal_names=["hand_x", "hand_y"])
+    with pytest.raises(ValueError, match="unique"):
+        RunWriter(tmp_path / "b.h5", meta={}, unit_names=["u", "u"], weight_names=[],
+                  plant_signal_names=["hand_x", "hand_y"])
+    with pytest.raises(ValueError, match="sample_every"):
+        new_writer(tmp_path / "c.h5", sample_every=0)
+    with new_writer(tmp_path / "d.h5") as writer:
+        rows = random_rows(2)
+        with pytest.raises(ValueError, match=r"activities has shape \(73,\)"):
+            writer.append_block(0.0, rows["activities"][0][:-1], rows["weights"][0],
+                                rows["plant"][0], rows["target_xy"][0], rows["sp"][0])
+        with pytest.raises(ValueError, match="phase must be one of"):
+            writer.add_presentation(index=0, phase="reach", t_start=0, t_end=1,
+                                    target_xy=(0, 0), target_id=0)
+        write_rows(writer, rows, range(2))
+    with pytest.raises(RuntimeError, match="closed"):
+        write_rows(writer, rows, range(1))
+    run = load_run(tmp_path / "d.h5")
+    with pytest.raises(KeyError, match="did you mean"):
+        run.unit("M13")
+    with pytest.raises(RunFileError, match="no run file"):
+        load_run(tmp_path / "missing.h5")
+    with h5py.File(tmp_path / "other.h5", "w") as f:
+        f["x"] = 1
+    with pytest.raises(RunFileError, match="not a cosim-run file"):
+        load_run(tmp_path / "other.h5")
+    (tmp_path / "junk.h5").write_bytes(b"not hdf5 at all")
+    with pytest.raises(RunFileError, match="cannot open"):
+        load_run(tmp_path / "junk.h5")
