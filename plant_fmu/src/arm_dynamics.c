@@ -1,0 +1,59 @@
+/* Compound double pendulum of two uniform rods without gravity (model-notes 1.1):
+ *   M(q) qdd + C(q, qd) = tau - mu qd,
+ *   M11 = m1 L1^2/3 + m2 (L1^2 + L2^2/3 + L1 L2 cos q2),  M12 = m2 (L2^2/3 + L1 L2 cos q2 / 2),
+ *   M22 = m2 L2^2/3,  h = m2 L1 L2 sin q2 / 2,  C1 = -h (2 qd1 qd2 + qd2^2),  C2 = h qd1^2,
+ * plus the repulsive joint-limit torques and viscosity of the original's "bouncy" arm.
+ */
+#include <math.h>
+
+#include "model.h"
+
+/* Repulsive torque (l_torque / |distance to the limit|)^2 of one limit; 1e-10 as in the original. */
+static double limit_torque(double gain, double distance) {
+    const double r = gain / (fabs(distance) + 1e-10);
+    return r * r;
+}
+
+void arm6_joint_limits(const Arm6Model *m, double q1, double q2, double tau_limit[2], double mu_limit[2]) {
+    const double gain = m->real[ARM6_VR_LIMIT_TORQUE_GAIN];
+    const double visco = m->real[ARM6_VR_LIMIT_VISCOSITY_GAIN];
+    const double s_low = limit_torque(gain, q1 - m->real[ARM6_VR_Q_SHOULDER_MIN]);
+    const double s_high = limit_torque(gain, m->real[ARM6_VR_Q_SHOULDER_MAX] - q1);
+    const double e_low = limit_torque(gain, q2 - m->real[ARM6_VR_Q_ELBOW_MIN]);
+    const double e_high = limit_torque(gain, m->real[ARM6_VR_Q_ELBOW_MAX] - q2);
+    tau_limit[0] = s_low - s_high;
+    tau_limit[1] = e_low - e_high;
+    mu_limit[0] = visco * (s_low + s_high);
+    mu_limit[1] = visco * (e_low + e_high);
+}
+
+void arm6_accelerations(const Arm6Model *m, double q1, double q2, double qd1, double qd2,
+                        const double tau[2], double qdd[2]) {
+    const double L1 = m->real[ARM6_VR_L_UPPER];
+    const double L2 = m->real[ARM6_VR_L_FORE];
+    const double m1 = m->real[ARM6_VR_M_UPPER];
+    const double m2 = m->real[ARM6_VR_M_FORE];
+    const double c2 = cos(q2);
+    const double M11 = m1 * L1 * L1 / 3.0 + m2 * (L1 * L1 + L2 * L2 / 3.0 + L1 * L2 * c2);
+    const double M12 = m2 * (L2 * L2 / 3.0 + 0.5 * L1 * L2 * c2);
+    const double M22 = m2 * L2 * L2 / 3.0;
+    const double h = 0.5 * m2 * L1 * L2 * sin(q2);
+    double mu1 = m->real[ARM6_VR_FRICTION_SHOULDER];
+    double mu2 = m->real[ARM6_VR_FRICTION_ELBOW];
+    double tau1 = tau[0];
+    double tau2 = tau[1];
+    double r1, r2, det;
+    if (m->boolean[ARM6_VR_JOINT_LIMITS]) {
+        double tau_limit[2], mu_limit[2];
+        arm6_joint_limits(m, q1, q2, tau_limit, mu_limit);
+        tau1 += tau_limit[0];
+        tau2 += tau_limit[1];
+        mu1 += mu_limit[0];
+        mu2 += mu_limit[1];
+    }
+    r1 = tau1 - mu1 * qd1 + h * (2.0 * qd1 * qd2 + qd2 * qd2);
+    r2 = tau2 - mu2 * qd2 - h * qd1 * qd1;
+    det = M11 * M22 - M12 * M12;
+    qdd[0] = (M22 * r1 - M12 * r2) / det;
+    qdd[1] = (M11 * r2 - M12 * r1) / det;
+}

@@ -1,0 +1,126 @@
+/* Arm geometry: elbow, hand, muscle insertion points, lengths, dl/dq and muscle velocities
+ * (model-notes 1.1 and 1.2).
+ *
+ * Frames: the upper arm rotates by q1 about the shoulder (origin); the forearm rotates by q1 + q2
+ * about the elbow. Insertion points are given in the reference pose q = (0, pi/2), where the upper
+ * arm lies along +x and the forearm points along +y from the elbow at (L1, 0).
+ */
+#include <math.h>
+
+#include "model.h"
+
+const Arm6Segment arm6_proximal_segment[ARM6_N_MUSCLES] = {
+    ARM6_SEGMENT_TRUNK, ARM6_SEGMENT_TRUNK, ARM6_SEGMENT_TRUNK,
+    ARM6_SEGMENT_TRUNK, ARM6_SEGMENT_UPPER, ARM6_SEGMENT_UPPER};
+const Arm6Segment arm6_distal_segment[ARM6_N_MUSCLES] = {
+    ARM6_SEGMENT_FORE, ARM6_SEGMENT_UPPER, ARM6_SEGMENT_UPPER,
+    ARM6_SEGMENT_FORE, ARM6_SEGMENT_FORE, ARM6_SEGMENT_FORE};
+
+/* Reference-pose point -> coordinates in its segment's frame. The forearm frame has its x axis
+ * along the forearm and its origin at the elbow; in the reference pose that axis is world +y. */
+static void to_local(Arm6Segment segment, double L1, const double p[2], double out[2]) {
+    switch (segment) {
+    case ARM6_SEGMENT_FORE:
+        out[0] = p[1];
+        out[1] = -(p[0] - L1);
+        break;
+    case ARM6_SEGMENT_TRUNK:
+    case ARM6_SEGMENT_UPPER:
+    default:
+        out[0] = p[0];
+        out[1] = p[1];
+        break;
+    }
+}
+
+void arm6_local_points(Arm6Model *m) {
+    const double L1 = m->real[ARM6_VR_L_UPPER];
+    int i;
+    for (i = 0; i < ARM6_N_MUSCLES; ++i) {
+        const double prox[2] = {m->real[ARM6_VR_INSERTION_PROX_X(i)], m->real[ARM6_VR_INSERTION_PROX_Y(i)]};
+        const double dist[2] = {m->real[ARM6_VR_INSERTION_DIST_X(i)], m->real[ARM6_VR_INSERTION_DIST_Y(i)]};
+        to_local(arm6_proximal_segment[i], L1, prox, m->prox_local[i]);
+        to_local(arm6_distal_segment[i], L1, dist, m->dist_local[i]);
+    }
+}
+
+/* World position of a point, and its partial derivatives d/dq1, d/dq2, plus the derivative with
+ * respect to q1 that the original code used for forearm points (rotation of the elbow only). */
+typedef struct {
+    double c1, s1, c12, s12;
+    double elbow[2];
+} Frames;
+
+static void place(const Frames *f, Arm6Segment segment, const double local[2], double p[2], double dp_dq1[2],
+                  double dp_dq2[2], double legacy_dp_dq1[2]) {
+    switch (segment) {
+    case ARM6_SEGMENT_UPPER:
+        p[0] = f->c1 * local[0] - f->s1 * local[1];
+        p[1] = f->s1 * local[0] + f->c1 * local[1];
+        dp_dq1[0] = -p[1];
+        dp_dq1[1] = p[0];
+        dp_dq2[0] = dp_dq2[1] = 0.0;
+        legacy_dp_dq1[0] = dp_dq1[0];
+        legacy_dp_dq1[1] = dp_dq1[1];
+        break;
+    case ARM6_SEGMENT_FORE: {
+        const double rx = f->c12 * local[0] - f->s12 * local[1];
+        const double ry = f->s12 * local[0] + f->c12 * local[1];
+        p[0] = f->elbow[0] + rx;
+        p[1] = f->elbow[1] + ry;
+        dp_dq1[0] = -p[1];
+        dp_dq1[1] = p[0];
+        dp_dq2[0] = -ry;
+        dp_dq2[1] = rx;
+        /* notes 1.2: the original omitted the forearm's rotation by dq1 about the elbow */
+        legacy_dp_dq1[0] = -f->elbow[1];
+        legacy_dp_dq1[1] = f->elbow[0];
+        break;
+    }
+    case ARM6_SEGMENT_TRUNK:
+    default:
+        p[0] = local[0];
+        p[1] = local[1];
+        dp_dq1[0] = dp_dq1[1] = dp_dq2[0] = dp_dq2[1] = 0.0;
+        legacy_dp_dq1[0] = legacy_dp_dq1[1] = 0.0;
+        break;
+    }
+}
+
+void arm6_kinematics(const Arm6Model *m, double q1, double q2, double qd1, double qd2, int legacy_velocity,
+                     Arm6Kinematics *k) {
+    const double L1 = m->real[ARM6_VR_L_UPPER];
+    const double L2 = m->real[ARM6_VR_L_FORE];
+    Frames f;
+    int i;
+    f.c1 = cos(q1);
+    f.s1 = sin(q1);
+    f.c12 = cos(q1 + q2);
+    f.s12 = sin(q1 + q2);
+    f.elbow[0] = L1 * f.c1;
+    f.elbow[1] = L1 * f.s1;
+    k->elbow[0] = f.elbow[0];
+    k->elbow[1] = f.elbow[1];
+    k->hand[0] = f.elbow[0] + L2 * f.c12;
+    k->hand[1] = f.elbow[1] + L2 * f.s12;
+    for (i = 0; i < ARM6_N_MUSCLES; ++i) {
+        double pp1[2], pp2[2], ppl[2], pd1[2], pd2[2], pdl[2];
+        double dx, dy, length, ux, uy;
+        place(&f, arm6_proximal_segment[i], m->prox_local[i], k->prox[i], pp1, pp2, ppl);
+        place(&f, arm6_distal_segment[i], m->dist_local[i], k->dist[i], pd1, pd2, pdl);
+        dx = k->dist[i][0] - k->prox[i][0];
+        dy = k->dist[i][1] - k->prox[i][1];
+        length = sqrt(dx * dx + dy * dy);
+        ux = dx / length;
+        uy = dy / length;
+        k->length[i] = length;
+        k->dl_dq[i][0] = ux * (pd1[0] - pp1[0]) + uy * (pd1[1] - pp1[1]);
+        k->dl_dq[i][1] = ux * (pd2[0] - pp2[0]) + uy * (pd2[1] - pp2[1]);
+        if (legacy_velocity) {
+            const double dl_dq1 = ux * (pdl[0] - ppl[0]) + uy * (pdl[1] - ppl[1]);
+            k->velocity[i] = dl_dq1 * qd1 + k->dl_dq[i][1] * qd2;
+        } else {
+            k->velocity[i] = k->dl_dq[i][0] * qd1 + k->dl_dq[i][1] * qd2;
+        }
+    }
+}
