@@ -7,7 +7,7 @@
 """
 from .fields import Additivity, AdditivityBootstrap, additivity, additivity_bootstrap, vector_angle
 from .jpca import (ORIGINAL_WINDOW_S, PAPER_WINDOW_S, JPCAResult, condition_average_traces,
-                   eigenvalue_share_original, fit_skew_symmetric, jpca)
+                   eigenvalue_share_original, fit_skew_symmetric, jpca_analysis)
 from .stats import (MeanSD, PaperComparison, TTest, compare_with_paper, inside_paper_band,
                     mean_sd, one_sided_t_test)
 from .tuning import (NOTES_REQUIRED_CONTRACTION, ORIGINAL, ORIGINAL_BIMODALITY_THRESHOLD, PAPER,

@@ -35,26 +35,32 @@ def condition_average_traces(activity, onsets, target_ids, n_targets: int, dt: f
 def fit_skew_symmetric(states, derivatives) -> np.ndarray:
     """Skew-symmetric M minimising ||derivatives - states @ M||_F (least squares, minimum norm).
 
-    ``states`` and ``derivatives`` are (n_rows, n). The n(n-1)/2 free entries k_p of M
-    (M[r, c] = k_p, M[c, r] = -k_p for r < c) are the unknowns of the vectorised problem of
-    Churchland et al.'s Supplementary Information.
+    ``states`` X and ``derivatives`` X_dot are (n_rows, n). This is the vectorised problem of
+    Churchland et al.'s Supplementary Information (unknowns: the n(n-1)/2 entries above the
+    diagonal), solved through its normal equations A M + M A = X^T X_dot - X_dot^T X with
+    A = X^T X: in the basis of the right singular vectors of X (X = V S U^T, s = S^2) they
+    decouple into (s_i + s_j) M'_ij = Q'_ij. Pairs the data do not excite (s_i + s_j below
+    lstsq's default cutoff on the singular values sqrt(s_i + s_j) of the vectorised design) get
+    0: the minimum-norm solution that the original's pseudo-inverse gives.
     """
     states = np.asarray(states, dtype=float)
     derivatives = np.asarray(derivatives, dtype=float)
     if states.ndim != 2 or states.shape != derivatives.shape or states.shape[1] < 2:
         raise ValueError(f"need states and derivatives of equal shape (n_rows, n >= 2); got "
                          f"{states.shape} and {derivatives.shape}")
-    n = states.shape[1]
-    rows, cols = np.triu_indices(n, k=1)
-    design = np.zeros(states.shape + (rows.size,))
-    p = np.arange(rows.size)
-    design[:, cols, p] = states[:, rows]     # (X M)[:, c] gains X[:, r] k_p
-    design[:, rows, p] = -states[:, cols]    # (X M)[:, r] loses X[:, c] k_p
-    k, *_ = np.linalg.lstsq(design.reshape(-1, rows.size), derivatives.reshape(-1), rcond=None)
-    m = np.zeros((n, n))
-    m[rows, cols] = k
-    m[cols, rows] = -k
-    return m
+    n_rows, n = states.shape
+    _, singular, u_t = np.linalg.svd(states, full_matrices=n_rows < n)
+    s = np.zeros(n)
+    s[:singular.size] = singular ** 2
+    u = u_t.T
+    projected = (states @ u).T @ (derivatives @ u)          # U^T X^T X_dot U
+    q = projected - projected.T
+    pair_sums = s[:, None] + s[None, :]
+    cutoff = (np.finfo(float).eps * max(n_rows * n, n * (n - 1) // 2)) ** 2 * pair_sums.max()
+    excited = pair_sums > cutoff
+    m_basis = np.where(excited, q / np.where(excited, pair_sums, 1.0), 0.0)
+    m = u @ m_basis @ u.T
+    return 0.5 * (m - m.T)      # exact skew symmetry against rounding
 
 
 def _r_squared(derivatives: np.ndarray, fitted: np.ndarray) -> float:
@@ -85,7 +91,7 @@ def eigenvalue_share_original(stacked, dt: float) -> float:
 
 @dataclass(frozen=True)
 class JPCAResult:
-    """jPCA of one set of condition-averaged traces (see ``jpca``)."""
+    """jPCA of one set of condition-averaged traces (see ``jpca_analysis``)."""
     m_skew: np.ndarray            # (I, I) skew-symmetric fit of X_dot = X M
     eigenvalues: np.ndarray       # (I,) eigenvalues of m_skew, by decreasing |imag|
     plane: np.ndarray             # (I, 2) orthonormal jPC1, jPC2 (counterclockwise rotation)
@@ -101,7 +107,7 @@ class JPCAResult:
         return float(abs(self.eigenvalues[0].imag) / (2.0 * np.pi))
 
 
-def jpca(traces, dt: float) -> JPCAResult:
+def jpca_analysis(traces, dt: float) -> JPCAResult:
     """jPCA of condition-averaged traces (n_conditions, n_times, n_units) sampled every ``dt`` s.
 
     The cross-condition mean is subtracted (m_ij(t) of Methods "Rotational dynamics"); no PCA,
