@@ -251,10 +251,9 @@ def _envelope(t: np.ndarray, y: np.ndarray, max_points: int = MAX_PLOT_POINTS):
     used = bins * width
     blocks = y[:used].reshape(bins, width)
     offsets = np.arange(bins) * width
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        lo = np.nanargmin(np.where(np.isnan(blocks).all(1, keepdims=True), 0.0, blocks), axis=1)
-        hi = np.nanargmax(np.where(np.isnan(blocks).all(1, keepdims=True), 0.0, blocks), axis=1)
+    # nanarg* reject all-NaN bins: give those a dummy 0 (the NaN sample itself is then plotted)
+    filled = np.where(np.isnan(blocks).all(axis=1, keepdims=True), 0.0, blocks)
+    lo, hi = np.nanargmin(filled, axis=1), np.nanargmax(filled, axis=1)
     index = np.unique(np.concatenate([lo + offsets, hi + offsets, np.arange(used, n)]))
     return t[index], y[index]
 

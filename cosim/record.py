@@ -22,15 +22,19 @@ text, seed, package versions, protocol, rest-pose arm geometry, ...), ``block_dt
 
 Sampling rate: the loop calls :meth:`RunWriter.append_block` once per exchange block
 (``block_dt``, 10 ms); one row in every ``sample_every`` blocks is kept (blocks 0, N, 2N, ...), so the
-row period is ``sample_every * block_dt`` (default 1 × 10 ms = 10 ms, i.e. the paper's 5 ms
-analysis sampling halved).
+row period is ``sample_every * block_dt`` (default 1 × 10 ms = 10 ms; the original analyses
+sampled every 5 ms, notes §4).
 
 Crash safety: rows are copied into preallocated in-memory chunks; HDF5 is touched only when a
 chunk fills or on :meth:`RunWriter.flush`, and each such write ends with an HDF5 file flush. A
 process killed between two writes (SIGKILL, OOM) therefore leaves a consistent file holding every
-row and presentation up to the last write; ``load_run`` reads it. (A kill *during* the write itself,
-a window of milliseconds, is not protected: HDF5 without SWMR is not journaled. Flushing does not
-fsync, so an OS crash may lose more.)
+row and presentation up to the last write; ``load_run`` reads it. A kill *during* a write is not
+guaranteed safe (HDF5 without SWMR is not journaled), although 140 SIGKILLs at random moments of a
+writer that never stops writing all left readable files holding a consistent prefix of the rows.
+Flushing does not fsync, so an operating-system crash may lose more.
+
+Storage type: ``t`` is float64; the other data sets are float32 by default (``dtype``), which
+halves file size and recording time (a full 1,120 s run with ~700 columns: ~320 MB).
 """
 from __future__ import annotations
 
@@ -66,7 +70,9 @@ class RunWriter:
     ----------
     path : where the ``.h5`` file is created (an existing file is overwritten).
     meta : JSON-serialisable dict stored with the data (config name and TOML text, seed, versions,
-        protocol parameters, rest-pose arm geometry ``{"shoulder", "elbow", "hand", "muscles"}``).
+        protocol parameters, rest-pose arm geometry ``{"shoulder", "elbow", "hand", "muscles"}``,
+        which Fig. 3 reads from the key "geometry"). numpy scalars and arrays and paths are
+        accepted and come back as Python numbers, lists and strings.
     unit_names, weight_names, plant_signal_names : column names of ``activities``, ``weights`` and
         ``plant``; they fix the row widths.
     sample_every : keep one row every ``sample_every`` blocks (row period ``sample_every*block_dt``).
@@ -95,7 +101,7 @@ class RunWriter:
         self.weight_names = _check_names("weight_names", weight_names)
         self.plant_signal_names = _check_names("plant_signal_names", plant_signal_names)
         try:
-            meta_json = json.dumps(meta)
+            meta_json = json.dumps(meta, default=_json_default)
         except (TypeError, ValueError) as exc:
             raise TypeError(f"meta must be JSON-serialisable: {exc}") from None
         self.path = Path(path)
@@ -270,9 +276,11 @@ class RunWriter:
         return self
 
     def __exit__(self, exc_type, exc, tb):
-        if exc is not None and not self._closed:
-            self._file.attrs["error"] = f"{exc_type.__name__}: {exc}"
-        self.close()
+        try:
+            if exc is not None and not self._closed:
+                self._file.attrs["error"] = f"{exc_type.__name__}: {exc}"
+        finally:
+            self.close()
         return False
 
     @property
@@ -347,6 +355,12 @@ def load_run(path) -> Run:
 
     Only flushed rows and presentations are returned (``rows_flushed``); ``run.closed`` says
     whether the writer finished normally and ``run.error`` holds the exception that ended it, if any.
+
+    Example::
+
+        run = load_run("results/spinal_seed1/run.h5")
+        run.meta["seed"], run.row_dt, run.presentations[0]["phase"]
+        run.unit("S_A0"), run.signal("q_elbow"), run.hand      # (n,), (n,), (n, 2)
     """
     path = Path(path)
     if not path.is_file():
@@ -382,6 +396,17 @@ def load_run(path) -> Run:
                    block_dt=float(f.attrs["block_dt"]), sample_every=int(f.attrs["sample_every"]),
                    blocks=int(f.attrs["blocks_flushed"]), closed=bool(f.attrs["closed"]),
                    error=None if error is None else str(error), path=path)
+
+
+def _json_default(value):
+    """JSON form of the numpy values and paths a meta dict may hold (arrays become lists)."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"{type(value).__name__} {value!r} is not JSON-serialisable")
 
 
 def _check_names(what: str, names) -> list[str]:

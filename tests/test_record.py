@@ -132,6 +132,16 @@ def test_exception_in_with_block_keeps_rows_and_records_error(tmp_path):
     assert run.error == "RuntimeError: plant diverged"
 
 
+def test_meta_accepts_numpy_values_and_paths(tmp_path):
+    meta = {"elbow": np.array([0.3, 0.0]), "seed": np.int64(4), "fmu": tmp_path / "arm.fmu"}
+    with RunWriter(tmp_path / "run.h5", meta=meta, unit_names=["u"], weight_names=[],
+                   plant_signal_names=["hand_x", "hand_y"]):
+        pass
+    run = load_run(tmp_path / "run.h5")
+    assert run.meta == {"elbow": [0.3, 0.0], "seed": 4, "fmu": str(tmp_path / "arm.fmu")}
+    assert len(run.t) == 0 and run.presentations == []
+
+
 def test_run_without_plastic_weights(tmp_path):
     with RunWriter(tmp_path / "run.h5", meta={}, unit_names=["S_P0"], weight_names=[],
                    plant_signal_names=["hand_x", "hand_y"], chunk_rows=4) as writer:
@@ -167,20 +177,27 @@ _KILLED_WRITER = textwrap.dedent("""
 """)
 
 
+def kill_writer_after(script: str, path: Path, lines_to_wait: int) -> list[str]:
+    """Run ``script`` in a child Python, read ``lines_to_wait`` lines of its output, SIGKILL it."""
+    env = dict(os.environ, PYTHONPATH=str(REPO_ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    with subprocess.Popen([sys.executable, "-c", script, str(path)], stdout=subprocess.PIPE,
+                          stderr=subprocess.PIPE, text=True, env=env) as child:
+        try:
+            lines = [child.stdout.readline().strip() for _ in range(lines_to_wait)]
+            if not all(lines):
+                raise AssertionError(f"writer child ended early: {child.stderr.read()}")
+            child.send_signal(signal.SIGKILL)
+            assert child.wait(timeout=10) == -signal.SIGKILL
+        finally:
+            if child.poll() is None:
+                child.kill()
+                child.wait()
+    return lines
+
+
 def test_writer_killed_with_sigkill_leaves_file_readable_up_to_last_flush(tmp_path):
     path = tmp_path / "killed.h5"
-    env = dict(os.environ, PYTHONPATH=str(REPO_ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    child = subprocess.Popen([sys.executable, "-c", _KILLED_WRITER, str(path)],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    try:
-        line = child.stdout.readline()
-        assert line.strip() == "READY", child.stderr.read()
-        child.send_signal(signal.SIGKILL)
-        assert child.wait(timeout=10) == -signal.SIGKILL
-    finally:
-        if child.poll() is None:
-            child.kill()
-            child.wait()
+    assert kill_writer_after(_KILLED_WRITER, path, 1) == ["READY"]
     run = load_run(path)
     k = np.arange(275)
     np.testing.assert_array_equal(run.t, 0.01 * k)
@@ -193,6 +210,37 @@ def test_writer_killed_with_sigkill_leaves_file_readable_up_to_last_flush(tmp_pa
     assert run.meta == {"seed": 3}
     assert not run.closed
     assert run.simulated_s == pytest.approx(2.75)
+
+
+_FREE_RUNNING_WRITER = textwrap.dedent("""
+    import sys
+    import numpy as np
+    from cosim.record import RunWriter
+    w = RunWriter(sys.argv[1], meta={}, unit_names=[f"u{i}" for i in range(74)],
+                  weight_names=[f"w{i}" for i in range(600)],
+                  plant_signal_names=["hand_x", "hand_y"], chunk_rows=100)
+    base, k = np.arange(74) / 100, 0
+    while True:                      # writes (chunks and flushes) never stop: the kill lands anywhere
+        w.append_block(0.01 * k, base + (k % 1000), np.full(600, k % 1000), [k % 1000, 0.0],
+                       [0.3, 0.3], np.zeros(6))
+        k += 1
+        if k % 400 == 0:
+            w.flush()
+            print("FLUSHED", k, flush=True)
+""")
+
+
+def test_writer_killed_while_writing_keeps_a_consistent_prefix(tmp_path):
+    path = tmp_path / "killed.h5"
+    assert kill_writer_after(_FREE_RUNNING_WRITER, path, 3)[-1] == "FLUSHED 1200"
+    run = load_run(path)
+    n = len(run.t)
+    # at least the 3 reported flushes; HDF5 is written only in whole 100-row chunks
+    assert n >= 1200 and n % 100 == 0
+    k = np.arange(n)
+    np.testing.assert_array_equal(run.t, 0.01 * k)
+    np.testing.assert_allclose(run.activities, (k % 1000)[:, None] + np.arange(74) / 100, atol=1e-4)
+    np.testing.assert_array_equal(run.weights, np.repeat((k % 1000)[:, None], 600, axis=1))
 
 
 def test_descriptive_errors(tmp_path):
