@@ -17,8 +17,8 @@ import numpy as np
 from brain import Network, load_config
 
 from .loop import ClosedLoop
-from .plant import Plant, rest_afferents
-from .protocols import Protocol, build_schedule, inverse_kinematics, load_protocol
+from .plant import Plant, inverse_kinematics, rest_afferents
+from .protocols import Protocol, build_schedule, load_protocol
 
 START_POSE = (0.0, math.pi / 2)
 
@@ -98,7 +98,7 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None,
 
     with RunWriter(out_dir / "run.h5", meta=meta, unit_names=list(net.unit_names),
                    weight_names=[f"{pre}->{post}" for pre, post, *_ in net.plastic_synapses],
-                   plant_signal_names=list(plant.recorded_output_names),
+                   plant_signal_names=list(plant.RECORDED_OUTPUT_NAMES),
                    sample_every=protocol.sample_every, block_dt=net.block_dt) as writer:
         loop = ClosedLoop(plant, net, writer)
         bar = _progress_bar(n_total, net.block_dt, enabled=progress)
@@ -119,7 +119,7 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None,
                     done += chunk
                     writer.flush()
                     if bar is not None:
-                        hand = plant.hand()
+                        hand = plant.record()[0:2]
                         err = math.dist(hand, pres.target_xy)
                         bar.set_postfix_str(f"{pres.phase} {pres.index + 1}/{len(schedule)} "
                                             f"error {100 * err:5.1f} cm", refresh=False)

@@ -40,6 +40,7 @@ class ClosedLoop:
         # Before t = 0 the α history equals its initial activity.
         self._alpha = np.array(brain.activities[alpha_idx], dtype=float)
         self._afferents = np.array(plant.afferents(), dtype=float)
+        self._plant_row = np.empty(len(plant.RECORDED_OUTPUT_NAMES))
         self.t = 0.0
         self.blocks = 0
 
@@ -53,6 +54,7 @@ class ClosedLoop:
         sp_row = np.full(6, np.nan) if sp is None else np.asarray(sp, dtype=float)
         alpha = self._alpha
         afferents = self._afferents
+        plant_row = self._plant_row
         for _ in range(n_blocks):
             alpha_next = brain.step_block(afferents)
             if not math.isfinite(float(alpha_next.sum())):
@@ -64,7 +66,7 @@ class ClosedLoop:
             self.t = self.blocks * h
             if writer is not None:
                 writer.append_block(self.t, brain.activities, brain.plastic_weights,
-                                    plant.recorded_outputs(), target, sp_row)
+                                    plant.record(plant_row), target, sp_row)
             if on_block is not None:
                 on_block(self)
         self._alpha = alpha

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .paths import MODELS_DIR
+from .plant import forward_kinematics
 
 DEFAULT_PROTOCOL = MODELS_DIR / "protocols" / "paper.toml"
 
@@ -137,21 +138,6 @@ class Presentation:
     duration_s: float
     target_xy: tuple[float, float]
     target_id: int
-
-
-def forward_kinematics(q1: float, q2: float, l1: float = 0.3, l2: float = 0.3) -> tuple[float, float]:
-    """Hand position of the 2-link arm (notes §1.1)."""
-    return (l1 * math.cos(q1) + l2 * math.cos(q1 + q2), l1 * math.sin(q1) + l2 * math.sin(q1 + q2))
-
-
-def inverse_kinematics(x: float, y: float, l1: float = 0.3, l2: float = 0.3) -> tuple[float, float]:
-    """Joint angles (elbow-up branch, q2 > 0) that put the hand at (x, y) (notes §1.2)."""
-    r = math.hypot(x, y)
-    if not abs(l1 - l2) <= r <= l1 + l2:
-        raise ProtocolError(f"target ({x:.3f}, {y:.3f}) is out of the arm's reach")
-    q2 = math.pi - math.acos((l1 * l1 + l2 * l2 - r * r) / (2 * l1 * l2))
-    q1 = math.atan2(y, x) - math.asin(l2 / r * math.sin(q2))
-    return q1, q2
 
 
 def center_out_targets(protocol: Protocol) -> list[tuple[float, float]]:

@@ -5,8 +5,8 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from cosim.protocols import (ProtocolError, build_schedule, center_out_targets,
-                             forward_kinematics, inverse_kinematics, load_protocol)
+from cosim.plant import forward_kinematics, inverse_kinematics
+from cosim.protocols import ProtocolError, build_schedule, center_out_targets, load_protocol
 
 
 def test_paper_protocol_durations_match_the_paper():
@@ -58,7 +58,7 @@ def test_center_out_targets_start_at_zero_degrees():
 
 
 def test_unreachable_target_is_an_error():
-    with pytest.raises(ProtocolError, match="out of the arm's reach"):
+    with pytest.raises(ValueError, match="cannot reach"):
         inverse_kinematics(0.7, 0.0)
 
 
