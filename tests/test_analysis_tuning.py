@@ -56,7 +56,7 @@ def test_plane_fit_works_for_ten_targets_and_noisy_rates():
     positions = tu.center_out_target_positions(10, 0.1)
     true = np.array([[2.0, -1.0], [0.0, 0.5]])
     means = 0.4 + positions @ true.T + rng.normal(0, 1e-3, (10, 2))
-    # slope error of a 10-point fit with sd 1e-3 on a 0.1 m circle: about 1e-3/(0.1*sqrt(5)) = 0.0045
+    # slope error of a 10-point fit, sd 1e-3, on a 0.1 m circle: 1e-3/(0.1*sqrt(5)) = 0.0045
     np.testing.assert_allclose(tu.plane_fit_gradients(means, positions), true, atol=0.02)
 
 
@@ -71,7 +71,8 @@ def test_reach_windows_take_the_samples_after_each_onset():
 
 def test_condition_means_average_repetitions_and_refuse_missing_targets():
     per_reach = np.array([[1.0], [3.0], [10.0]])
-    np.testing.assert_allclose(tu.condition_means(per_reach, np.array([0, 0, 1]), 2), [[2.0], [10.0]])
+    np.testing.assert_allclose(tu.condition_means(per_reach, np.array([0, 0, 1]), 2),
+                               [[2.0], [10.0]])
     with pytest.raises(ValueError, match="no reaches"):
         tu.condition_means(per_reach, np.array([0, 0, 1]), 3)
 
@@ -179,7 +180,8 @@ def test_vector_sum_of_a_single_wedge_points_at_its_target():
     positions = tu.center_out_target_positions()
     means = np.zeros((8, 1))
     means[3] = 2.0
-    np.testing.assert_allclose(tu.vector_sum_directions(means, positions), 2 * unit([3 * np.pi / 4]))
+    np.testing.assert_allclose(tu.vector_sum_directions(means, positions),
+                               2 * unit([3 * np.pi / 4]))
 
 
 def test_center_out_population_built_from_the_predictions_has_r2_one():
@@ -237,8 +239,9 @@ def test_main_axis_reflects_the_lower_half_plane():
     assert tu.main_axis_deg(pds, "original") == pytest.approx(60.0)
     # lengths weight the mean: 2 x 40 deg and 1 x 100 deg -> atan2(2 sin40 + sin100, ...)
     weighted = np.vstack([2 * unit([math.radians(-140.0)]), unit([math.radians(100.0)])])
-    expected = math.degrees(math.atan2(2 * math.sin(math.radians(40)) + math.sin(math.radians(100)),
-                                       2 * math.cos(math.radians(40)) + math.cos(math.radians(100))))
+    s40, c40 = math.sin(math.radians(40)), math.cos(math.radians(40))
+    expected = math.degrees(math.atan2(2 * s40 + math.sin(math.radians(100)),
+                                       2 * c40 + math.cos(math.radians(100))))
     assert tu.main_axis_deg(weighted) == pytest.approx(expected)
     # an angle of exactly 0 is reflected by the original only (theta <= 0)
     assert tu.main_axis_deg(unit([0.0]), "paper") == pytest.approx(0.0)

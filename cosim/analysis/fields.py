@@ -69,7 +69,8 @@ class Additivity:
     magnitude_ratio: np.ndarray    # (n_pairs,) mean over the grid of |D(a+b)| / |D(a) + D(b)|
 
 
-def additivity(singles, pairs, pair_sites, resting=None, remove_resting: bool = False) -> Additivity:
+def additivity(singles, pairs, pair_sites, resting=None,
+               remove_resting: bool = False) -> Additivity:
     """gamma_{a,b} for every stimulated pair, their mean, and the magnitude ratio.
 
     With ``remove_resting`` the resting field is subtracted from D(a), D(b) and D(a+b) first. A

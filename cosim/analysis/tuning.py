@@ -117,6 +117,8 @@ def _target_ids(target_ids, n_reaches: int, n_targets: int) -> np.ndarray:
     ids = np.asarray(target_ids)
     if ids.shape != (n_reaches,) or not np.issubdtype(ids.dtype, np.integer):
         raise ValueError(f"target_ids must be {n_reaches} integers, got shape {ids.shape}")
+    if ids.size == 0:
+        raise ValueError("no reaches given")
     if ids.min() < 0 or ids.max() >= n_targets:
         raise ValueError(f"target_ids must lie in 0..{n_targets - 1}")
     return ids
@@ -268,7 +270,8 @@ def vector_sum_directions(cond_means, target_positions) -> np.ndarray:
 
 
 def contraction_directions(contraction, target_positions) -> np.ndarray:
-    """v_i = sum_k [(l0_i - l_ik)/l0_i]_+ r_k for each muscle (Methods "Preferred Direction vectors").
+    """v_i = sum_k [(l0_i - l_ik)/l0_i]_+ r_k of each muscle (Methods "Preferred Direction
+    vectors").
 
     ``contraction`` is the (n_muscles, n_targets) matrix of ``required_contraction``; returns
     (n_muscles, 2).
