@@ -60,6 +60,8 @@ def _cmd_run(args) -> int:
         overrides["training_presentation_s"] = args.presentation_s
     if args.center_out_reps is not None:
         overrides["center_out_repetitions"] = args.center_out_reps
+    if args.hold_s is not None:
+        overrides["center_out_hold_s"] = args.hold_s
     protocol = load_protocol(args.protocol, **overrides)
     summary = run_trial(args.config, args.seed, args.out, plant_path=args.plant,
                         protocol=protocol, progress=not args.no_progress,
@@ -89,6 +91,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="override the training presentation length (s)")
     run.add_argument("--center-out-reps", type=_positive_int, default=None,
                      help="override the repetitions of each center-out target")
+    run.add_argument("--hold-s", type=float, default=None,
+                     help="override the center-out hold time (s)")
     run.add_argument("--ablate", action="append",
                      choices=["act", "noise", "dh", "ic", "ia_ib", "agonist_antagonist"],
                      help="remove an element of the model (repeatable)")
