@@ -1,6 +1,7 @@
 """The ``cosim`` command: one entry point with subcommands.
 
     cosim run [--config NAME|PATH] [--seed N] [--out DIR] [--plant FMU]   the main job
+    cosim sweep --configs A,B --seeds 1-10 [--workers 2] [--scheduler ADDR] seeds x configs
     cosim info --config NAME [--json]                                     network summary
     cosim build-fmu [--force] [--out FMU]                                 build the plant FMU
     cosim demo [--out DIR]                                                open-loop plant demo
@@ -49,8 +50,7 @@ def _cmd_info(args) -> int:
     return 0
 
 
-def _cmd_run(args) -> int:
-    from .experiment import run_trial
+def _protocol_from_args(args):
     from .protocols import load_protocol
 
     overrides = {}
@@ -62,7 +62,13 @@ def _cmd_run(args) -> int:
         overrides["center_out_repetitions"] = args.center_out_reps
     if args.hold_s is not None:
         overrides["center_out_hold_s"] = args.hold_s
-    protocol = load_protocol(args.protocol, **overrides)
+    return load_protocol(args.protocol, **overrides)
+
+
+def _cmd_run(args) -> int:
+    from .experiment import run_trial
+
+    protocol = _protocol_from_args(args)
     summary = run_trial(args.config, args.seed, args.out, plant_path=args.plant,
                         protocol=protocol, progress=not args.no_progress,
                         ablate=frozenset(args.ablate or ()))
@@ -70,6 +76,38 @@ def _cmd_run(args) -> int:
             "center_out_error_cm", "simulated_s", "wall_s")
     print(json.dumps({k: summary.get(k) for k in keys}, indent=2))
     return 0
+
+
+def _cmd_sweep(args) -> int:
+    from .sweep import parse_seeds, run_sweep, seed_table
+
+    configs = [c.strip() for c in args.configs.split(",") if c.strip()]
+    summaries = run_sweep(configs, parse_seeds(args.seeds), args.out,
+                          protocol=_protocol_from_args(args), plant_path=args.plant,
+                          ablate=tuple(args.ablate or ()), scheduler=args.scheduler,
+                          workers=args.workers, keep_run_files=not args.no_run_files,
+                          figures=not args.no_figures, progress=not args.no_progress)
+    table = seed_table(summaries)
+    Path(args.out, "seeds.md").write_text(table + "\n")
+    print(table)
+    return 0
+
+
+def _add_protocol_options(cmd) -> None:
+    cmd.add_argument("--plant", default=None, help="plant FMU (default: models/arm6.fmu, built if stale)")
+    cmd.add_argument("--protocol", default=None, help="protocol TOML (default models/protocols/paper.toml)")
+    cmd.add_argument("--train-targets", type=_positive_int, default=None,
+                     help="override the number of training presentations")
+    cmd.add_argument("--presentation-s", type=float, default=None,
+                     help="override the training presentation length (s)")
+    cmd.add_argument("--center-out-reps", type=_positive_int, default=None,
+                     help="override the repetitions of each center-out target")
+    cmd.add_argument("--hold-s", type=float, default=None,
+                     help="override the center-out hold time (s)")
+    cmd.add_argument("--ablate", action="append",
+                     choices=["act", "noise", "dh", "ic", "ia_ib", "agonist_antagonist"],
+                     help="remove an element of the model (repeatable)")
+    cmd.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -83,21 +121,20 @@ def build_parser() -> argparse.ArgumentParser:
                      help="spinal|cortical|static|synergistic|mixed, 1-5, or a TOML path")
     run.add_argument("--seed", type=_positive_int, default=1)
     run.add_argument("--out", default=None, help="results folder (default results/CONFIG_seedN)")
-    run.add_argument("--plant", default=None, help="plant FMU (default: models/arm6.fmu, built if stale)")
-    run.add_argument("--protocol", default=None, help="protocol TOML (default models/protocols/paper.toml)")
-    run.add_argument("--train-targets", type=_positive_int, default=None,
-                     help="override the number of training presentations")
-    run.add_argument("--presentation-s", type=float, default=None,
-                     help="override the training presentation length (s)")
-    run.add_argument("--center-out-reps", type=_positive_int, default=None,
-                     help="override the repetitions of each center-out target")
-    run.add_argument("--hold-s", type=float, default=None,
-                     help="override the center-out hold time (s)")
-    run.add_argument("--ablate", action="append",
-                     choices=["act", "noise", "dh", "ic", "ia_ib", "agonist_antagonist"],
-                     help="remove an element of the model (repeatable)")
-    run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_protocol_options(run)
     run.set_defaults(func=_cmd_run)
+
+    sweep = sub.add_parser("sweep", help="configurations x seeds as independent trials on Dask")
+    sweep.add_argument("--configs", default="spinal", help="comma-separated configuration names")
+    sweep.add_argument("--seeds", default="1-10", help="'1-10', '1,3,5', or N for seeds 1..N")
+    sweep.add_argument("--out", default="results/sweep")
+    sweep.add_argument("--workers", type=int, default=2, help="local worker processes")
+    sweep.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
+    sweep.add_argument("--no-run-files", action="store_true",
+                       help="delete each trial's run.h5 after its summary and figures")
+    sweep.add_argument("--no-figures", action="store_true")
+    _add_protocol_options(sweep)
+    sweep.set_defaults(func=_cmd_sweep)
 
     info = sub.add_parser("info", help="summary of a configuration's network")
     info.add_argument("--config", default="spinal")
