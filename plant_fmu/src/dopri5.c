@@ -56,6 +56,7 @@ static double initial_step(Dopri5Rhs f, const void *ctx, int n, const double *x,
     double h0, h1, d2;
     int i;
     h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+    if (!isfinite(h0) || !(h0 > 0.0)) h0 = 1e-6; /* scales overflowed (absurdly small tolerances) */
     if (h0 > span) h0 = span;
     for (i = 0; i < n; ++i) x1[i] = x[i] + h0 * f0[i];
     f(ctx, x1, f1);
@@ -68,6 +69,7 @@ static double initial_step(Dopri5Rhs f, const void *ctx, int n, const double *x,
     } else {
         h1 = pow(0.01 / fmax(d1, d2), 0.2);
     }
+    if (!isfinite(h1) || !(h1 > 0.0)) return h0;
     return fmin(100.0 * h0, h1);
 }
 
@@ -93,7 +95,7 @@ Dopri5Result dopri5_integrate(Dopri5Rhs f, const void *ctx, int n, double *x, do
             double h_try = h, error_norm, t_new;
             int clipped = 0;
             if (stats->attempts >= s->max_attempts) return DOPRI5_TOO_MANY_STEPS;
-            if (h < h_min) return DOPRI5_STEP_TOO_SMALL;
+            if (!(h >= h_min)) return DOPRI5_STEP_TOO_SMALL; /* also catches a NaN step size */
             if (t + h_try >= t_end) {
                 h_try = t_end - t;
                 clipped = 1;
