@@ -78,8 +78,15 @@ def _extracted(fmu_path: Path) -> tuple[str, object]:
         if not _EXTRACT_ROOT:
             _EXTRACT_ROOT.append(Path(tempfile.mkdtemp(prefix="arm6-fmu-")))
         target = tempfile.mkdtemp(dir=_EXTRACT_ROOT[0])
-        unzip_dir = extract(str(fmu_path), unzipdir=target)
-        _EXTRACTED[key] = (unzip_dir, read_model_description(unzip_dir))
+        try:
+            unzip_dir = extract(str(fmu_path), unzipdir=target)
+            description = read_model_description(unzip_dir)
+        except Exception as error:
+            raise PlantError(f"{fmu_path} is not a readable FMU ({type(error).__name__}: {error}); "
+                             "rebuild it with `cosim build-fmu --force`") from error
+        if description.coSimulation is None:
+            raise PlantError(f"{fmu_path} is not a Co-Simulation FMU")
+        _EXTRACTED[key] = (unzip_dir, description)
     return _EXTRACTED[key]
 
 

@@ -114,3 +114,12 @@ def test_c_driver_runs_natively():
     # without valgrind on fewer cycles, checking its bad-value cases and state round trips
     report = memcheck.run(steps=200, cycles=50, use_valgrind=False)
     assert "200 steps and 50 instantiate/free cycles completed" in report
+
+
+def test_unreadable_or_missing_fmu_is_a_plant_error_naming_the_file(tmp_path):
+    broken = tmp_path / "broken.fmu"
+    broken.write_bytes(b"not a zip archive")
+    with pytest.raises(PlantError, match="broken.fmu is not a readable FMU"):
+        Plant(broken)
+    with pytest.raises(PlantError, match="no FMU at .*missing.fmu"):
+        Plant(tmp_path / "missing.fmu")
