@@ -259,6 +259,8 @@ class Plant:
 
         The returned array is a view on a buffer that the next call overwrites: copy it to keep it.
         """
+        if self._closed:
+            raise PlantError("the plant has been closed")
         inputs = self._inputs
         inputs[:] = alpha
         status = self._set_real(self._c, self._inputs_vr, N_MUSCLES, self._inputs_ptr)
@@ -271,7 +273,7 @@ class Plant:
         self._time += dt
         values = self._afferent_values
         self._read(self._afferent_vr, 18, self._afferent_ptr)
-        if values.sum() != values.sum():  # NaN check, cheaper than isfinite on 18 values
+        if not math.isfinite(values.sum()):  # one reduction: cheaper than np.isfinite(...).all()
             self._raise_on_nan(values, AFFERENT_NAMES)
         return values
 
@@ -287,6 +289,8 @@ class Plant:
         """All recorded outputs as one float64 array in :data:`RECORDED_OUTPUT_NAMES` order:
         hand_x, hand_y, q_shoulder, q_elbow, qd_shoulder, qd_elbow, length_0..5, velocity_0..5,
         tension_0..5 (24 values). Writes into ``out`` when given, else returns a new array."""
+        if self._closed:
+            raise PlantError("the plant has been closed")
         self._read(self._record_vr, len(RECORDED_OUTPUT_NAMES), self._record_ptr)
         if out is None:
             return self._record_values.copy()

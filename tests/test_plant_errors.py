@@ -80,9 +80,13 @@ def test_unreachable_tolerance_fails_the_step_quickly():
 
 def test_too_few_steps_fail_the_step_and_a_saved_state_recovers():
     with Plant(parameters={"max_steps": 3}) as plant:
+        plant.exchange(np.full(6, 0.2), 0.001)
         state = plant.get_state()
+        before = np.concatenate([plant.record(), plant.afferents()])
         with pytest.raises(PlantError, match="max_steps step attempts were not enough"):
             plant.exchange(np.full(6, 0.5), 1.0)
+        # the failed step was rolled back: the outputs still show the last good state
+        np.testing.assert_array_equal(np.concatenate([plant.record(), plant.afferents()]), before)
         # after fmi2Error the instance refuses to step until a state is restored
         with pytest.raises(PlantError, match="not allowed in error"):
             plant.exchange(np.zeros(6), 0.01)
@@ -123,3 +127,13 @@ def test_unreadable_or_missing_fmu_is_a_plant_error_naming_the_file(tmp_path):
         Plant(broken)
     with pytest.raises(PlantError, match="no FMU at .*missing.fmu"):
         Plant(tmp_path / "missing.fmu")
+
+
+def test_a_closed_plant_refuses_calls_instead_of_crashing():
+    plant = Plant()
+    plant.close()
+    plant.close()  # idempotent
+    for call in (lambda: plant.exchange(np.zeros(6), 0.01), plant.record, plant.afferents, plant.kinematics,
+                 plant.geometry, plant.get_state, plant.serialize_state):
+        with pytest.raises(PlantError, match="closed"):
+            call()

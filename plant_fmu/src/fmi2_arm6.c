@@ -23,7 +23,8 @@ typedef enum {
 
 typedef struct {
     Arm6Model model;
-    Arm6Model backup; /* state before the running doStep, restored when the step fails */
+    double backup_x[ARM6_N_STATES]; /* what dopri5_integrate changes, restored when a step fails */
+    double backup_h_next;
     fmi2CallbackFunctions callbacks;
     char *instance_name;
     fmi2Boolean logging_on;
@@ -576,12 +577,14 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     settings.abs_tol = m->real[ARM6_VR_ABS_TOL];
     settings.max_attempts = m->integer[ARM6_VR_MAX_STEPS];
     settings.kink = arm6_tension_kink;
-    inst->backup = *m;
+    memcpy(inst->backup_x, m->x, sizeof(m->x));
+    inst->backup_h_next = m->h_next;
     result = dopri5_integrate(arm6_derivatives, m, ARM6_N_STATES, m->x, currentCommunicationPoint, t_end,
                               &m->h_next, &settings, &stats);
     if (result != DOPRI5_OK) {
         const double t_failed = stats.t_reached;
-        *m = inst->backup;
+        memcpy(m->x, inst->backup_x, sizeof(m->x));
+        m->h_next = inst->backup_h_next;
         inst->phase = PHASE_ERROR;
         LOG_ERROR(inst, "fmi2DoStep from t = %.9g to %.9g failed at t = %.9g after %d step attempts "
                   "(rel_tol = %g, abs_tol = %g, max_steps = %d): %s; the state was rolled back to t = %.9g",
