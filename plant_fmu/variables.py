@@ -10,7 +10,6 @@ from __future__ import annotations
 import hashlib
 import math
 from dataclasses import dataclass
-from typing import Iterable
 from xml.sax.saxutils import quoteattr
 
 MODEL_IDENTIFIER = "arm6"
@@ -36,9 +35,10 @@ _INSERTION_POINTS = (
     ((0.20, 0.02), (0.29, 0.03)),
     ((0.20, -0.02), (0.30, -0.03)),
 )
-#: Segment of each insertion point: the C geometry hard-codes the same assignment (arm_geometry.c).
+#: Segment each insertion point is fixed to (notes 1.2); generated into the C tables as well.
 PROXIMAL_SEGMENTS = ("trunk", "trunk", "trunk", "trunk", "upper arm", "upper arm")
 DISTAL_SEGMENTS = ("forearm", "upper arm", "upper arm", "forearm", "forearm", "forearm")
+_SEGMENT_ENUM = {"trunk": "ARM6_SEGMENT_TRUNK", "upper arm": "ARM6_SEGMENT_UPPER", "forearm": "ARM6_SEGMENT_FORE"}
 
 _MUSCLE_GAIN = (67.11, 75.0, 75.0, 67.11, 75.0, 75.0)  # notes 2.1 (paper's 0.75 N is a misprint)
 _G_IA = (7.5, 25.0, 25.0, 7.5, 27.5, 27.5)  # notes 2.3
@@ -377,6 +377,7 @@ def c_header() -> str:
         "ARM6_KIND_CALCULATED } Arm6Kind;",
         "typedef enum { ARM6_CONSTRAINT_NONE, ARM6_CONSTRAINT_POSITIVE, ARM6_CONSTRAINT_NONNEGATIVE } "
         "Arm6Constraint;",
+        "typedef enum { ARM6_SEGMENT_TRUNK, ARM6_SEGMENT_UPPER, ARM6_SEGMENT_FORE } Arm6Segment;",
         "",
     ]
     for type_ in TYPES:
@@ -399,7 +400,15 @@ def c_header() -> str:
             f"extern const Arm6Kind arm6_{t}_kind[ARM6_N_{type_.upper()}];",
             f"extern const Arm6Constraint arm6_{t}_constraint[ARM6_N_{type_.upper()}];",
         ]
-    out += ["", "#endif", ""]
+    out += [
+        "",
+        "/* Segment carrying each muscle's proximal and distal insertion point. */",
+        "extern const Arm6Segment arm6_proximal_segment[ARM6_N_MUSCLES];",
+        "extern const Arm6Segment arm6_distal_segment[ARM6_N_MUSCLES];",
+        "",
+        "#endif",
+        "",
+    ]
     return "\n".join(out)
 
 
@@ -431,13 +440,14 @@ def c_tables() -> str:
         out += [f"    ARM6_CONSTRAINT_{v.constraint.upper()}," for v in group]
         out.append("};")
         out.append("")
+    for which, segments in (("proximal", PROXIMAL_SEGMENTS), ("distal", DISTAL_SEGMENTS)):
+        out.append(f"const Arm6Segment arm6_{which}_segment[ARM6_N_MUSCLES] = {{")
+        out.append("    " + ", ".join(_SEGMENT_ENUM[seg] for seg in segments))
+        out.append("};")
+    out.append("")
     return "\n".join(out)
 
 
 def names(prefix: str) -> list[str]:
     """The 6 per-muscle names ``prefix_0`` .. ``prefix_5``."""
     return [f"{prefix}_{i}" for i in range(N_MUSCLES)]
-
-
-def parameter_names() -> Iterable[str]:
-    return (v.name for v in VARIABLES if v.causality == "parameter")

@@ -3,18 +3,12 @@
  *
  * Frames: the upper arm rotates by q1 about the shoulder (origin); the forearm rotates by q1 + q2
  * about the elbow. Insertion points are given in the reference pose q = (0, pi/2), where the upper
- * arm lies along +x and the forearm points along +y from the elbow at (L1, 0).
+ * arm lies along +x and the forearm points along +y from the elbow at (L1, 0). Which segment
+ * carries each point comes from the generated tables (arm6_proximal_segment, arm6_distal_segment).
  */
 #include <math.h>
 
 #include "model.h"
-
-const Arm6Segment arm6_proximal_segment[ARM6_N_MUSCLES] = {
-    ARM6_SEGMENT_TRUNK, ARM6_SEGMENT_TRUNK, ARM6_SEGMENT_TRUNK,
-    ARM6_SEGMENT_TRUNK, ARM6_SEGMENT_UPPER, ARM6_SEGMENT_UPPER};
-const Arm6Segment arm6_distal_segment[ARM6_N_MUSCLES] = {
-    ARM6_SEGMENT_FORE, ARM6_SEGMENT_UPPER, ARM6_SEGMENT_UPPER,
-    ARM6_SEGMENT_FORE, ARM6_SEGMENT_FORE, ARM6_SEGMENT_FORE};
 
 /* Reference-pose point -> coordinates in its segment's frame. The forearm frame has its x axis
  * along the forearm and its origin at the elbow; in the reference pose that axis is world +y. */

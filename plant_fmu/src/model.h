@@ -24,8 +24,6 @@ enum {
     ARM6_X_IB = 22   /* 6 Golgi tendon organ outputs Ib (eq:gto2) */
 };
 
-typedef enum { ARM6_SEGMENT_TRUNK = 0, ARM6_SEGMENT_UPPER = 1, ARM6_SEGMENT_FORE = 2 } Arm6Segment;
-
 typedef struct {
     double real[ARM6_N_REAL];       /* every Real variable, indexed by value reference */
     int integer[ARM6_N_INTEGER];
@@ -49,9 +47,6 @@ typedef struct {
     double dl_dq[ARM6_N_MUSCLES][2];   /* true partial derivatives dl_i/dq_j */
     double velocity[ARM6_N_MUSCLES];   /* true dl/dt, or the legacy forearm quirk */
 } Arm6Kinematics;
-
-extern const Arm6Segment arm6_proximal_segment[ARM6_N_MUSCLES];
-extern const Arm6Segment arm6_distal_segment[ARM6_N_MUSCLES];
 
 /* arm_geometry.c */
 void arm6_local_points(Arm6Model *m);
