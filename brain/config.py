@@ -1,0 +1,333 @@
+"""Brain configuration files (``models/configs/*.toml``): loading and validation.
+
+A configuration is a TOML file whose every key is checked against ``SCHEMA``: an unknown key, a
+missing key, a value of the wrong type or outside its range stops loading with a ``ConfigError``
+that names the file, the key and the value. The five configurations of the paper are
+``spinal`` (1), ``cortical`` (2), ``static`` (3), ``synergistic`` (4) and ``mixed`` (5).
+"""
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "models" / "configs"
+CONFIG_NAMES = ("spinal", "cortical", "static", "synergistic", "mixed")
+
+
+class ConfigError(ValueError):
+    """A configuration file is missing, unreadable, or has a bad key or value.
+
+    ``file``, ``key`` (dotted, e.g. ``"M_C.lrate"``) and ``value`` say where.
+    """
+
+    def __init__(self, message: str, *, file: str | None = None, key: str | None = None,
+                 value: Any = None):
+        where = []
+        if file is not None:
+            where.append(f"file {file}")
+        if key is not None:
+            where.append(f"key '{key}'")
+        if value is not None:
+            where.append(f"value {value!r}")
+        super().__init__(f"{message} ({', '.join(where)})" if where else message)
+        self.file = file
+        self.key = key
+        self.value = value
+
+
+@dataclass(frozen=True)
+class Field:
+    """One allowed key: its type, range and whether it must be present.
+
+    ``kind`` is "float", "int", "bool", "str", "floats6" (a list of 6 floats) or
+    "float_or_floats6"; ``low``/``high`` bound numbers (``low_open`` excludes ``low``);
+    ``choices`` restricts strings.
+    """
+    kind: str
+    low: float = -math.inf
+    high: float = math.inf
+    low_open: bool = False
+    choices: tuple[str, ...] = ()
+    required: bool = True
+
+
+def _f(low=-math.inf, high=math.inf, *, low_open=False, required=True):
+    return Field("float", low, high, low_open, required=required)
+
+
+def _pos(high=math.inf, *, required=True):
+    return Field("float", 0.0, high, True, required=required)
+
+
+def _nonneg(high=math.inf, *, required=True):
+    return Field("float", 0.0, high, required=required)
+
+
+def _delay():
+    return Field("float", 0.0, 1.0, True)
+
+
+_SIGMOID_UNIT = {"beta": _pos(100.0), "eta": _f(-20.0, 20.0), "tau": _pos(100.0)}
+_FILTERS = {"tau_fast": _pos(100.0), "tau_mid": _pos(100.0)}
+
+_INTERNEURON = {
+    **_SIGMOID_UNIT, **_FILTERS,
+    "init_low": _nonneg(1.0), "init_high": _nonneg(1.0),
+    "tau_slow": _pos(1000.0), "noise_sigma": _nonneg(10.0), "adapt_amp": _nonneg(100.0),
+}
+
+_PLASTIC = {
+    "lrate": _nonneg(1e5, required=False),
+    "w_sum": _nonneg(100.0, required=False),
+    "init_low": _nonneg(10.0, required=False),
+    "init_high": _nonneg(10.0, required=False),
+}
+
+SCHEMA: dict[str, Any] = {
+    "name": Field("str"),
+    "number": Field("int", 1, 5),
+    "description": Field("str"),
+    "timing": {
+        "substep": _pos(0.01),
+        "plasticity_interval": _pos(0.01),
+        "block": _pos(1.0),
+        "input_filter_init": _f(-10.0, 10.0),
+    },
+    "delays": {key: _delay() for key in (
+        "afferent", "motor", "A_SA", "A_M", "A_C", "SA_SPA", "SP_SPA", "SP_CHG", "SPA_M",
+        "SPA_ACT", "CHG_ACT", "ACT_C", "ACT_M", "M_M", "M_C", "M_alpha", "C_C", "C_alpha",
+        "alpha_alpha")},
+    "heterogeneity": {"spread": _nonneg(0.5)},
+    "A": {
+        "tau": _pos(100.0), "tau_fast": _pos(100.0),
+        "afferent_weight_Ib": _f(-100.0, 100.0), "afferent_weight_Ia": _f(-100.0, 100.0),
+        "afferent_weight_II": _f(-100.0, 100.0),
+        "thresh_Ib": Field("float_or_floats6", -10.0, 10.0),
+        "thresh_Ia": Field("float_or_floats6", -10.0, 10.0),
+        "thresh_II": Field("float_or_floats6", -10.0, 10.0),
+    },
+    "S_A": {"beta": _pos(100.0), "eta": Field("float_or_floats6", -20.0, 20.0),
+            "tau": _pos(100.0), "init": _f(0.0, 1.0)},
+    "S_P": {"init": _f(0.0, 1.0), **_FILTERS},
+    "S_PA": {**_SIGMOID_UNIT, **_FILTERS, "init": _f(0.0, 1.0),
+             "des_out_w_abs_sum": _pos(100.0)},
+    "M": {**_SIGMOID_UNIT, **_FILTERS, "init": _f(0.0, 1.0), "tau_slow": _pos(1000.0),
+          "noise_sigma": _nonneg(10.0), "adapt_amp": _nonneg(100.0),
+          "des_out_w_abs_sum": _pos(100.0), "cid": _nonneg(10.0, required=False)},
+    "CE": dict(_INTERNEURON),
+    "CI": dict(_INTERNEURON),
+    "alpha": {**_SIGMOID_UNIT, **_FILTERS, "init": _f(0.0, 1.0)},
+    "CHG": {**_SIGMOID_UNIT, "init": _f(0.0, 1.0)},
+    "ACT": {"g": _pos(100.0), "theta": _f(-20.0, 20.0), "tau_u": _pos(1000.0),
+            "gamma": _f(-1000.0, 1000.0), "tau_slow": _pos(1000.0), "y_min": _f(0.0, 1.0),
+            "reset_threshold": _f(-10.0, 10.0), "reset_rate": _nonneg(1e4),
+            "init": _f(0.0, 1.0)},
+    "adaptation": {"trigger": _f(-10.0, 10.0), "cap": _f(-10.0, 10.0)},
+    "spinal_cord": {
+        "layout": Field("str", choices=("pairs", "synergistic")),
+        "cid": _pos(10.0),
+        "CE_CE_synergist": _f(-100.0, 100.0), "CE_CE_partial_synergist": _f(-100.0, 100.0),
+        "CE_CI_antagonist": _f(-100.0, 100.0), "CE_CI_partial_antagonist": _f(-100.0, 100.0),
+        "CE_CI_same": _f(-100.0, 100.0), "CI_CE_same": _f(-100.0, 100.0),
+        "CE_alpha": _f(-100.0, 100.0), "CI_alpha": _f(-100.0, 100.0),
+    },
+    "links": {"A_SA": _f(-100.0, 100.0), "SPA_ACT": _f(-100.0, 100.0),
+              "CHG_ACT": _f(-100.0, 100.0), "ACT_C": _f(-100.0, 100.0),
+              "ACT_M": _f(-100.0, 100.0), "M_M": _f(-100.0, 100.0)},
+    "dh": {"lambda": _nonneg(100.0), "second_derivative_rate": _pos(1e4)},
+    "SPA_M": {"rule": Field("str", choices=("one_to_one", "dh", "mixed")),
+              "weight": _f(-100.0, 100.0, required=False), **_PLASTIC},
+    "M_C": {"rule": Field("str", choices=("dh", "static")), **_PLASTIC},
+    "M_alpha": {"rule": Field("str", choices=("dh", "static")), **_PLASTIC},
+    "A_C": {"rule": Field("str", choices=("ic", "static")),
+            "sources": Field("str", choices=("Ib_Ia_II", "Ib_Ia")),
+            "w_max_frac": _nonneg(1.0, required=False),
+            "init": _nonneg(10.0, required=False), **_PLASTIC},
+    "A_M": {"rule": Field("str", choices=("ic", "static")),
+            "w_max_frac": _nonneg(1.0, required=False),
+            "init": _nonneg(10.0, required=False), **_PLASTIC},
+    "CHG_syn": {"lrate": _nonneg(1e5), "init": _nonneg(10.0)},
+}
+
+
+@dataclass(frozen=True)
+class BrainConfig:
+    """A validated configuration: ``values`` mirrors the TOML tables (``values["M"]["beta"]``)."""
+    name: str
+    number: int
+    path: Path
+    source_text: str
+    values: dict = field(repr=False)
+
+    def __getitem__(self, section: str) -> dict:
+        return self.values[section]
+
+    def get(self, section: str, key: str, default=None):
+        return self.values.get(section, {}).get(key, default)
+
+    def require(self, section: str, key: str):
+        """The value of ``section.key``; ConfigError naming it if the file omits it."""
+        try:
+            return self.values[section][key]
+        except KeyError:
+            raise ConfigError("missing key required by this rule", file=str(self.path),
+                              key=f"{section}.{key}") from None
+
+    def error(self, message: str, key: str, value=None) -> ConfigError:
+        return ConfigError(message, file=str(self.path), key=key, value=value)
+
+
+def resolve_config_path(name) -> Path:
+    """Path of a configuration given as a name, a number 1..5 or a path to a .toml file."""
+    if isinstance(name, Path) or (isinstance(name, str) and name.endswith(".toml")):
+        return Path(name)
+    if isinstance(name, bool):
+        raise ConfigError(f"unknown configuration {name!r}")
+    if isinstance(name, int) or (isinstance(name, str) and name.strip().isdigit()):
+        number = int(name)
+        if not 1 <= number <= len(CONFIG_NAMES):
+            raise ConfigError(f"configuration number must be 1..5, got {name!r}")
+        name = CONFIG_NAMES[number - 1]
+    if isinstance(name, str) and name in CONFIG_NAMES:
+        return CONFIG_DIR / f"{name}.toml"
+    raise ConfigError(f"unknown configuration {name!r}; use one of {', '.join(CONFIG_NAMES)}, "
+                      "a number 1..5 or a path to a .toml file")
+
+
+def load_config(name) -> BrainConfig:
+    """Load and validate a configuration (``"spinal"``, ``3``, ``"3"`` or a .toml path)."""
+    path = resolve_config_path(name)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"cannot read configuration: {exc.strerror}", file=str(path)) from None
+    return parse_config(text, path)
+
+
+def with_overrides(cfg: BrainConfig, **values) -> BrainConfig:
+    """A copy of ``cfg`` with values replaced, e.g. ``with_overrides(cfg, timing__substep=1e-3)``.
+
+    Keys are ``section__key`` (or a top-level key). The replacement is made in the TOML text, so
+    ``source_text`` of the result shows the values actually used, and the result is validated.
+    """
+    lines = cfg.source_text.splitlines()
+    for dotted, value in values.items():
+        section, _, key = dotted.rpartition("__")
+        literal = _toml_literal(value)
+        current, done = "", False
+        for i, line in enumerate(lines):
+            stripped = line.strip()
+            if stripped.startswith("[") and stripped.endswith("]"):
+                current = stripped[1:-1].strip()
+            elif current == section and re.match(rf"{re.escape(key)}\s*=", stripped):
+                comment = line[line.index("#"):] if "#" in line.split("=", 1)[1] else ""
+                lines[i] = f"{key} = {literal}" + (f"   {comment}" if comment else "")
+                done = True
+                break
+        if not done:
+            raise ConfigError("cannot override a key the file does not set", file=str(cfg.path),
+                              key=f"{section}.{key}" if section else key, value=value)
+    return parse_config("\n".join(lines) + "\n", cfg.path)
+
+
+def _toml_literal(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_literal(v) for v in value) + "]"
+    return repr(value)
+
+
+def parse_config(text: str, path) -> BrainConfig:
+    """Validate configuration ``text`` (read from ``path``, which error messages name)."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"invalid TOML: {exc}", file=str(path)) from None
+    values = _validate_table(data, SCHEMA, str(path), prefix="")
+    _check_timing(values, str(path))
+    return BrainConfig(name=values["name"], number=values["number"], path=path,
+                       source_text=text, values=values)
+
+
+def _validate_table(data: dict, schema: dict, file: str, prefix: str) -> dict:
+    out = {}
+    for key, value in data.items():
+        dotted = prefix + key
+        if key not in schema:
+            raise ConfigError("unknown key", file=file, key=dotted, value=value)
+        expected = schema[key]
+        if isinstance(expected, dict):
+            if not isinstance(value, dict):
+                raise ConfigError("expected a table", file=file, key=dotted, value=value)
+            out[key] = _validate_table(value, expected, file, dotted + ".")
+        else:
+            out[key] = _validate_value(value, expected, file, dotted)
+    for key, expected in schema.items():
+        if key in data:
+            continue
+        if isinstance(expected, dict) or expected.required:
+            raise ConfigError("missing key", file=file, key=prefix + key)
+    return out
+
+
+def _validate_value(value, spec: Field, file: str, key: str):
+    def bad(msg):
+        return ConfigError(msg, file=file, key=key, value=value)
+
+    def number(v):
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise bad("expected a number")
+        v = float(v)
+        if not math.isfinite(v):
+            raise bad("expected a finite number")
+        below = v <= spec.low if spec.low_open else v < spec.low
+        if below or v > spec.high:
+            lo = "(" if spec.low_open else "["
+            raise bad(f"out of range {lo}{spec.low}, {spec.high}]")
+        return v
+
+    if spec.kind == "str":
+        if not isinstance(value, str):
+            raise bad("expected a string")
+        if spec.choices and value not in spec.choices:
+            raise bad(f"expected one of {', '.join(spec.choices)}")
+        return value
+    if spec.kind == "bool":
+        if not isinstance(value, bool):
+            raise bad("expected true or false")
+        return value
+    if spec.kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise bad("expected an integer")
+        if value < spec.low or value > spec.high:
+            raise bad(f"out of range [{spec.low}, {spec.high}]")
+        return value
+    if spec.kind == "float":
+        return number(value)
+    if spec.kind in ("floats6", "float_or_floats6"):
+        if isinstance(value, list):
+            if len(value) != 6:
+                raise bad("expected a list of 6 numbers (one per muscle)")
+            return tuple(number(v) for v in value)
+        if spec.kind == "floats6":
+            raise bad("expected a list of 6 numbers (one per muscle)")
+        return (number(value),) * 6
+    raise ValueError(f"schema kind {spec.kind!r} unknown")  # a bug in SCHEMA, not in the file
+
+
+def _check_timing(values: dict, file: str) -> None:
+    """The substep must divide the plasticity interval, which must divide the block."""
+    timing = values["timing"]
+    for small, big in (("substep", "plasticity_interval"), ("plasticity_interval", "block")):
+        ratio = timing[big] / timing[small]
+        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+            raise ConfigError(f"timing.{small} must divide timing.{big} ({timing[big]})",
+                              file=file, key=f"timing.{small}", value=timing[small])

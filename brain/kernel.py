@@ -1,0 +1,532 @@
+"""The numba step kernel: advances every unit and synapse of the network for one exchange block.
+
+All parameters and state live in two flat arrays, ``ints`` (int64) and ``floats`` (float64); a
+header of (offset, length) pairs locates each named segment (``IntSeg``/``FloatSeg``). One call
+of ``run_block`` is one 10 ms block, made of ``intervals_per_block`` plasticity intervals of
+``substeps`` forward-Euler substeps each. Per interval:
+
+1. input sums for every substep from the activity history (exact delays; every delay is at
+   least one interval, so the interval's inputs are all known at its start): the sum over a
+   unit's driving ports (``drive``) and, separately, the sums at "monitored" ports (adaptation
+   trigger, ACT's inputs, the error ports of input-correlation synapses);
+2. forward Euler (Euler-Maruyama for noisy units) of every unit over the interval;
+3. filters and adaptation from the activities at the start of the interval (as the original);
+4. one update of every plastic synapse (eq:rga21 + eq:w_norm, eq:inp_corr, eq:chg_syn).
+
+Hot loops index with unsigned integers: numba then skips negative-index wraparound checks.
+"""
+from __future__ import annotations
+
+import math
+from enum import IntEnum
+
+from numba import njit, uint64
+
+N_PORTS = 4
+
+
+class Model(IntEnum):
+    LOG = 0
+    SIGMOID = 1
+    ACT = 2
+    SOURCE = 3
+
+
+class Rule(IntEnum):
+    STATIC = 0
+    DH = 1
+    IC = 2
+    CHG = 3
+
+
+class IntScalar(IntEnum):
+    N_UNITS = 0
+    SUBSTEPS = 1
+    INTERVALS_PER_BLOCK = 2
+    HIST_LEN = 3          # L: the activity history holds L values per unit, stored twice
+    RING_LEN = 4          # filter history length, in intervals
+    ACT_UNIT = 5
+    ACT_ROW_ERROR = 6     # monitored row of ACT's port 0 (S_PA)
+    ACT_ROW_RESET = 7     # monitored row of ACT's port 1 (CHG)
+    AFF_DELAY = 8         # afferent delay in substeps
+    MOTOR_DELAY = 9       # motor delay in substeps
+    AFF_SLOTS = 10        # number of afferent samples kept
+    POS = 11              # history position of the current time
+    INTERVAL = 12         # intervals done so far
+    BLOCK = 13            # blocks done so far
+    NOISE_ON = 14
+    N_MON = 15            # number of monitored (unit, port) rows
+    N_SCALARS = 16
+
+
+class IntSeg(IntEnum):
+    SCALARS = 0
+    MODEL = 1
+    NOISE_ROW = 2
+    ADAPT_ROW = 3         # per unit: monitored row of its adaptation trigger port, -1 if none
+    DRIVE_SYN = 4         # synapses entering a driving input sum ...
+    DRIVE_DST = 5         # ... the offset of their unit's row in DRV ...
+    MON_SYN = 6           # synapses at monitored ports ...
+    MON_DST = 7           # ... the offset of their row in MON
+    PORT_START = 8        # (U*N_PORTS + 1): synapses of unit u at port p are [start, next)
+    PRE = 9
+    POST = 10
+    DELAY_SUB = 11
+    DELAY_STEP = 12
+    DH_LIST = 13
+    IC_LIST = 14
+    CHG_LIST = 15
+    DH_POSTS = 16
+    IC_POSTS = 17
+    DH_PRES = 18
+    OUT_LIST = 19         # synapses leaving a DH presynaptic unit (for sum |w_out|)
+    DH_ERR_PORT = 20
+    DH_LAT_PORT = 21
+    DH_DELAY = 22         # Delta t of eq:rga21 in intervals
+    IC_ERR_ROW = 23       # per unit: monitored row of its IC error port
+    IC_AFF_PORT = 24
+    AFF_UNITS = 25
+    ALPHA_UNITS = 26
+    MON_UNIT = 27         # per monitored row: its unit
+    MON_DRIVES = 28       # per monitored row: 1 if that port also drives its unit
+    DRIVE_SRC = 29        # per DRIVE_SYN entry: pre * 2L + L - delay (+ POS: first history read)
+    MON_SRC = 30
+
+
+class FloatScalar(IntEnum):
+    DT = 0
+    INTERVAL = 1
+    ACT_G = 2
+    ACT_THETA = 3
+    ACT_GAMMA = 4
+    ACT_TAU_U = 5
+    ACT_Y_MIN = 6
+    ACT_RESET_THR = 7
+    ACT_RESET_RATE = 8
+    ADAPT_TRIGGER = 9
+    ADAPT_CAP = 10
+    D2_STEP = 11          # second-derivative filter step, rate * interval
+    N_SCALARS = 12
+
+
+class FloatSeg(IntEnum):
+    SCALARS = 0
+    BETA = 1
+    ETA = 2
+    DT_RTAU = 3           # dt / tau (0 for ACT and sources, which have their own update)
+    ADAPT_AMP = 4
+    NOISE_AMP = 5         # sigma * sqrt(dt), 0 when off
+    FAST_PROP = 6         # exp(-interval / tau_fast)
+    MID_PROP = 7
+    SLOW_PROP = 8
+    SOURCE_VALUE = 9
+    DES_OUT = 10
+    RATE = 11             # per synapse: lrate * interval * scale
+    W_SUM = 12
+    W_MAX = 13
+    LAMBDA = 14
+    AFF_WEIGHT = 15
+    # state
+    ACT = 16
+    HIST = 17             # (U, 2L): history, mirrored so any window is contiguous
+    LPF_FAST = 18
+    LPF_MID = 19
+    LPF_SLOW = 20
+    RING_FAST = 21        # (U, R): lpf_fast after each interval
+    RING_DERIV = 22       # (U, R): lpf_fast - lpf_mid (the derivative estimate) after each interval
+    MON_FAST = 23         # per monitored row: filtered input sums
+    MON_MID = 24
+    MON_SLOW = 25
+    ADAPT = 26            # I_adapt
+    W = 27
+    EJ_SLOW = 28          # per DH synapse: low-passed derivative of its error input
+    EAVG_SLOW = 29        # per DH post: low-passed mean error derivative
+    AFF_SAMPLES = 30      # (AFF_SLOTS, 18)
+    ALPHA_OUT = 31
+    # scratch
+    DRV = 32              # (U, substeps) driving input sums
+    MON = 33              # (N_MON, substeps) monitored input sums
+    INV_IN = 34           # per DH post: 1 / sum |w| at its error port
+    OUT_NORM = 35         # per DH pre: des_out / sum |w_out|
+    AFF_NORM = 36         # per IC post: 1 / sum |w| at its afferent port
+    EP = 37
+    CP = 38
+    CIP = 39
+    TARGET = 40           # (substeps, U) scratch
+    KICK = 41             # (substeps, U) scratch
+    AFF_SUM = 42          # per IC post: sum |w| at its afferent port (kept by the IC update)
+
+
+@njit(cache=True)
+def _seg(a, header, k):
+    return a[header[2 * k]: header[2 * k] + header[2 * k + 1]]
+
+
+@njit(cache=True)
+def _back(now, steps, ring_len):
+    """Ring slot ``steps`` intervals before slot ``now`` (0 <= steps < ring_len)."""
+    r = now - steps
+    return r + ring_len if r < 0 else r
+
+
+@njit(cache=True)
+def sigmoid(x):
+    """sigma(x) = 1/(1 + exp(-x)): eq:sig with the sign the paper drops (notes §3.2)."""
+    return 1.0 / (1.0 + math.exp(-x))
+
+
+@njit(cache=True)
+def run_block(ints, floats, ih, fh, noise):
+    """Advance the network by one block; ``noise`` is (noisy units, block substeps) N(0, 1)."""
+    si = _seg(ints, ih, IntSeg.SCALARS)
+    n_int = si[IntScalar.INTERVALS_PER_BLOCK]
+    for k in range(n_int):
+        _inputs(ints, floats, ih, fh, k)
+        _units(ints, floats, ih, fh, noise, k)
+        _update_filters(ints, floats, ih, fh)
+        _update_synapses(ints, floats, ih, fh)
+        pos = si[IntScalar.POS] + si[IntScalar.SUBSTEPS]
+        si[IntScalar.POS] = pos - si[IntScalar.HIST_LEN] if pos >= si[IntScalar.HIST_LEN] else pos
+        si[IntScalar.INTERVAL] += 1
+    si[IntScalar.BLOCK] += 1
+    # alpha as it was delays.motor before the end of the block: what the plant holds next
+    hist_len = si[IntScalar.HIST_LEN]
+    hist = _seg(floats, fh, FloatSeg.HIST)
+    alpha_units = _seg(ints, ih, IntSeg.ALPHA_UNITS)
+    alpha_out = _seg(floats, fh, FloatSeg.ALPHA_OUT)
+    p_out = si[IntScalar.POS] - si[IntScalar.MOTOR_DELAY]
+    if p_out < 0:
+        p_out += hist_len
+    for i in range(alpha_units.size):
+        alpha_out[i] = hist[alpha_units[i] * 2 * hist_len + p_out]
+
+
+@njit(cache=True)
+def _inputs(ints, floats, ih, fh, k):
+    """Driving and monitored input sums of interval ``k`` of the block, every substep."""
+    si = _seg(ints, ih, IntSeg.SCALARS)
+    n_sub = uint64(si[IntScalar.SUBSTEPS])
+    hist_len = si[IntScalar.HIST_LEN]
+    pos = si[IntScalar.POS]
+    w = _seg(floats, fh, FloatSeg.W)
+    hist = _seg(floats, fh, FloatSeg.HIST)
+    drv = _seg(floats, fh, FloatSeg.DRV)
+    mon = _seg(floats, fh, FloatSeg.MON)
+    drv[:] = 0.0
+    mon[:] = 0.0
+    # afferent sample that drives A at each substep (delays.afferent after its instant)
+    aff_units = _seg(ints, ih, IntSeg.AFF_UNITS)
+    aff_weight = _seg(floats, fh, FloatSeg.AFF_WEIGHT)
+    aff_samples = _seg(floats, fh, FloatSeg.AFF_SAMPLES)
+    n_aff = aff_units.size
+    block_sub = si[IntScalar.INTERVALS_PER_BLOCK] * si[IntScalar.SUBSTEPS]
+    first = si[IntScalar.BLOCK] * block_sub + k * si[IntScalar.SUBSTEPS] - si[IntScalar.AFF_DELAY]
+    for j in range(si[IntScalar.SUBSTEPS]):
+        m = first + j
+        row = ((m // block_sub) if m >= 0 else 0) % si[IntScalar.AFF_SLOTS]
+        for a in range(n_aff):
+            drv[aff_units[a] * si[IntScalar.SUBSTEPS] + j] = aff_weight[a] * aff_samples[row * n_aff + a]
+    upos = uint64(pos)
+    for lst_seg, src_seg, dst_seg, out in ((IntSeg.DRIVE_SYN, IntSeg.DRIVE_SRC, IntSeg.DRIVE_DST, drv),
+                                           (IntSeg.MON_SYN, IntSeg.MON_SRC, IntSeg.MON_DST, mon)):
+        syn = _seg(ints, ih, lst_seg)
+        src_base = _seg(ints, ih, src_seg)
+        dst_base = _seg(ints, ih, dst_seg)
+        for q in range(syn.size):
+            ws = w[syn[q]]
+            src = uint64(src_base[q]) + upos   # in the mirrored history: no wraparound needed
+            dst = uint64(dst_base[q])
+            for j in range(n_sub):
+                out[dst + j] += ws * hist[src + j]
+    # a monitored port that also drives its unit adds its sum to the drive
+    mon_unit = _seg(ints, ih, IntSeg.MON_UNIT)
+    mon_drives = _seg(ints, ih, IntSeg.MON_DRIVES)
+    for r in range(mon_unit.size):
+        if mon_drives[r]:
+            d0 = uint64(mon_unit[r]) * n_sub
+            m0 = uint64(r) * n_sub
+            for j in range(n_sub):
+                drv[d0 + j] += mon[m0 + j]
+
+
+@njit(cache=True)
+def _units(ints, floats, ih, fh, noise, k):
+    """Forward Euler (eq:unit, eq:log, eq:langevin, ACT) over the substeps of interval k.
+
+    The activation values of all substeps come first; the Euler recursion then runs over the
+    units in the inner loop (independent, so it vectorises), substep after substep.
+    """
+    si = _seg(ints, ih, IntSeg.SCALARS)
+    n_units = uint64(si[IntScalar.N_UNITS])
+    n_sub = uint64(si[IntScalar.SUBSTEPS])
+    hist_len = uint64(si[IntScalar.HIST_LEN])
+    noise_base = uint64(k * si[IntScalar.SUBSTEPS])
+    pos = uint64(si[IntScalar.POS])
+    noise_on = si[IntScalar.NOISE_ON]
+    model = _seg(ints, ih, IntSeg.MODEL)
+    noise_row = _seg(ints, ih, IntSeg.NOISE_ROW)
+    beta = _seg(floats, fh, FloatSeg.BETA)
+    eta = _seg(floats, fh, FloatSeg.ETA)
+    dt_rtau = _seg(floats, fh, FloatSeg.DT_RTAU)
+    adapt_amp = _seg(floats, fh, FloatSeg.ADAPT_AMP)
+    noise_amp = _seg(floats, fh, FloatSeg.NOISE_AMP)
+    source_value = _seg(floats, fh, FloatSeg.SOURCE_VALUE)
+    act = _seg(floats, fh, FloatSeg.ACT)
+    hist = _seg(floats, fh, FloatSeg.HIST)
+    adapt = _seg(floats, fh, FloatSeg.ADAPT)
+    drv = _seg(floats, fh, FloatSeg.DRV)
+    tgt = _seg(floats, fh, FloatSeg.TARGET)     # (substeps, U): activation values, then x
+    kick = _seg(floats, fh, FloatSeg.KICK)      # (substeps, U): noise increments
+    one = uint64(1)
+    for u in range(n_units):
+        kind = model[u]
+        row = u * n_sub
+        e = eta[u]
+        if kind == Model.LOG:
+            last, value = math.nan, 0.0
+            for j in range(n_sub):
+                d = drv[row + j]
+                if d != last:  # A's input is often constant over a block
+                    value = math.log(1.0 + max(0.0, d - e))                      # eq:log
+                    last = d
+                tgt[j * n_units + u] = value
+        elif kind == Model.SIGMOID:
+            b, shift = beta[u], adapt_amp[u] * adapt[u]
+            for j in range(n_sub):
+                tgt[j * n_units + u] = sigmoid(b * (drv[row + j] - shift - e))   # eq:unit, eq:sig
+        else:
+            for j in range(n_sub):
+                tgt[j * n_units + u] = 0.0
+        nr = noise_row[u]
+        amp = noise_amp[u] if (noise_on != 0 and nr >= 0) else 0.0
+        for j in range(n_sub):
+            kick[j * n_units + u] = amp * noise[nr, noise_base + j] if amp != 0.0 else 0.0
+    # Euler: x += dt/tau (target - x) + sigma dW (eq:langevin); dt/tau is 0 for ACT and sources
+    for j in range(n_sub):
+        off = j * n_units
+        for u in range(n_units):
+            x = act[u] + dt_rtau[u] * (tgt[off + u] - act[u]) + kick[off + u]
+            act[u] = x
+            tgt[off + u] = x
+    for u in range(n_units):
+        kind = model[u]
+        if kind == Model.SOURCE:
+            for j in range(n_sub):
+                tgt[j * n_units + u] = source_value[u]
+            act[u] = source_value[u]
+        elif kind == Model.ACT:
+            act[u] = _act_substeps(ints, floats, ih, fh, u, tgt)
+        base = u * uint64(2) * hist_len
+        for j in range(n_sub):
+            p = pos + j + one
+            if p >= hist_len:
+                p -= hist_len
+            x = tgt[j * n_units + u]
+            hist[base + p] = x
+            hist[base + p + hist_len] = x
+
+
+@njit(cache=True)
+def _act_substeps(ints, floats, ih, fh, u, out):
+    """ACT (eq:act1, eq:act2): integrates the S_PA error (port 0), reset by CHG (port 1).
+
+    Writes its substep values into ``out[j * U + u]`` and returns the last one.
+    """
+    si = _seg(ints, ih, IntSeg.SCALARS)
+    sf = _seg(floats, fh, FloatSeg.SCALARS)
+    n_units = si[IntScalar.N_UNITS]
+    n_sub = si[IntScalar.SUBSTEPS]
+    mon = _seg(floats, fh, FloatSeg.MON)
+    mon_slow = _seg(floats, fh, FloatSeg.MON_SLOW)
+    hist = _seg(floats, fh, FloatSeg.HIST)
+    x = hist[u * 2 * si[IntScalar.HIST_LEN] + si[IntScalar.POS]]
+    row_e = si[IntScalar.ACT_ROW_ERROR]
+    row_r = si[IntScalar.ACT_ROW_RESET]
+    g = sf[FloatScalar.ACT_G]
+    theta = sf[FloatScalar.ACT_THETA]
+    y_min = sf[FloatScalar.ACT_Y_MIN]
+    gamma = sf[FloatScalar.ACT_GAMMA]
+    tau_u = sf[FloatScalar.ACT_TAU_U]
+    dt = sf[FloatScalar.DT]
+    y_lpf = sigmoid(g * (mon_slow[row_e] - theta))
+    for j in range(n_sub):
+        if mon[row_r * n_sub + j] < sf[FloatScalar.ACT_RESET_THR]:
+            y = sigmoid(g * (mon[row_e * n_sub + j] - theta))
+            y_dist = y - y_min
+            if y_dist < 0.0:
+                du = x * y_dist
+            else:
+                du = y_dist * (1.0 - x + gamma * (y - y_lpf)) / tau_u
+        else:
+            du = -sf[FloatScalar.ACT_RESET_RATE] * x
+        x += dt * du
+        out[j * n_units + u] = x
+    return x
+
+
+@njit(cache=True)
+def _update_filters(ints, floats, ih, fh):
+    """Low-pass filters (exact exponential updates), their histories and I_adapt.
+
+    Each unit filter takes the activity at the start of the interval; the filtered input sums
+    take the interval's first-substep sums. I_adapt follows eq:low-pass/eq:decay.
+    """
+    si = _seg(ints, ih, IntSeg.SCALARS)
+    sf = _seg(floats, fh, FloatSeg.SCALARS)
+    n_units = si[IntScalar.N_UNITS]
+    n_sub = si[IntScalar.SUBSTEPS]
+    hist_len = si[IntScalar.HIST_LEN]
+    ring_len = si[IntScalar.RING_LEN]
+    pos = si[IntScalar.POS]
+    slot = (si[IntScalar.INTERVAL] + 1) % ring_len
+    fast_prop = _seg(floats, fh, FloatSeg.FAST_PROP)
+    mid_prop = _seg(floats, fh, FloatSeg.MID_PROP)
+    slow_prop = _seg(floats, fh, FloatSeg.SLOW_PROP)
+    hist = _seg(floats, fh, FloatSeg.HIST)
+    lpf_fast = _seg(floats, fh, FloatSeg.LPF_FAST)
+    lpf_mid = _seg(floats, fh, FloatSeg.LPF_MID)
+    lpf_slow = _seg(floats, fh, FloatSeg.LPF_SLOW)
+    ring_fast = _seg(floats, fh, FloatSeg.RING_FAST)
+    ring_deriv = _seg(floats, fh, FloatSeg.RING_DERIV)
+    for u in range(n_units):
+        x = hist[u * 2 * hist_len + pos]
+        lpf_fast[u] = x + (lpf_fast[u] - x) * fast_prop[u]
+        lpf_mid[u] = x + (lpf_mid[u] - x) * mid_prop[u]
+        lpf_slow[u] = x + (lpf_slow[u] - x) * slow_prop[u]      # eq:low-pass (exact update)
+        ring_fast[u * ring_len + slot] = lpf_fast[u]
+        ring_deriv[u * ring_len + slot] = lpf_fast[u] - lpf_mid[u]
+    mon = _seg(floats, fh, FloatSeg.MON)
+    mon_fast = _seg(floats, fh, FloatSeg.MON_FAST)
+    mon_mid = _seg(floats, fh, FloatSeg.MON_MID)
+    mon_slow = _seg(floats, fh, FloatSeg.MON_SLOW)
+    mon_unit = _seg(ints, ih, IntSeg.MON_UNIT)
+    for r in range(mon_unit.size):
+        u = mon_unit[r]
+        v = mon[r * n_sub]
+        mon_fast[r] = v + (mon_fast[r] - v) * fast_prop[u]
+        mon_mid[r] = v + (mon_mid[r] - v) * mid_prop[u]
+        mon_slow[r] = v + (mon_slow[r] - v) * slow_prop[u]
+    adapt_row = _seg(ints, ih, IntSeg.ADAPT_ROW)
+    adapt = _seg(floats, fh, FloatSeg.ADAPT)
+    trigger = sf[FloatScalar.ADAPT_TRIGGER]
+    cap = sf[FloatScalar.ADAPT_CAP]
+    for u in range(n_units):
+        r = adapt_row[u]
+        if r >= 0:
+            if mon[r * n_sub] > trigger and adapt[u] < cap:
+                adapt[u] = lpf_slow[u] * lpf_slow[u]
+            else:
+                adapt[u] *= slow_prop[u]                         # eq:decay (exact update)
+
+
+@njit(cache=True)
+def _update_synapses(ints, floats, ih, fh):
+    """One update of every plastic synapse, all from the same (pre-update) weight sums."""
+    si = _seg(ints, ih, IntSeg.SCALARS)
+    sf = _seg(floats, fh, FloatSeg.SCALARS)
+    ring_len = si[IntScalar.RING_LEN]
+    now = (si[IntScalar.INTERVAL] + 1) % ring_len
+    pre = _seg(ints, ih, IntSeg.PRE)
+    post = _seg(ints, ih, IntSeg.POST)
+    delay_step = _seg(ints, ih, IntSeg.DELAY_STEP)
+    rate = _seg(floats, fh, FloatSeg.RATE)
+    w_sum = _seg(floats, fh, FloatSeg.W_SUM)
+    w = _seg(floats, fh, FloatSeg.W)
+    ring_fast = _seg(floats, fh, FloatSeg.RING_FAST)
+    ring_deriv = _seg(floats, fh, FloatSeg.RING_DERIV)
+
+    dh_list = _seg(ints, ih, IntSeg.DH_LIST)
+    if dh_list.size > 0:
+        port_start = _seg(ints, ih, IntSeg.PORT_START)
+        dh_posts = _seg(ints, ih, IntSeg.DH_POSTS)
+        dh_pres = _seg(ints, ih, IntSeg.DH_PRES)
+        out_list = _seg(ints, ih, IntSeg.OUT_LIST)
+        dh_err_port = _seg(ints, ih, IntSeg.DH_ERR_PORT)
+        dh_lat_port = _seg(ints, ih, IntSeg.DH_LAT_PORT)
+        dh_delay = _seg(ints, ih, IntSeg.DH_DELAY)
+        lam = _seg(floats, fh, FloatSeg.LAMBDA)
+        des_out = _seg(floats, fh, FloatSeg.DES_OUT)
+        ej_slow = _seg(floats, fh, FloatSeg.EJ_SLOW)
+        eavg_slow = _seg(floats, fh, FloatSeg.EAVG_SLOW)
+        inv_in = _seg(floats, fh, FloatSeg.INV_IN)
+        out_norm = _seg(floats, fh, FloatSeg.OUT_NORM)
+        ep = _seg(floats, fh, FloatSeg.EP)
+        cp = _seg(floats, fh, FloatSeg.CP)
+        cip = _seg(floats, fh, FloatSeg.CIP)
+        d2 = sf[FloatScalar.D2_STEP]
+        # weight sums of eq:w_norm: every outgoing |w| of each DH presynaptic unit ...
+        for i in range(dh_pres.size):
+            out_norm[dh_pres[i]] = 0.0
+        for i in range(uint64(out_list.size)):
+            s = uint64(out_list[i])
+            out_norm[uint64(pre[s])] += abs(w[s])
+        for i in range(dh_pres.size):
+            j = dh_pres[i]
+            out_norm[j] = des_out[j] / out_norm[j]
+        # ... and, per postsynaptic unit, |w| at the error port, <e'>, <c'(t - Delta t)>, c_i'
+        for i in range(dh_posts.size):
+            u = dh_posts[i]
+            pe, pl, back = dh_err_port[u], dh_lat_port[u], dh_delay[u]
+            total, mean_e = 0.0, 0.0
+            a, b = port_start[u * N_PORTS + pe], port_start[u * N_PORTS + pe + 1]
+            for s in range(a, b):
+                total += abs(w[s])
+                r = pre[s] * ring_len + _back(now, delay_step[s], ring_len)
+                mean_e += ring_deriv[r]
+            inv_in[u] = 1.0 / total
+            mean_e = mean_e / (b - a) if b > a else 0.0
+            # <e''> ~ <e'> - LPF(<e'>), the filter updated first
+            eavg_slow[u] += d2 * (mean_e - eavg_slow[u])
+            ep[u] = mean_e - eavg_slow[u]
+            r_back = _back(now, back, ring_len)
+            a, b = port_start[u * N_PORTS + pl], port_start[u * N_PORTS + pl + 1]
+            mean_c = 0.0
+            for s in range(a, b):
+                r = pre[s] * ring_len + r_back
+                mean_c += ring_deriv[r]
+            cp[u] = mean_c / (b - a) if b > a else 0.0
+            cip[u] = ring_deriv[u * ring_len + r_back]
+        for i in range(uint64(dh_list.size)):
+            s = uint64(dh_list[i])
+            j, u = uint64(pre[s]), uint64(post[s])
+            r = j * uint64(ring_len) + uint64(_back(now, delay_step[s], ring_len))
+            ej = ring_deriv[r]
+            ej_slow[s] += d2 * (ej - ej_slow[s])
+            zeta = 0.5 * w_sum[s] * (inv_in[u] + out_norm[j])
+            ws = w[s]
+            ws += lam[s] * rate[s] * (zeta - 1.0) * ws                            # eq:w_norm
+            ws -= rate[s] * (ej - ej_slow[s] - ep[u]) * (cip[u] - cp[u]) * ws     # eq:rga21
+            w[s] = ws
+
+    ic_list = _seg(ints, ih, IntSeg.IC_LIST)
+    if ic_list.size > 0:
+        port_start = _seg(ints, ih, IntSeg.PORT_START)
+        ic_posts = _seg(ints, ih, IntSeg.IC_POSTS)
+        ic_err_row = _seg(ints, ih, IntSeg.IC_ERR_ROW)
+        w_max = _seg(floats, fh, FloatSeg.W_MAX)
+        aff_norm = _seg(floats, fh, FloatSeg.AFF_NORM)
+        aff_sum = _seg(floats, fh, FloatSeg.AFF_SUM)
+        mon_fast = _seg(floats, fh, FloatSeg.MON_FAST)
+        mon_mid = _seg(floats, fh, FloatSeg.MON_MID)
+        # the renormalisation divides by the sum the previous update left (AFF_SUM)
+        for i in range(ic_posts.size):
+            u = ic_posts[i]
+            aff_norm[u] = 1.0 / aff_sum[u]
+            aff_sum[u] = 0.0
+        for i in range(uint64(ic_list.size)):
+            s = uint64(ic_list[i])
+            u = uint64(post[s])
+            row = uint64(ic_err_row[u])
+            err_diff = mon_fast[row] - mon_mid[row]
+            r = uint64(pre[s]) * uint64(ring_len) + uint64(_back(now, delay_step[s], ring_len))
+            ws = w[s] * w_sum[s] * aff_norm[u]                            # renormalise to w_sum
+            ws *= 1.0 + rate[s] * ring_fast[r] * err_diff                 # eq:inp_corr
+            ws = min(ws, w_max[s])
+            w[s] = ws
+            aff_sum[u] += abs(ws)
+
+    chg_list = _seg(ints, ih, IntSeg.CHG_LIST)
+    for i in range(chg_list.size):
+        s = chg_list[i]
+        r = pre[s] * ring_len + _back(now, delay_step[s], ring_len)
+        w[s] += rate[s] * (abs(ring_deriv[r]) - w[s])                      # eq:chg_syn
