@@ -1,8 +1,10 @@
-"""The plant FMU adapter: one :class:`Plant` is one instance of ``models/arm6.fmu``.
+"""The plant FMU adapter: one :class:`Plant` is one instance of a plant FMU (default
+``models/arm6.fmu``) seen through its port map (:mod:`cosim.portmap`).
 
 The hot path (:meth:`Plant.exchange`) calls the FMU's C functions through fmpy's ctypes bindings
-with value-reference arrays and numpy buffers built once, so one 10 ms exchange costs a few
-microseconds besides the plant's own integration. Nothing here knows the brain.
+with value-reference arrays and numpy buffers built once from the port map, so one 10 ms exchange
+costs a few microseconds besides the plant's own integration; a map's scale and offset are applied
+(vectorised) only when they are not 1 and 0. Nothing here knows the brain.
 """
 from __future__ import annotations
 
@@ -13,7 +15,7 @@ import shutil
 import tempfile
 from collections import deque
 from pathlib import Path
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import numpy as np
 from fmpy import extract, read_model_description
@@ -30,33 +32,28 @@ from fmpy.fmi2 import (
 )
 from fmpy import calloc, free
 
-from plant_fmu.build import ensure_fmu
+from plant_fmu.build import built_variant, ensure_fmu
 
-N_MUSCLES = 6
+from .portmap import (  # noqa: F401 - the names are part of this module's API
+    AFFERENT_NAMES,
+    DRAWING_NAMES,
+    INPUT_NAMES,
+    N_MUSCLES,
+    RECORDED_OUTPUT_NAMES,
+    PlantCapabilities,
+    PlantError,
+    PlantReport,
+    PlantValidationError,
+    PlantWarning,
+    PortMap,
+    Signal,
+    load_port_map,
+    validate_plant,
+    warn_about,
+)
+
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
-
-
-def _names(prefix: str) -> tuple[str, ...]:
-    return tuple(f"{prefix}_{i}" for i in range(N_MUSCLES))
-
-
-#: Afferents in the order of the brain's A population: Ib_0..5, Ia_0..5, II_0..5.
-AFFERENT_NAMES: tuple[str, ...] = _names("Ib") + _names("Ia") + _names("II")
-INPUT_NAMES: tuple[str, ...] = _names("alpha")
-#: Order of :meth:`Plant.record` (one flat float64 array per call, for the recorder).
-RECORDED_OUTPUT_NAMES: tuple[str, ...] = (
-    ("hand_x", "hand_y", "q_shoulder", "q_elbow", "qd_shoulder", "qd_elbow")
-    + _names("length") + _names("velocity") + _names("tension")
-)
-_GEOMETRY_NAMES: tuple[str, ...] = (
-    ("elbow_x", "elbow_y", "hand_x", "hand_y")
-    + _names("prox_x") + _names("prox_y") + _names("dist_x") + _names("dist_y")
-)
 DEFAULT_START_POSE = (0.0, math.pi / 2)
-
-
-class PlantError(Exception):
-    """A call into the plant FMU failed; the message names the variable or the FMU's own log."""
 
 
 # --- extraction, cached by FMU path and modification time ---------------------------------------
@@ -80,7 +77,8 @@ def _extracted(fmu_path: Path) -> tuple[str, object]:
         target = tempfile.mkdtemp(dir=_EXTRACT_ROOT[0])
         try:
             unzip_dir = extract(str(fmu_path), unzipdir=target)
-            description = read_model_description(unzip_dir)
+            # validate_plant has reported fmpy's schema findings (warnings for third-party FMUs)
+            description = read_model_description(unzip_dir, validate=False)
         except Exception as error:
             raise PlantError(f"{fmu_path} is not a readable FMU ({type(error).__name__}: {error}); "
                              "rebuild it with `cosim build-fmu --force`") from error
@@ -118,28 +116,77 @@ class PlantState:
         self._owner = owner
 
 
+class _Channel:
+    """Mapped signals as the hot path uses them: value references, one float64 buffer with its
+    ctypes pointer, and scale/offset arrays (None when every signal is 1 * x + 0)."""
+
+    __slots__ = ("signals", "labels", "count", "vr", "values", "pointer", "scale", "offset")
+
+    def __init__(self, plant: "Plant", signals: Sequence[Signal]):
+        self.signals = tuple(signals)
+        self.labels = tuple(s.name if s.name == s.variable else f"{s.name} (FMU {s.variable!r})" for s in signals)
+        self.count = len(signals)
+        self.vr = (ctypes.c_uint * max(1, self.count))(*[plant._variable(s.variable).valueReference
+                                                         for s in signals])
+        self.values = np.zeros(self.count, dtype=np.float64)
+        self.pointer = self.values.ctypes.data_as(ctypes.POINTER(fmi2Real))
+        affine = not all(s.is_identity for s in signals)
+        self.scale = np.array([s.scale for s in signals]) if affine else None
+        self.offset = np.array([s.offset for s in signals]) if affine else None
+
+
 class Plant:
-    """One instance of the arm6 plant FMU.
+    """One instance of a plant FMU through its port map (default: ``models/arm6.fmu`` with
+    ``models/portmaps/arm6.toml``).
+
+    ``fmu_path``: the FMU (None: ``models/arm6.fmu``; ``models/arm6.fmu`` and
+    ``models/arm6_alt.fmu`` are built first when missing or stale). ``port_map``: a TOML path or a
+    :class:`~cosim.portmap.PortMap` (None: ``models/portmaps/<FMU name>.toml`` if it exists, else
+    the arm6 map). The FMU is validated against the map first (:func:`validate_plant`); problems
+    raise :class:`PlantValidationError` listing all of them, minor ones are :class:`PlantWarning`.
 
     Parameters are set before initialisation (``parameters`` maps FMU variable names to values;
-    see ``plant_fmu/variables.py``). ``start_pose`` = (q_shoulder, q_elbow) sets the initial pose;
-    bag fibres start at their resting steady state there, tensions and Ib at 0.
+    for arm6 see ``plant_fmu/variables.py``). ``start_pose`` = (q_shoulder, q_elbow) sets the
+    initial pose through the map's ``geometry.start_pose`` parameters (None: the FMU's own start
+    values); arm6's bag fibres start at their resting steady state there, tensions and Ib at 0.
+
+    ``capabilities`` (:class:`~cosim.portmap.PlantCapabilities`) says what the FMU can do:
+    callers pick their fallback from it (``cosim linear`` without ``can_get_and_set_state``).
     """
 
     AFFERENT_NAMES = AFFERENT_NAMES
     INPUT_NAMES = INPUT_NAMES
     RECORDED_OUTPUT_NAMES = RECORDED_OUTPUT_NAMES
+    # slots keep attribute access on the hot path specialised (an instance dict of this many keys
+    # is no longer key-shared and every lookup gets slower)
+    __slots__ = (
+        "fmu_path", "report", "port_map", "capabilities", "model_description", "link_lengths",
+        "_closed", "_states", "_variables", "_fixed_step", "_messages", "_fmu", "_logger", "_callbacks",
+        "_dll", "_c", "_set_real", "_get_real", "_do_step", "_time", "_plain_exchange",
+        "_input_channel", "_inputs_vr", "_inputs", "_inputs_ptr",
+        "_afferent_channel", "_afferent_vr", "_afferent_values", "_afferent_ptr",
+        "_record_channel", "_record_index", "_record_row", "_record_direct", "_record_vr", "_record_ptr",
+        "_drawing_channel", "__weakref__",
+    )
 
-    def __init__(self, fmu_path: str | Path | None = None, *, start_pose: tuple[float, float] = DEFAULT_START_POSE,
+    def __init__(self, fmu_path: str | Path | None = None, port_map: str | Path | PortMap | None = None, *,
+                 start_pose: tuple[float, float] | None = None,
                  parameters: Mapping[str, float | bool | int] | None = None, instance_name: str = "arm"):
         self._closed = True
         self._states: list[PlantState] = []
-        self.fmu_path = Path(fmu_path) if fmu_path is not None else ensure_fmu()
+        self.fmu_path = _resolve_fmu_path(fmu_path)
         if not self.fmu_path.is_file():
-            raise PlantError(f"no FMU at {self.fmu_path}; build it with `cosim build-fmu`")
+            raise PlantError(f"no FMU at {self.fmu_path}; build it with `cosim build-fmu` or check the path")
         unzip_dir, description = _extracted(self.fmu_path)
+        self.report: PlantReport = validate_plant(self.fmu_path, port_map)
+        if id(self.report) not in _WARNED:
+            _WARNED.add(id(self.report))
+            warn_about(self.report)
+        self.port_map: PortMap = self.report.port_map
+        self.capabilities: PlantCapabilities = self.report.capabilities
         self.model_description = description
         self._variables = {v.name: v for v in description.modelVariables}
+        self._fixed_step = None if self.capabilities.variable_step_size else math.nan
         self._messages: deque[str] = deque(maxlen=20)
         self._fmu = FMU2Slave(guid=description.guid, unzipDirectory=unzip_dir,
                               modelIdentifier=description.coSimulation.modelIdentifier,
@@ -151,34 +198,65 @@ class Plant:
             raise PlantError(f"could not instantiate the plant FMU: {error}{self._log_tail()}") from error
         self._closed = False
         try:
-            # raw ctypes functions (argtypes set by fmpy): they return the status instead of raising,
-            # so errors can carry the FMU's logged message
-            dll = self._dll = self._fmu.dll
-            self._c = self._fmu.component
-            self._set_real = dll.fmi2SetReal
-            self._get_real = dll.fmi2GetReal
-            self._do_step = dll.fmi2DoStep
-            self._inputs_vr, self._inputs = self._real_buffer(INPUT_NAMES)
-            self._afferent_vr, self._afferent_values = self._real_buffer(AFFERENT_NAMES)
-            self._record_vr, self._record_values = self._real_buffer(RECORDED_OUTPUT_NAMES)
-            self._geometry_vr, self._geometry_values = self._real_buffer(_GEOMETRY_NAMES)
-            self._inputs_ptr = self._inputs.ctypes.data_as(ctypes.POINTER(fmi2Real))
-            self._afferent_ptr = self._afferent_values.ctypes.data_as(ctypes.POINTER(fmi2Real))
-            self._record_ptr = self._record_values.ctypes.data_as(ctypes.POINTER(fmi2Real))
-            self._geometry_ptr = self._geometry_values.ctypes.data_as(ctypes.POINTER(fmi2Real))
+            self._build_channels()
             self._time = 0.0
             self._check(self._dll.fmi2SetupExperiment(self._c, 0, 0.0, 0.0, 0, 0.0), "fmi2SetupExperiment")
             values = dict(parameters or {})
-            values.setdefault("q_shoulder_start", float(start_pose[0]))
-            values.setdefault("q_elbow_start", float(start_pose[1]))
+            if start_pose is not None:
+                if self.port_map.start_pose is None:
+                    raise PlantError(f"cannot start {self.fmu_path} at a pose: its port map "
+                                     f"{self.port_map.source} gives no geometry.start_pose parameters")
+                for signal, q in zip(self.port_map.start_pose, start_pose):
+                    values.setdefault(signal.variable, signal.scale * float(q) + signal.offset)
             self._set_values(values)
             self._check(self._dll.fmi2EnterInitializationMode(self._c), "fmi2EnterInitializationMode")
             self._check(self._dll.fmi2ExitInitializationMode(self._c), "fmi2ExitInitializationMode")
+            self.link_lengths: tuple[float, float] | None = self._read_link_lengths()
         except BaseException:
             self.close()
             raise
 
     # --- plumbing ----------------------------------------------------------------------------------
+    def _build_channels(self) -> None:
+        # raw ctypes functions (argtypes set by fmpy): they return the status instead of raising,
+        # so errors can carry the FMU's logged message
+        dll = self._dll = self._fmu.dll
+        self._c = self._fmu.component
+        self._set_real = dll.fmi2SetReal
+        self._get_real = dll.fmi2GetReal
+        self._do_step = dll.fmi2DoStep
+        pm = self.port_map
+        inputs = self._input_channel = _Channel(self, pm.inputs)
+        self._inputs_vr, self._inputs, self._inputs_ptr = inputs.vr, inputs.values, inputs.pointer
+        afferents = self._afferent_channel = _Channel(self, pm.afferents)
+        self._afferent_vr, self._afferent_values, self._afferent_ptr = afferents.vr, afferents.values, \
+            afferents.pointer
+        self._record_channel = _Channel(self, pm.kinematics)
+        mapped = [s.name for s in pm.kinematics]
+        # unmapped recorded signals stay NaN; a complete map reads straight into the row
+        self._record_index = (None if mapped == list(RECORDED_OUTPUT_NAMES)
+                              else np.array([RECORDED_OUTPUT_NAMES.index(n) for n in mapped], dtype=np.intp))
+        self._record_row = (self._record_channel.values if self._record_index is None
+                            else np.full(len(RECORDED_OUTPUT_NAMES), np.nan))
+        self._drawing_channel = _Channel(self, pm.drawing)
+        record = self._record_channel
+        self._record_direct = self._record_index is None and record.scale is None
+        self._record_vr, self._record_ptr = record.vr, record.pointer
+        self._plain_exchange = (self._fixed_step is None and inputs.scale is None and afferents.scale is None)
+
+    def _read_link_lengths(self) -> tuple[float, float] | None:
+        pair = self.port_map.link_lengths
+        if pair is None:
+            return None
+        lengths = []
+        for signal in pair:
+            raw = signal.variable if signal.is_constant else float(self.get(signal.variable)[0])
+            lengths.append(signal.scale * raw + signal.offset)
+        if not all(math.isfinite(v) and v > 0 for v in lengths):
+            raise PlantError(f"{self.fmu_path}: the link lengths of its port map ({pair[0].where}) are "
+                             f"{lengths}, not positive lengths in metres")
+        return lengths[0], lengths[1]
+
     def _make_callbacks(self) -> fmi2CallbackFunctions:
         messages = self._messages
 
@@ -254,18 +332,21 @@ class Plant:
         return self._time
 
     def exchange(self, alpha: np.ndarray, dt: float) -> np.ndarray:
-        """Set alpha_0..5, advance by ``dt`` seconds (fmi2DoStep), return the 18 afferents in
-        :data:`AFFERENT_NAMES` order.
+        """Set the 6 motor inputs (alpha_0..5, through the port map), advance by ``dt`` seconds
+        (fmi2DoStep), return the 18 afferents in :data:`AFFERENT_NAMES` order.
 
         The returned array is a view on a buffer that the next call overwrites: copy it to keep it.
         """
         if self._closed:
             raise PlantError("the plant has been closed")
         inputs = self._inputs
-        inputs[:] = alpha
+        if self._plain_exchange:  # one flag on the hot path; the map's extras live below
+            inputs[:] = alpha
+        else:
+            self._map_inputs(alpha, dt)
         status = self._set_real(self._c, self._inputs_vr, N_MUSCLES, self._inputs_ptr)
         if status > 1:
-            bad = [INPUT_NAMES[i] for i in np.flatnonzero(~np.isfinite(inputs))]
+            bad = [self._input_channel.labels[i] for i in np.flatnonzero(~np.isfinite(inputs))]
             self._check(status, f"fmi2SetReal({', '.join(bad) or 'alpha'})")
         status = self._do_step(self._c, self._time, dt, fmi2True)
         if status > 1:
@@ -273,29 +354,65 @@ class Plant:
         self._time += dt
         values = self._afferent_values
         self._read(self._afferent_vr, 18, self._afferent_ptr)
+        if not self._plain_exchange and self._afferent_channel.scale is not None:
+            values *= self._afferent_channel.scale
+            values += self._afferent_channel.offset
         if not math.isfinite(values.sum()):  # one reduction: cheaper than np.isfinite(...).all()
-            self._raise_on_nan(values, AFFERENT_NAMES)
+            self._raise_on_nan(values, self._afferent_channel.labels)
         return values
+
+    def _map_inputs(self, alpha: np.ndarray, dt: float) -> None:
+        """The exchange's input side for a map with scale/offset or an FMU with a fixed step."""
+        if self._fixed_step is not None and dt != self._fixed_step:
+            if not math.isnan(self._fixed_step):
+                raise PlantError(f"{self.fmu_path} cannot change its communication step "
+                                 f"(canHandleVariableCommunicationStepSize=false): the exchanges so far used "
+                                 f"{self._fixed_step} s, this one {dt} s")
+            self._fixed_step = dt  # the first exchange fixes the step
+        inputs = self._inputs
+        inputs[:] = alpha
+        channel = self._input_channel
+        if channel.scale is not None:
+            inputs *= channel.scale
+            inputs += channel.offset
 
     def afferents(self) -> np.ndarray:
         """The 18 afferents at the current time (a new array), without stepping."""
         self._ensure_open()
+        values = self._afferent_values
         self._read(self._afferent_vr, 18, self._afferent_ptr)
-        if not np.all(np.isfinite(self._afferent_values)):
-            self._raise_on_nan(self._afferent_values, AFFERENT_NAMES)
-        return self._afferent_values.copy()
+        if self._afferent_channel.scale is not None:
+            values *= self._afferent_channel.scale
+            values += self._afferent_channel.offset
+        if not np.all(np.isfinite(values)):
+            self._raise_on_nan(values, self._afferent_channel.labels)
+        return values.copy()
 
     def record(self, out: np.ndarray | None = None) -> np.ndarray:
         """All recorded outputs as one float64 array in :data:`RECORDED_OUTPUT_NAMES` order:
         hand_x, hand_y, q_shoulder, q_elbow, qd_shoulder, qd_elbow, length_0..5, velocity_0..5,
-        tension_0..5 (24 values). Writes into ``out`` when given, else returns a new array."""
+        tension_0..5 (24 values; NaN where the port map maps none). Writes into ``out`` when given,
+        else returns a new array."""
         if self._closed:
             raise PlantError("the plant has been closed")
-        self._read(self._record_vr, len(RECORDED_OUTPUT_NAMES), self._record_ptr)
+        if self._record_direct:  # all 24 mapped as they are: read straight into the row
+            self._read(self._record_vr, 24, self._record_ptr)
+        else:
+            self._read_mapped_record()
         if out is None:
-            return self._record_values.copy()
-        out[:] = self._record_values
+            return self._record_row.copy()
+        out[:] = self._record_row
         return out
+
+    def _read_mapped_record(self) -> None:
+        channel = self._record_channel
+        if channel.count:
+            self._read(channel.vr, channel.count, channel.pointer)
+            if channel.scale is not None:
+                channel.values *= channel.scale
+                channel.values += channel.offset
+            if self._record_index is not None:
+                self._record_row[self._record_index] = channel.values
 
     def kinematics(self) -> dict[str, np.ndarray]:
         """hand (x, y), q (2), qd (2), length (6), velocity (6), tension (6) at the current time."""
@@ -307,18 +424,47 @@ class Plant:
 
     def geometry(self) -> dict:
         """Positions for drawing: shoulder (0, 0), elbow, hand and the 6 muscles' insertion points
-        ((x_prox, y_prox), (x_dist, y_dist))."""
+        ((x_prox, y_prox), (x_dist, y_dist)). The elbow comes from the map's ``drawing`` entries,
+        else from q_shoulder and the link lengths (NaN if neither is known); ``muscles`` is empty
+        unless the map gives all insertion points."""
         self._ensure_open()
-        self._read(self._geometry_vr, len(_GEOMETRY_NAMES), self._geometry_ptr)
-        g = self._geometry_values
-        prox_x, prox_y, dist_x, dist_y = (g[4 + 6 * k: 10 + 6 * k] for k in range(4))
-        return {
-            "shoulder": (0.0, 0.0),
-            "elbow": (float(g[0]), float(g[1])),
-            "hand": (float(g[2]), float(g[3])),
-            "muscles": [((float(prox_x[i]), float(prox_y[i])), (float(dist_x[i]), float(dist_y[i])))
-                        for i in range(N_MUSCLES)],
-        }
+        channel = self._drawing_channel
+        if channel.count:
+            self._read(channel.vr, channel.count, channel.pointer)
+            if channel.scale is not None:
+                channel.values *= channel.scale
+                channel.values += channel.offset
+        g = dict(zip((s.name for s in channel.signals), channel.values.tolist()))
+        record = self.record()
+        hand = (float(record[0]), float(record[1]))
+        if "elbow_x" in g and "elbow_y" in g:
+            elbow = (g["elbow_x"], g["elbow_y"])
+        elif self.link_lengths is not None:
+            elbow = (self.link_lengths[0] * math.cos(record[2]), self.link_lengths[0] * math.sin(record[2]))
+        else:
+            elbow = (math.nan, math.nan)
+        points = [f"{k}_{i}" for k in ("prox_x", "prox_y", "dist_x", "dist_y") for i in range(N_MUSCLES)]
+        muscles = []
+        if all(n in g for n in points):
+            muscles = [((g[f"prox_x_{i}"], g[f"prox_y_{i}"]), (g[f"dist_x_{i}"], g[f"dist_y_{i}"]))
+                       for i in range(N_MUSCLES)]
+        return {"shoulder": (0.0, 0.0), "elbow": (float(elbow[0]), float(elbow[1])), "hand": hand,
+                "muscles": muscles}
+
+    def forward_kinematics(self, q1: float, q2: float) -> tuple[float, float]:
+        """Hand position of this plant at joint angles (q1, q2), from its port map's link lengths."""
+        return forward_kinematics(q1, q2, *self._require_link_lengths())
+
+    def inverse_kinematics(self, x: float, y: float) -> tuple[float, float]:
+        """Joint angles (q1, q2) that put this plant's hand at (x, y), elbow-up (notes 1.2), from its
+        port map's link lengths; ValueError when (x, y) is out of reach."""
+        return inverse_kinematics(x, y, *self._require_link_lengths())
+
+    def _require_link_lengths(self) -> tuple[float, float]:
+        if self.link_lengths is None:
+            raise PlantError(f"the port map {self.port_map.source} of {self.fmu_path} gives no "
+                             "geometry.link_lengths, so hand positions and joint angles cannot be converted")
+        return self.link_lengths
 
     def get(self, *names: str) -> np.ndarray:
         """Current values of any Real variables, by name (slow path, for tests and analysis)."""
@@ -333,9 +479,15 @@ class Plant:
         self._set_values(values)
 
     # --- FMU state -------------------------------------------------------------------------------
+    def _require(self, capable: bool, what: str, flag: str) -> None:
+        self._ensure_open()
+        if not capable:
+            raise PlantError(f"{self.fmu_path} cannot {what} ({flag}=false); check plant.capabilities "
+                             "and use the fallback (cosim linear re-simulates to the operating point)")
+
     def get_state(self) -> PlantState:
         """Capture the complete FMU state (fmi2GetFMUstate); freed when the plant closes."""
-        self._ensure_open()
+        self._require(self.capabilities.can_get_and_set_state, "save its state", "canGetAndSetFMUstate")
         pointer = fmi2FMUstate()
         self._check(self._dll.fmi2GetFMUstate(self._c, ctypes.byref(pointer)), "fmi2GetFMUstate")
         state = PlantState(pointer, self._time, self)
@@ -344,7 +496,7 @@ class Plant:
 
     def set_state(self, state: PlantState) -> None:
         """Restore a state captured from this plant by :meth:`get_state`."""
-        self._ensure_open()
+        self._require(self.capabilities.can_get_and_set_state, "restore a state", "canGetAndSetFMUstate")
         if state._owner is not self:
             raise PlantError("a PlantState can only be restored into the plant that captured it; "
                              "use serialize_state/deserialize_state to move states between instances")
@@ -353,7 +505,7 @@ class Plant:
 
     def serialize_state(self) -> bytes:
         """The current complete state as bytes (fmi2SerializeFMUstate)."""
-        self._ensure_open()
+        self._require(self.capabilities.can_serialize_state, "serialise its state", "canSerializeFMUstate")
         pointer = fmi2FMUstate()
         self._check(self._dll.fmi2GetFMUstate(self._c, ctypes.byref(pointer)), "fmi2GetFMUstate")
         try:
@@ -369,7 +521,7 @@ class Plant:
     def deserialize_state(self, data: bytes) -> None:
         """Make the state serialised by :meth:`serialize_state` (of any arm6 instance of the same
         build) the current one."""
-        self._ensure_open()
+        self._require(self.capabilities.can_serialize_state, "deserialise a state", "canSerializeFMUstate")
         pointer = fmi2FMUstate()
         buffer = ctypes.create_string_buffer(data, len(data))
         try:
@@ -410,8 +562,24 @@ class Plant:
 
 
 def rest_afferents(pose: tuple[float, float], fmu_path: str | Path | None = None,
-                   parameters: Mapping[str, float | bool | int] | None = None) -> np.ndarray:
-    """The 18 afferents (AFFERENT_NAMES order) of the arm at rest at ``pose`` = (q1, q2): bag fibres at
-    steady state, zero tension and Ib (notes 3.8 uses them for the S_P target patterns)."""
-    with Plant(fmu_path, start_pose=pose, parameters=parameters, instance_name="rest") as plant:
+                   parameters: Mapping[str, float | bool | int] | None = None,
+                   port_map: str | Path | PortMap | None = None) -> np.ndarray:
+    """The 18 afferents (AFFERENT_NAMES order, through ``port_map``) of the plant at rest at
+    ``pose`` = (q1, q2), read right after initialisation; for arm6: bag fibres at steady state,
+    zero tension and Ib (notes 3.8 uses them for the S_P target patterns)."""
+    with Plant(fmu_path, port_map, start_pose=pose, parameters=parameters, instance_name="rest") as plant:
         return plant.afferents()
+
+
+_WARNED: set[int] = set()  # ids of the (cached) reports whose warnings were emitted
+
+
+def _resolve_fmu_path(fmu_path: str | Path | None) -> Path:
+    """The FMU file; our own plants (``models/arm6.fmu``, ``models/arm6_alt.fmu``) are built first
+    when missing or stale."""
+    if fmu_path is None:
+        return ensure_fmu()
+    path = Path(fmu_path)
+    if built_variant(path) is not None:
+        return ensure_fmu(path)
+    return path

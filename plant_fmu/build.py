@@ -1,8 +1,10 @@
-"""Build ``models/arm6.fmu`` (FMI 2.0 Co-Simulation) with gcc.
+"""Build ``models/arm6.fmu`` (FMI 2.0 Co-Simulation) with gcc, and its variants.
 
 ``modelDescription.xml`` and the C value-reference header are generated from
 :mod:`plant_fmu.variables` at build time. The FMI 2.0 headers come from the installed fmpy package;
-none are committed. Run ``python -m plant_fmu.build [--force] [FMU]`` or call :func:`build_fmu`.
+none are committed. Run ``python -m plant_fmu.build [--force] [--variant NAME] [FMU]`` or call
+:func:`build_fmu`. A variant (``variables.VARIANTS``, e.g. ``arm6_alt``) is the same C sources
+with other start values; its default path is ``models/<variant>.fmu``.
 """
 from __future__ import annotations
 
@@ -26,6 +28,20 @@ DRIVER_DIR = PACKAGE_DIR / "driver"
 BUILD_DIR = PACKAGE_DIR / "build"
 MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
 DEFAULT_FMU_PATH = MODELS_DIR / f"{variables.MODEL_IDENTIFIER}.fmu"
+
+
+def variant_fmu_path(variant: str) -> Path:
+    """Where :func:`ensure_fmu` keeps the FMU of a variant: ``models/<model_identifier>.fmu``."""
+    return MODELS_DIR / f"{variables.plant_variant(variant).model_identifier}.fmu"
+
+
+def built_variant(fmu_path: Path) -> str | None:
+    """The variant whose default FMU path is ``fmu_path`` (so it is built here), else None."""
+    resolved = Path(fmu_path).resolve()
+    for name in variables.VARIANTS:
+        if variant_fmu_path(name).resolve() == resolved:
+            return name
+    return None
 
 CFLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic-errors", "-fPIC", "-fvisibility=hidden")
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
@@ -97,10 +113,10 @@ def _compile(work: Path, library: Path) -> None:
         raise BuildError("gcc failed:\n" + " ".join(command) + "\n" + result.stdout + result.stderr)
 
 
-def _write_generated(work: Path) -> None:
-    (work / variables.GENERATED_HEADER).write_text(variables.c_header())
-    (work / variables.GENERATED_TABLES).write_text(variables.c_tables())
-    (work / "modelDescription.xml").write_text(variables.model_description_xml())
+def _write_generated(work: Path, variant: str) -> None:
+    (work / variables.GENERATED_HEADER).write_text(variables.c_header(variant))
+    (work / variables.GENERATED_TABLES).write_text(variables.c_tables(variant))
+    (work / "modelDescription.xml").write_text(variables.model_description_xml(variant))
 
 
 @contextlib.contextmanager
@@ -121,22 +137,30 @@ def is_up_to_date(fmu_path: Path) -> bool:
     return fmu_path.stat().st_mtime_ns >= newest_source
 
 
-def build_fmu(fmu_path: Path | None = None, force: bool = False) -> Path:
-    """Build the arm6 FMU at ``fmu_path`` (default ``models/arm6.fmu``) and return its path.
+def build_fmu(fmu_path: Path | None = None, force: bool = False, variant: str | None = None) -> Path:
+    """Build the FMU of ``variant`` at ``fmu_path`` and return its path.
 
-    Without ``force`` an FMU newer than all its sources is kept. The zip holds
-    ``modelDescription.xml``, ``binaries/linux64/arm6.so`` and ``sources/`` (C files, the generated
-    variable files and the FMI headers, enough to rebuild it).
+    ``variant`` None means the one whose default path ``fmu_path`` is (``models/arm6_alt.fmu`` ->
+    ``arm6_alt``), else ``arm6``; ``fmu_path`` None means the variant's default path. Without
+    ``force`` an FMU newer than all its sources is kept. The zip holds ``modelDescription.xml``,
+    ``binaries/linux64/<model_identifier>.so`` and ``sources/`` (C files, the generated variable
+    files and the FMI headers, enough to rebuild it).
     """
-    fmu_path = Path(fmu_path) if fmu_path is not None else DEFAULT_FMU_PATH
+    if variant is None:
+        variant = (built_variant(Path(fmu_path)) if fmu_path is not None else None) or variables.MODEL_IDENTIFIER
+    try:
+        identifier = variables.plant_variant(variant).model_identifier
+    except ValueError as error:
+        raise BuildError(str(error)) from None
+    fmu_path = Path(fmu_path) if fmu_path is not None else variant_fmu_path(variant)
     folder, extension = _platform_folder()
     with _build_lock():
         if not force and is_up_to_date(fmu_path):
             return fmu_path
         work = Path(tempfile.mkdtemp(prefix="build-", dir=BUILD_DIR))
         try:
-            _write_generated(work)
-            library = work / f"{variables.MODEL_IDENTIFIER}{extension}"
+            _write_generated(work, variant)
+            library = work / f"{identifier}{extension}"
             _compile(work, library)
             exported = exported_symbols(library)
             if exported != FMI2_CS_FUNCTIONS:
@@ -160,19 +184,21 @@ def build_fmu(fmu_path: Path | None = None, force: bool = False) -> Path:
     return fmu_path
 
 
-def ensure_fmu(fmu_path: Path | None = None) -> Path:
-    """The FMU at ``fmu_path`` (default ``models/arm6.fmu``), built first if missing or older than
-    any of its sources."""
-    return build_fmu(fmu_path, force=False)
+def ensure_fmu(fmu_path: Path | None = None, variant: str | None = None) -> Path:
+    """The FMU at ``fmu_path`` (default ``models/<variant>.fmu``, variant default ``arm6``), built
+    first if missing or older than any of its sources."""
+    return build_fmu(fmu_path, force=False, variant=variant)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m plant_fmu.build", description=__doc__.splitlines()[0])
     parser.add_argument("fmu", nargs="?", type=Path, default=None, help=f"output path (default {DEFAULT_FMU_PATH})")
     parser.add_argument("--force", action="store_true", help="rebuild even when the FMU is up to date")
+    parser.add_argument("--variant", choices=sorted(variables.VARIANTS), default=None,
+                        help="which plant (default: the one whose default path FMU is, else arm6)")
     args = parser.parse_args(argv)
     try:
-        path = build_fmu(args.fmu, force=args.force)
+        path = build_fmu(args.fmu, force=args.force, variant=args.variant)
     except BuildError as error:
         print(f"error: {error}", file=sys.stderr)
         return 1

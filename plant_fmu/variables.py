@@ -2,6 +2,9 @@
 
 Both ``modelDescription.xml`` and the C value-reference header (``arm6_variables.h`` with its tables
 in ``arm6_variables.c``) are generated from :data:`VARIABLES` at build time, so they cannot drift.
+:data:`VARIANTS` are other plants built from the same C sources and the same variables with other
+start values (``arm6_alt``: other segment lengths, masses and muscle gains); every generator takes
+the variant's name.
 Parameter values follow ``model-notes.md`` sections 1 and 2 where they differ from the paper's
 appendix table (the muscle gains g, g_Ia and g_II).
 """
@@ -9,7 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from xml.sax.saxutils import quoteattr
 
 MODEL_IDENTIFIER = "arm6"
@@ -247,13 +250,90 @@ VARIABLES: tuple[Variable, ...] = tuple(_build_table())
 BY_NAME: dict[str, Variable] = {v.name: v for v in VARIABLES}
 
 
-def variables_of(type_: str) -> list[Variable]:
-    return [v for v in VARIABLES if v.type == type_]
+ARM6_DESCRIPTION = ("Planar arm (compound double pendulum) with 6 Hill muscles, spindles (Ia, II) and "
+                    "Golgi tendon organs (Ib), after Verduzco-Flores and De Schutter (eLife 2022)")
 
 
-def guid() -> str:
+@dataclass(frozen=True)
+class PlantVariant:
+    """A plant built from the same C sources and variable table with other start values.
+
+    ``start_values`` overrides the start values of parameters of :data:`VARIABLES`; the FMU file is
+    ``models/<model_identifier>.fmu`` and its binary ``<model_identifier>.so``.
+    """
+
+    model_identifier: str
+    description: str
+    start_values: tuple[tuple[str, float], ...] = ()
+
+
+def _scaled_insertion_points(L1: float, L2: float) -> dict[str, float]:
+    """Reference-pose insertion points moved with their segments when L1, L2 replace the arm6 0.3 m:
+    upper-arm points slide along the upper arm in proportion to L1; forearm points keep their offset
+    across the forearm and slide along it in proportion to L2, from the elbow at (L1, 0)."""
+    L1_ref, L2_ref = BY_NAME["L_upper"].start, BY_NAME["L_fore"].start
+    out = {}
+    for end, segments in (("prox", PROXIMAL_SEGMENTS), ("dist", DISTAL_SEGMENTS)):
+        for i, segment in enumerate(segments):
+            x, y = BY_NAME[f"insertion_{end}_x_{i}"].start, BY_NAME[f"insertion_{end}_y_{i}"].start
+            if segment == "upper arm":
+                x = x * L1 / L1_ref
+            elif segment == "forearm":
+                x, y = L1 + (x - L1_ref), y * L2 / L2_ref
+            out[f"insertion_{end}_x_{i}"] = round(x, 9)
+            out[f"insertion_{end}_y_{i}"] = round(y, 9)
+    return out
+
+
+def _alt_start_values() -> tuple[tuple[str, float], ...]:
+    L1, L2 = 0.28, 0.34
+    gain_factor = 1.3
+    values = {"L_upper": L1, "L_fore": L2, "m_upper": 1.4, "m_fore": 0.8}
+    values.update({f"muscle_gain_{i}": round(gain_factor * g, 6) for i, g in enumerate(_MUSCLE_GAIN)})
+    values.update(_scaled_insertion_points(L1, L2))
+    return tuple(values.items())
+
+
+#: The plants built from these sources. ``arm6_alt`` is the "second plant" of issue 7: a shorter
+#: upper arm and longer forearm (0.28 m / 0.34 m), a heavier upper arm and lighter forearm
+#: (1.4 kg / 0.8 kg) and 1.3 times the muscle gains g; the center-out targets (0.3, 0.3) +- 0.1 m
+#: stay inside its workspace and joint limits.
+VARIANTS: dict[str, PlantVariant] = {
+    "arm6": PlantVariant(MODEL_IDENTIFIER, ARM6_DESCRIPTION),
+    "arm6_alt": PlantVariant(
+        "arm6_alt",
+        "Variant of arm6 (same equations and variables): L1 = 0.28 m, L2 = 0.34 m, m1 = 1.4 kg, "
+        "m2 = 0.8 kg, muscle gains g x 1.3",
+        _alt_start_values()),
+}
+
+
+def plant_variant(name: str) -> PlantVariant:
+    """The :class:`PlantVariant` called ``name`` (a key of :data:`VARIANTS`)."""
+    try:
+        return VARIANTS[name]
+    except KeyError:
+        raise ValueError(f"unknown plant variant {name!r}; known: {', '.join(VARIANTS)}") from None
+
+
+def table(variant: str = MODEL_IDENTIFIER) -> tuple[Variable, ...]:
+    """The variable table of a variant: :data:`VARIABLES` with the variant's start values."""
+    overrides = dict(plant_variant(variant).start_values)
+    if not overrides:
+        return VARIABLES
+    bad = [n for n in overrides if n not in BY_NAME or BY_NAME[n].causality != "parameter"]
+    if bad:
+        raise ValueError(f"variant {variant}: {bad} are not parameters of the variable table")
+    return tuple(replace(v, start=overrides[v.name]) if v.name in overrides else v for v in VARIABLES)
+
+
+def variables_of(type_: str, variant: str = MODEL_IDENTIFIER) -> list[Variable]:
+    return [v for v in table(variant) if v.type == type_]
+
+
+def guid(variant: str = MODEL_IDENTIFIER) -> str:
     """A GUID derived from the table, so a binary and a modelDescription.xml of one table match."""
-    digest = hashlib.sha256(repr([v.__dict__ for v in VARIABLES]).encode()).hexdigest()
+    digest = hashlib.sha256(repr([v.__dict__ for v in table(variant)]).encode()).hexdigest()
     return "{%s-%s-%s-%s-%s}" % (digest[:8], digest[8:12], digest[12:16], digest[16:20], digest[20:32])
 
 
@@ -282,22 +362,24 @@ def _format_start(v: Variable) -> str:
     return str(int(v.start))
 
 
-def model_description_xml() -> str:
-    """``modelDescription.xml`` (FMI 2.0 Co-Simulation) generated from :data:`VARIABLES`."""
-    used_units = sorted({v.unit for v in VARIABLES if v.unit})
+def model_description_xml(variant: str = MODEL_IDENTIFIER) -> str:
+    """``modelDescription.xml`` (FMI 2.0 Co-Simulation) generated from the variant's table."""
+    info = plant_variant(variant)
+    variables = table(variant)
+    used_units = sorted({v.unit for v in variables if v.unit})
     unknown = [u for u in used_units if u not in _UNITS]
     if unknown:
         raise ValueError(f"units without a definition: {unknown}")
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
-        '<fmiModelDescription fmiVersion="2.0" modelName=%s guid=%s' % (quoteattr(MODEL_NAME), quoteattr(guid())),
-        '  description="Planar arm (compound double pendulum) with 6 Hill muscles, spindles (Ia, II) and '
-        'Golgi tendon organs (Ib), after Verduzco-Flores and De Schutter (eLife 2022)"',
+        '<fmiModelDescription fmiVersion="2.0" modelName=%s guid=%s'
+        % (quoteattr(info.model_identifier), quoteattr(guid(variant))),
+        '  description=%s' % quoteattr(info.description),
         '  generationTool="plant_fmu.variables" variableNamingConvention="flat" numberOfEventIndicators="0">',
         '  <CoSimulation modelIdentifier=%s canHandleVariableCommunicationStepSize="true" '
         'canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="false" '
         'canInterpolateInputs="false" maxOutputDerivativeOrder="0" providesDirectionalDerivative="false">'
-        % quoteattr(MODEL_IDENTIFIER),
+        % quoteattr(info.model_identifier),
         "    <SourceFiles>",
     ]
     lines += [f'      <File name="{name}"/>' for name in C_SOURCE_FILES]
@@ -315,7 +397,7 @@ def model_description_xml() -> str:
         "  <ModelVariables>",
     ]
     index_of = {}
-    for n, v in enumerate(VARIABLES, start=1):
+    for n, v in enumerate(variables, start=1):
         index_of[v.name] = n
         attrs = (f'name={quoteattr(v.name)} valueReference="{v.vr}" causality="{v.causality}" '
                  f'variability="{v.variability}"')
@@ -329,9 +411,9 @@ def model_description_xml() -> str:
             inner.append(f'start="{_format_start(v)}"')
         lines.append(f"    <!-- index {n} --><ScalarVariable {attrs}><{v.type} {' '.join(inner)}/></ScalarVariable>")
     lines += ["  </ModelVariables>", "  <ModelStructure>", "    <Outputs>"]
-    lines += [f'      <Unknown index="{index_of[v.name]}"/>' for v in VARIABLES if v.causality == "output"]
+    lines += [f'      <Unknown index="{index_of[v.name]}"/>' for v in variables if v.causality == "output"]
     lines += ["    </Outputs>", "    <InitialUnknowns>"]
-    lines += [f'      <Unknown index="{index_of[v.name]}"/>' for v in VARIABLES
+    lines += [f'      <Unknown index="{index_of[v.name]}"/>' for v in variables
               if v.causality in ("output", "calculatedParameter")]
     lines += ["    </InitialUnknowns>", "  </ModelStructure>", "</fmiModelDescription>", ""]
     return "\n".join(lines)
@@ -360,15 +442,15 @@ def _c_double(value: float) -> str:
     return repr(float(value))
 
 
-def c_header() -> str:
+def c_header(variant: str = MODEL_IDENTIFIER) -> str:
     """``arm6_variables.h``: value references, counts, GUID, and declarations of the tables."""
     out = [
         "/* Generated by plant_fmu/variables.py: do not edit. */",
         "#ifndef ARM6_VARIABLES_H",
         "#define ARM6_VARIABLES_H",
         "",
-        f"#define ARM6_MODEL_IDENTIFIER {_c_string(MODEL_IDENTIFIER)}",
-        f"#define ARM6_GUID {_c_string(guid())}",
+        f"#define ARM6_MODEL_IDENTIFIER {_c_string(plant_variant(variant).model_identifier)}",
+        f"#define ARM6_GUID {_c_string(guid(variant))}",
         f"#define ARM6_N_MUSCLES {N_MUSCLES}",
         f"#define ARM6_REFERENCE_Q_SHOULDER {_c_double(REFERENCE_POSE[0])}",
         f"#define ARM6_REFERENCE_Q_ELBOW {_c_double(REFERENCE_POSE[1])}",
@@ -381,7 +463,7 @@ def c_header() -> str:
         "",
     ]
     for type_ in TYPES:
-        group = variables_of(type_)
+        group = variables_of(type_, variant)
         out.append(f"#define ARM6_N_{type_.upper()} {len(group)}")
         out += [f"#define {v.c_name} {v.vr}" for v in group]
         out.append("")
@@ -412,11 +494,11 @@ def c_header() -> str:
     return "\n".join(out)
 
 
-def c_tables() -> str:
+def c_tables(variant: str = MODEL_IDENTIFIER) -> str:
     """``arm6_variables.c``: names, start values, kinds and constraints indexed by value reference."""
     out = ["/* Generated by plant_fmu/variables.py: do not edit. */", f'#include "{GENERATED_HEADER}"', ""]
     for type_ in TYPES:
-        group = variables_of(type_)
+        group = variables_of(type_, variant)
         t = type_.lower()
         ctype = "double" if type_ == "Real" else "int"
 
