@@ -519,10 +519,12 @@ def _update_synapses(ints, floats, ih, fh):
             row = uint64(ic_err_row[u])
             err_diff = mon_fast[row] - mon_mid[row]
             r = uint64(pre[s]) * uint64(ring_len) + uint64(_back(now, delay_step[s], ring_len))
-            ws = w[s] * w_sum[s] * aff_norm[u]                            # renormalise to w_sum
-            ws *= 1.0 + rate[s] * ring_fast[r] * err_diff                 # eq:inp_corr
-            ws = min(ws, w_max[s])
-            w[s] = ws
+            ws = w[s]
+            if rate[s] != 0.0:  # a rate of 0 freezes the weight, renormalisation included
+                ws *= w_sum[s] * aff_norm[u]                                  # renormalise
+                ws *= 1.0 + rate[s] * ring_fast[r] * err_diff                 # eq:inp_corr
+                ws = min(ws, w_max[s])
+                w[s] = ws
             aff_sum[u] += abs(ws)
 
     chg_list = _seg(ints, ih, IntSeg.CHG_LIST)

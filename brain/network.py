@@ -54,10 +54,12 @@ class Network:
     ``BrainConfig`` (or anything ``load_config`` accepts); ``ablate`` is a subset of
     {"act", "noise", "dh", "ic", "ia_ib", "agonist_antagonist"}. All randomness (initial
     weights, heterogeneity, noise) comes from ``np.random.SeedSequence(seed)``.
+    ``spec``: a hand-made ``brain.spec.NetworkSpec`` replacing the configuration's populations
+    and projections (small test networks; the configuration still gives timing and constants).
     """
 
     def __init__(self, cfg, seed: int = 1, *, heterogeneity: bool = True, ablate=frozenset(),
-                 _spec=None):
+                 spec=None):
         if not isinstance(cfg, BrainConfig):
             cfg = load_config(cfg)
         ablate = frozenset(ablate)
@@ -68,7 +70,7 @@ class Network:
         self.seed = seed
         self.ablate = ablate
         self.built: BuiltNetwork = build_network(cfg, seed, heterogeneity=heterogeneity,
-                                                 ablate=ablate, spec=_spec)
+                                                 ablate=ablate, spec=spec)
         self._noise_rng = np.random.default_rng(seed_children(seed)[3])
         self._noise = None
         self._noise_next = _NOISE_BATCH
@@ -266,7 +268,7 @@ class Network:
         self._beta = fv(F.BETA)
         self._noise_amp = fv(F.NOISE_AMP)
         self._source = fv(F.SOURCE_VALUE)
-        self._aff = fv(F.AFF_SAMPLES).reshape(int(self._si[IS.AFF_SLOTS]), -1)
+        self._aff = fv(F.AFF_SAMPLES).reshape(int(self._si[IS.AFF_SLOTS]), b.afferent_units.size)
         self._alpha_out = fv(F.ALPHA_OUT)
         self._fviews = {name: fv(seg) for name, seg in (
             ("lpf_fast", F.LPF_FAST), ("lpf_mid", F.LPF_MID), ("lpf_slow", F.LPF_SLOW),
