@@ -12,18 +12,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import BrainConfig, ConfigError
+from .kernel import N_PORTS, Model, Rule
 from .spec import (ACT, CHG, DH, IC, LOG, SIGMOID, SOURCE, STATIC, NetworkSpec, UniformWeights,
                    build_spec)
 
-N_PORTS = 4
-MODEL_CODES = {LOG: 0, SIGMOID: 1, ACT: 2, SOURCE: 3}
-RULE_CODES = {STATIC: 0, DH: 1, IC: 2, CHG: 3}
+MODEL_CODES = {LOG: int(Model.LOG), SIGMOID: int(Model.SIGMOID), ACT: int(Model.ACT),
+               SOURCE: int(Model.SOURCE)}
+RULE_CODES = {STATIC: int(Rule.STATIC), DH: int(Rule.DH), IC: int(Rule.IC), CHG: int(Rule.CHG)}
 
 
 @dataclass
 class Timing:
     dt: float                # Euler substep (s)
-    interval: float          # plasticity interval (s): filters and synapses update once per interval
+    interval: float          # plasticity interval (s): filters and synapses update once in it
     block: float             # exchange interval with the plant (s)
     substeps: int            # substeps per interval
     intervals_per_block: int

@@ -45,18 +45,16 @@ class IntScalar(IntEnum):
     INTERVALS_PER_BLOCK = 2
     HIST_LEN = 3          # L: the activity history holds L values per unit, stored twice
     RING_LEN = 4          # filter history length, in intervals
-    ACT_UNIT = 5
-    ACT_ROW_ERROR = 6     # monitored row of ACT's port 0 (S_PA)
-    ACT_ROW_RESET = 7     # monitored row of ACT's port 1 (CHG)
-    AFF_DELAY = 8         # afferent delay in substeps
-    MOTOR_DELAY = 9       # motor delay in substeps
-    AFF_SLOTS = 10        # number of afferent samples kept
-    POS = 11              # history position of the current time
-    INTERVAL = 12         # intervals done so far
-    BLOCK = 13            # blocks done so far
-    NOISE_ON = 14
-    N_MON = 15            # number of monitored (unit, port) rows
-    N_SCALARS = 16
+    ACT_ROW_ERROR = 5     # monitored row of ACT's port 0 (S_PA)
+    ACT_ROW_RESET = 6     # monitored row of ACT's port 1 (CHG)
+    AFF_DELAY = 7         # afferent delay in substeps
+    MOTOR_DELAY = 8       # motor delay in substeps
+    AFF_SLOTS = 9        # number of afferent samples kept
+    POS = 10              # history position of the current time
+    INTERVAL = 11         # intervals done so far
+    BLOCK = 12            # blocks done so far
+    NOISE_ON = 13
+    N_SCALARS = 14
 
 
 class IntSeg(IntEnum):
@@ -71,42 +69,39 @@ class IntSeg(IntEnum):
     PORT_START = 8        # (U*N_PORTS + 1): synapses of unit u at port p are [start, next)
     PRE = 9
     POST = 10
-    DELAY_SUB = 11
-    DELAY_STEP = 12
-    DH_LIST = 13
-    IC_LIST = 14
-    CHG_LIST = 15
-    DH_POSTS = 16
-    IC_POSTS = 17
-    DH_PRES = 18
-    OUT_LIST = 19         # synapses leaving a DH presynaptic unit (for sum |w_out|)
-    DH_ERR_PORT = 20
-    DH_LAT_PORT = 21
-    DH_DELAY = 22         # Delta t of eq:rga21 in intervals
-    IC_ERR_ROW = 23       # per unit: monitored row of its IC error port
-    IC_AFF_PORT = 24
-    AFF_UNITS = 25
-    ALPHA_UNITS = 26
-    MON_UNIT = 27         # per monitored row: its unit
-    MON_DRIVES = 28       # per monitored row: 1 if that port also drives its unit
-    DRIVE_SRC = 29        # per DRIVE_SYN entry: pre * 2L + L - delay (+ POS: first history read)
-    MON_SRC = 30
+    DELAY_STEP = 11
+    DH_LIST = 12
+    IC_LIST = 13
+    CHG_LIST = 14
+    DH_POSTS = 15
+    IC_POSTS = 16
+    DH_PRES = 17
+    OUT_LIST = 18         # synapses leaving a DH presynaptic unit (for sum |w_out|)
+    DH_ERR_PORT = 19
+    DH_LAT_PORT = 20
+    DH_DELAY = 21         # Delta t of eq:rga21 in intervals
+    IC_ERR_ROW = 22       # per unit: monitored row of its IC error port
+    AFF_UNITS = 23
+    ALPHA_UNITS = 24
+    MON_UNIT = 25         # per monitored row: its unit
+    MON_DRIVES = 26       # per monitored row: 1 if that port also drives its unit
+    DRIVE_SRC = 27        # per DRIVE_SYN entry: pre * 2L + L - delay (+ POS: first history read)
+    MON_SRC = 28
 
 
 class FloatScalar(IntEnum):
     DT = 0
-    INTERVAL = 1
-    ACT_G = 2
-    ACT_THETA = 3
-    ACT_GAMMA = 4
-    ACT_TAU_U = 5
-    ACT_Y_MIN = 6
-    ACT_RESET_THR = 7
-    ACT_RESET_RATE = 8
-    ADAPT_TRIGGER = 9
-    ADAPT_CAP = 10
-    D2_STEP = 11          # second-derivative filter step, rate * interval
-    N_SCALARS = 12
+    ACT_G = 1
+    ACT_THETA = 2
+    ACT_GAMMA = 3
+    ACT_TAU_U = 4
+    ACT_Y_MIN = 5
+    ACT_RESET_THR = 6
+    ACT_RESET_RATE = 7
+    ADAPT_TRIGGER = 8
+    ADAPT_CAP = 9
+    D2_STEP = 10          # second-derivative filter step, rate * interval
+    N_SCALARS = 11
 
 
 class FloatSeg(IntEnum):
@@ -206,7 +201,6 @@ def _inputs(ints, floats, ih, fh, k):
     """Driving and monitored input sums of interval ``k`` of the block, every substep."""
     si = _seg(ints, ih, IntSeg.SCALARS)
     n_sub = uint64(si[IntScalar.SUBSTEPS])
-    hist_len = si[IntScalar.HIST_LEN]
     pos = si[IntScalar.POS]
     w = _seg(floats, fh, FloatSeg.W)
     hist = _seg(floats, fh, FloatSeg.HIST)
@@ -219,16 +213,18 @@ def _inputs(ints, floats, ih, fh, k):
     aff_weight = _seg(floats, fh, FloatSeg.AFF_WEIGHT)
     aff_samples = _seg(floats, fh, FloatSeg.AFF_SAMPLES)
     n_aff = aff_units.size
-    block_sub = si[IntScalar.INTERVALS_PER_BLOCK] * si[IntScalar.SUBSTEPS]
-    first = si[IntScalar.BLOCK] * block_sub + k * si[IntScalar.SUBSTEPS] - si[IntScalar.AFF_DELAY]
-    for j in range(si[IntScalar.SUBSTEPS]):
+    subs = si[IntScalar.SUBSTEPS]
+    block_sub = si[IntScalar.INTERVALS_PER_BLOCK] * subs
+    first = si[IntScalar.BLOCK] * block_sub + k * subs - si[IntScalar.AFF_DELAY]
+    for j in range(subs):
         m = first + j
         row = ((m // block_sub) if m >= 0 else 0) % si[IntScalar.AFF_SLOTS]
         for a in range(n_aff):
-            drv[aff_units[a] * si[IntScalar.SUBSTEPS] + j] = aff_weight[a] * aff_samples[row * n_aff + a]
+            drv[aff_units[a] * subs + j] = aff_weight[a] * aff_samples[row * n_aff + a]
     upos = uint64(pos)
-    for lst_seg, src_seg, dst_seg, out in ((IntSeg.DRIVE_SYN, IntSeg.DRIVE_SRC, IntSeg.DRIVE_DST, drv),
-                                           (IntSeg.MON_SYN, IntSeg.MON_SRC, IntSeg.MON_DST, mon)):
+    for lst_seg, src_seg, dst_seg, out in (
+            (IntSeg.DRIVE_SYN, IntSeg.DRIVE_SRC, IntSeg.DRIVE_DST, drv),
+            (IntSeg.MON_SYN, IntSeg.MON_SRC, IntSeg.MON_DST, mon)):
         syn = _seg(ints, ih, lst_seg)
         src_base = _seg(ints, ih, src_seg)
         dst_base = _seg(ints, ih, dst_seg)

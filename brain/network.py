@@ -143,14 +143,12 @@ class Network:
         si[IS.INTERVALS_PER_BLOCK] = tm.intervals_per_block
         si[IS.HIST_LEN] = hist_len
         si[IS.RING_LEN] = ring_len
-        si[IS.ACT_UNIT] = b.act_unit
         si[IS.ACT_ROW_ERROR] = mon_row.get((b.act_unit, 0), -1)
         si[IS.ACT_ROW_RESET] = mon_row.get((b.act_unit, 1), -1)
         si[IS.AFF_DELAY] = b.afferent_delay_substeps
         si[IS.MOTOR_DELAY] = b.motor_delay_substeps
         si[IS.AFF_SLOTS] = aff_slots
         si[IS.NOISE_ON] = 1
-        si[IS.N_MON] = len(mon_pairs)
         ip = _Packer(I, np.int64)
         ip.put(I.SCALARS, si)
         ip.put(I.MODEL, b.model)
@@ -168,7 +166,6 @@ class Network:
         ip.put(I.PORT_START, port_start)
         ip.put(I.PRE, b.pre)
         ip.put(I.POST, b.post)
-        ip.put(I.DELAY_SUB, b.delay_substeps)
         ip.put(I.DELAY_STEP, b.delay_steps)
         ip.put(I.DH_LIST, dh)
         ip.put(I.IC_LIST, ic)
@@ -181,7 +178,6 @@ class Network:
         ip.put(I.DH_LAT_PORT, b.dh_lat_port)
         ip.put(I.DH_DELAY, b.dh_delay_steps)
         ip.put(I.IC_ERR_ROW, ic_err_row)
-        ip.put(I.IC_AFF_PORT, ic_aff_port)
         ip.put(I.AFF_UNITS, b.afferent_units)
         ip.put(I.ALPHA_UNITS, b.alpha_units)
         self._ints, self._ih = ip.pack()
@@ -189,7 +185,6 @@ class Network:
         ap = b.act_params
         sf = np.zeros(FS.N_SCALARS)
         sf[FS.DT] = tm.dt
-        sf[FS.INTERVAL] = tm.interval
         sf[FS.ACT_G] = ap["g"]
         sf[FS.ACT_THETA] = ap["theta"]
         sf[FS.ACT_GAMMA] = ap["gamma"]

@@ -242,10 +242,11 @@ def build_spec(cfg: BrainConfig, ablate=frozenset()) -> NetworkSpec:
     one6 = tuple((i, i) for i in range(6))
     proj.append(ProjectionSpec("A->S_A", "A", "S_A", 0, d["A_SA"],
                                tuple((12 + i, i) for i in range(6)), (links["A_SA"],) * 6))
-    proj.append(ProjectionSpec("S_A->S_PA", "S_A", "S_PA", 0, d["SA_SPA"],
-                               one6 + tuple((i, 6 + i) for i in range(6)), (1.0,) * 6 + (-1.0,) * 6))
-    proj.append(ProjectionSpec("S_P->S_PA", "S_P", "S_PA", 0, d["SP_SPA"],
-                               one6 + tuple((i, 6 + i) for i in range(6)), (-1.0,) * 6 + (1.0,) * 6))
+    dual = one6 + tuple((i, 6 + i) for i in range(6))  # S_PA_i: S_A_i - S_P_i; S_PA_6+i: reverse
+    proj.append(ProjectionSpec("S_A->S_PA", "S_A", "S_PA", 0, d["SA_SPA"], dual,
+                               (1.0,) * 6 + (-1.0,) * 6))
+    proj.append(ProjectionSpec("S_P->S_PA", "S_P", "S_PA", 0, d["SP_SPA"], dual,
+                               (-1.0,) * 6 + (1.0,) * 6))
     chg_syn = v["CHG_syn"]
     proj.append(ProjectionSpec("S_P->CHG", "S_P", "CHG", 0, d["SP_CHG"],
                                tuple((i, 0) for i in range(6)), (chg_syn["init"],) * 6, rule=CHG,

@@ -52,8 +52,8 @@ def format_summary(d: dict) -> str:
         lines.append(f"  {p['name']:<6} {p['size']:>3}  {p['model']}")
     lines += ["", f"  {'projection':<14} {'port':>4} {'delay':>8} {'connections':>11}  rule"]
     for p in d["projections"]:
-        lines.append(f"  {p['name']:<14} {p['port']:>4} {p['delay_ms']:>5g} ms {p['connections']:>11}"
-                     f"  {_RULE_LABELS.get(p['rule'], p['rule'])}")
+        lines.append(f"  {p['name']:<14} {p['port']:>4} {p['delay_ms']:>5g} ms "
+                     f"{p['connections']:>11}  {_RULE_LABELS.get(p['rule'], p['rule'])}")
     lines += ["", f"n_units {d['n_units']}, synapses {d['n_synapses']} "
                   f"(plastic {d['n_plastic_synapses']}), afferent inputs {d['afferent_inputs']}"]
     return "\n".join(lines)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from brain import Network, load_config
-from brain.spec import (ACT, CHG, DH, LOG, SIGMOID, SOURCE, NetworkSpec, PopulationSpec,
+from brain.spec import (ACT, DH, LOG, SIGMOID, SOURCE, NetworkSpec, PopulationSpec,
                         ProjectionSpec, UniformWeights)
 
 DATA = np.load(Path(__file__).parent / "data" / "original_open_loop.npz")
@@ -101,7 +101,7 @@ def test_an_impulse_arrives_exactly_one_delay_later():
         assert x[first_src + lag + 1, col] > 0.0
 
 
-def _dh_net(signals, lam=0.0, lrate=100.0, n_e=2, n_c=1, init=0.5, w_sum=1.0):
+def _dh_net(lam=0.0, lrate=100.0, n_e=2, n_c=1, init=0.5, w_sum=1.0):
     spec = NetworkSpec("dh", populations=[
         _source("E", n_e, 0.5, tau_fast=0.01, tau_mid=0.05),
         _source("C", n_c, 0.5, tau_fast=0.01, tau_mid=0.05, dh_ports=(0, 1, 0.2))],
@@ -109,8 +109,7 @@ def _dh_net(signals, lam=0.0, lrate=100.0, n_e=2, n_c=1, init=0.5, w_sum=1.0):
             "E->C", "E", "C", 0, 0.02, tuple((i, j) for i in range(n_e) for j in range(n_c)),
             init if isinstance(init, UniformWeights) else (init,) * (n_e * n_c), rule=DH,
             lrate=lrate, w_sum=w_sum, lam=lam)])
-    net = Network(CFG, seed=1, spec=spec)
-    return net
+    return Network(CFG, seed=1, spec=spec)
 
 
 def test_dh_rule_grows_the_weight_of_an_error_that_a_rise_of_c_lowers():
@@ -128,7 +127,7 @@ def test_dh_rule_grows_the_weight_of_an_error_that_a_rise_of_c_lowers():
         net.set_source("C", c(t))
         net.set_source("E", [1.0 - c(t - lag), c(t - lag)])
 
-    net = _dh_net(c)
+    net = _dh_net()
     w0 = net.plastic_weights.copy()
     _run(net, 2000, per_block=drive)
     dw = net.plastic_weights - w0
@@ -137,7 +136,7 @@ def test_dh_rule_grows_the_weight_of_an_error_that_a_rise_of_c_lowers():
 
 def test_normalisation_drives_incoming_and_outgoing_sums_to_w_sum():
     """eq:w_norm as in notes §3.6, with no Hebbian term (constant signals)."""
-    net = _dh_net(None, lam=0.03, lrate=500.0, n_e=3, n_c=3, init=UniformWeights(0.02, 0.1),
+    net = _dh_net(lam=0.03, lrate=500.0, n_e=3, n_c=3, init=UniformWeights(0.02, 0.1),
                   w_sum=1.2)
     b = net.built
     w_in = lambda w: np.array([w[b.post[b.plastic] == u].sum() for u in b.populations["C"]])
