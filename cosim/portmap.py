@@ -451,9 +451,19 @@ def check_plant(description, fmu_files: Iterable[str], port_map: PortMap | None)
     return problems
 
 
+def _suggest(name: str, candidates: list[str]) -> str:
+    """A likely intended variable: one whose name contains ``name`` (``spindle_Ia_2`` for
+    ``Ia_2``), else the closest spelling."""
+    containing = [c for c in candidates if name.lower() in c.lower()]
+    if len(containing) == 1:
+        return f"did you mean {containing[0]!r}?"
+    return _close(name, candidates)
+
+
 def _check_mapped_variables(description, port_map: PortMap) -> list[Problem]:
     problems: list[Problem] = []
     variables = {v.name: v for v in description.modelVariables}
+    mapped = {s.variable for _, s in port_map.signals()}
     first_use: dict[tuple[str, str], str] = {}  # (role, FMU variable) -> where it was mapped first
     for role, signal in port_map.signals():
         if signal.is_constant:
@@ -462,7 +472,9 @@ def _check_mapped_variables(description, port_map: PortMap) -> list[Problem]:
         where = f"{signal.where} = {name!r}"
         variable = variables.get(name)
         if variable is None:
-            hint = _close(name, variables) or ("`cosim validate-plant FMU --variables` lists the FMU's variables")
+            # suggest only unmapped variables of the causality the role needs
+            candidates = [n for n, v in variables.items() if v.causality in _CAUSALITY[role][0] and n not in mapped]
+            hint = _suggest(name, candidates) or "`cosim validate-plant FMU --variables` lists the FMU's variables"
             problems.append(Problem("error", where, "the FMU has no variable of that name", hint))
             continue
         if variable.type != "Real":
