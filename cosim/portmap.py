@@ -474,7 +474,9 @@ def _check_mapped_variables(description, port_map: PortMap) -> list[Problem]:
         if variable is None:
             # suggest only unmapped variables of the causality the role needs
             candidates = [n for n, v in variables.items() if v.causality in _CAUSALITY[role][0] and n not in mapped]
-            hint = _suggest(name, candidates) or "`cosim validate-plant FMU --variables` lists the FMU's variables"
+            hint = (_suggest(name, candidates)
+                    or (f"unmapped FMU variables that fit: {', '.join(candidates)}" if 0 < len(candidates) <= 6
+                        else "`cosim validate-plant FMU --variables` lists the FMU's variables"))
             problems.append(Problem("error", where, "the FMU has no variable of that name", hint))
             continue
         if variable.type != "Real":

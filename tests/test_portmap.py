@@ -73,16 +73,18 @@ def test_default_map_covers_every_signal_of_arm6_as_identity(arm6):
 
 
 def test_fmu_missing_afferents_is_refused_listing_the_missing_names(arm6, tmp_path):
-    fmu = patched_fmu(arm6, tmp_path / "few_afferents.fmu",
-                      lambda xml: rename_variables(xml, {"Ia_2": "spindle_Ia_2", "II_4": "spindle_II_4"}))
+    renames = {"Ia_2": "spindle_Ia_2", "II_4": "spindle_II_4", "alpha_3": "drive_3"}
+    fmu = patched_fmu(arm6, tmp_path / "few_afferents.fmu", lambda xml: rename_variables(xml, renames))
     with pytest.raises(PlantValidationError) as caught:
         validate_plant(fmu)
     errors = caught.value.report.errors
-    assert [e.where for e in errors] == ["afferents.Ia[2] = 'Ia_2'", "afferents.II[4] = 'II_4'"]
+    assert [e.where for e in errors] == ["inputs.alpha[3] = 'alpha_3'", "afferents.Ia[2] = 'Ia_2'",
+                                         "afferents.II[4] = 'II_4'"]
     assert all(e.message == "the FMU has no variable of that name" for e in errors)
-    assert errors[0].hint == "did you mean 'spindle_Ia_2'?"
-    assert "Ia_2" in str(caught.value) and "II_4" in str(caught.value)
-    with pytest.raises(PlantValidationError, match="2 problems"):  # Plant refuses before instantiating
+    assert [e.hint for e in errors] == ["unmapped FMU variables that fit: drive_3",
+                                        "did you mean 'spindle_Ia_2'?", "did you mean 'spindle_II_4'?"]
+    assert all(name in str(caught.value) for name in renames)
+    with pytest.raises(PlantValidationError, match="3 problems"):  # Plant refuses before instantiating
         Plant(fmu)
 
 
