@@ -429,9 +429,9 @@ def check_plant(description, fmu_files: Iterable[str], port_map: PortMap | None)
     """Problems of an FMU (its parsed modelDescription and the files in its zip) and, unless
     ``port_map`` is None, of the map's variables in it."""
     problems: list[Problem] = []
-    if description.fmiVersion != "2.0":
-        problems.append(Problem("error", "modelDescription.xml", f"FMI version {description.fmiVersion}",
-                                "the master imports FMI 2.0 Co-Simulation FMUs; export the model as FMI 2.0"))
+    if description.fmiVersion != "2.0":  # the other checks would only echo this one
+        return [Problem("error", "modelDescription.xml", f"FMI version {description.fmiVersion}",
+                        "the master imports FMI 2.0 Co-Simulation FMUs; export the model as FMI 2.0")]
     if description.coSimulation is None:
         problems.append(Problem("error", "modelDescription.xml", "no <CoSimulation> element (Model Exchange only)",
                                 "export a Co-Simulation FMU (with its solver inside)"))

@@ -13,7 +13,7 @@ from cosim.loop import ClosedLoop
 from cosim.plant import Plant, rest_afferents, validate_plant
 from cosim.protocols import center_out_targets, load_protocol
 from plant_fmu import variables
-from plant_fmu.build import ensure_fmu, variant_fmu_path
+from plant_fmu.build import BuildError, build_fmu, ensure_fmu, variant_fmu_path
 
 START_POSE = (0.0, math.pi / 2)
 
@@ -97,3 +97,15 @@ def test_second_plant_runs_a_short_closed_loop_with_the_brain(alt, arm6):
     # same brain seed, same target: another plant gives another closed loop
     assert np.abs(afferents["alt"] - afferents["arm6"]).max() > 0.01
 
+
+
+def test_variant_builds_by_name_or_default_path_and_unknown_names_are_refused(tmp_path):
+    assert variant_fmu_path("arm6_alt").name == "arm6_alt.fmu"
+    with pytest.raises(BuildError, match="unknown plant variant 'arm7'; known: arm6, arm6_alt"):
+        build_fmu(tmp_path / "arm7.fmu", variant="arm7")
+    # same sources, other start values: the two variants' modelDescriptions differ only there
+    arm6_xml, alt_xml = variables.model_description_xml(), variables.model_description_xml("arm6_alt")
+    changed = {line.split('name="')[1].split('"')[0] for a, line in zip(arm6_xml.splitlines(), alt_xml.splitlines())
+               if a != line and "<ScalarVariable" in line}
+    assert changed == {name for name, value in variables.VARIANTS["arm6_alt"].start_values
+                       if value != variables.BY_NAME[name].start}
