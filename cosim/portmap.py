@@ -255,7 +255,8 @@ def parse_port_map(data: dict, source: str = "<port map>") -> tuple[PortMap | No
                 where = f"{section}.{key}" + (f"[{i}]" if keys[key] > 1 else "")
                 signals.append(Signal(name, variable, scale, offset, where))
     for signal in groups["geometry"]:
-        if signal.is_constant and signal.name.startswith("link_lengths") and signal.scale * signal.variable <= 0:
+        if signal.is_constant and signal.name.startswith("link_lengths") \
+                and not signal.scale * signal.variable + signal.offset > 0:
             problems.append(Problem("error", signal.where, f"link length {signal.variable} is not positive",
                                     "give the segment length in metres"))
     if any(p.severity == "error" for p in problems):

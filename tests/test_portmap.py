@@ -117,7 +117,8 @@ def test_malformed_map_lists_every_structural_problem_with_hints(arm6, tmp_path)
             .replace("[drawing]", "[drawnig]")
             .replace('alpha = ["alpha_0"', 'alpha = { variables = ["alpha_0"')
             .replace('"alpha_5"]', '"alpha_5"], scale = 0.0 }')
-            .replace('Ib = ["Ib_0", "Ib_1", "Ib_2", "Ib_3", "Ib_4", "Ib_5"]', ""))
+            .replace('Ib = ["Ib_0", "Ib_1", "Ib_2", "Ib_3", "Ib_4", "Ib_5"]', "")
+            .replace('link_lengths = ["L_upper", "L_fore"]', "link_lengths = [0.3, -0.2]"))
     with pytest.raises(PlantValidationError) as caught:
         Plant(arm6, write_map(tmp_path, text))
     problems = {(p.where, p.message, p.hint) for p in caught.value.report.errors}
@@ -126,6 +127,7 @@ def test_malformed_map_lists_every_structural_problem_with_hints(arm6, tmp_path)
         ("inputs.alpha.scale", "a scale of 0 disconnects the signal", "use a non-zero scale (negative flips the sign)"),
         ("afferents.Ib", "missing (required)", "map the 6 FMU variables of Ib (Ib_0, Ib_1, Ib_2, Ib_3, Ib_4, Ib_5)"),
         ("afferents.Iaa", "unknown key", "did you mean 'Ia'?"),
+        ("geometry.link_lengths[1]", "link length -0.2 is not positive", "give the segment length in metres"),
         ("afferents.II", "expected 6 variable names, got 2",
          "one FMU variable per muscle, in the brain's muscle order (docs/plant_swap.md)"),
     }
