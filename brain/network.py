@@ -98,89 +98,10 @@ class Network:
         self._n_noisy = int(noisy.size)
         self._block_sub = block_sub
 
-        port_start = np.searchsorted(b.post * N_PORTS + b.port,
-                                     np.arange(n_units * N_PORTS + 1)).astype(np.int64)
-        dh = np.flatnonzero(b.rule == RULE_CODES[DH])
-        ic = np.flatnonzero(b.rule == RULE_CODES[IC])
-        chg = np.flatnonzero(b.rule == RULE_CODES[CHG])
-        ic_aff_port = np.full(n_units, -1, dtype=np.int64)
-        for s in ic:
-            if ic_aff_port[b.post[s]] not in (-1, b.port[s]):
-                raise ValueError(f"unit {b.unit_names[b.post[s]]} has input-correlation "
-                                 "synapses at two ports")
-            ic_aff_port[b.post[s]] = b.port[s]
-        dh_posts = np.unique(b.post[dh])
-        dh_pres = np.unique(b.pre[dh])
-        ic_posts = np.unique(b.post[ic])
-        if dh.size and np.any(b.dh_err_port[dh_posts] < 0):
-            raise ValueError("a DH synapse ends on a unit without DH ports")
-
-        # monitored (unit, port) input sums: adaptation triggers, ACT's inputs, IC error ports
-        act_model = int(kernel.Model.ACT)
-        mon_pairs = [(u, int(b.adapt_port[u])) for u in range(n_units) if b.adapt_port[u] >= 0]
-        if b.act_unit >= 0:
-            mon_pairs += [(b.act_unit, 0), (b.act_unit, 1)]
-        mon_pairs += [(int(u), int(b.ic_err_port[u])) for u in ic_posts]
-        mon_pairs = list(dict.fromkeys(mon_pairs))
-        mon_row = {pair: r for r, pair in enumerate(mon_pairs)}
-        adapt_row = np.array([mon_row.get((u, int(b.adapt_port[u])), -1) for u in range(n_units)],
-                             dtype=np.int64)
-        ic_err_row = np.array([mon_row.get((u, int(b.ic_err_port[u])), -1)
-                               for u in range(n_units)], dtype=np.int64)
-        in_sum = (b.rule != RULE_CODES[STATIC]) | (b.w0 != 0.0)
-        drives = (b.drive[b.post, b.port] > 0) & (b.model[b.post] != act_model)
-        monitored = np.array([(b.post[s], b.port[s]) in mon_row for s in range(n_syn)], dtype=bool)
-        drive_syn = np.flatnonzero(in_sum & drives & ~monitored)
-        mon_drives = np.array([b.drive[u, p] > 0 and b.model[u] != act_model
-                               for u, p in mon_pairs], dtype=np.int64)
-        mon_syn = np.array([s for s in np.flatnonzero(in_sum) if (b.post[s], b.port[s]) in mon_row],
-                           dtype=np.int64)
-        mon_dst = np.array([mon_row[(b.post[s], b.port[s])] for s in mon_syn], dtype=np.int64)
-
-        si = np.zeros(IS.N_SCALARS, dtype=np.int64)
-        si[IS.N_UNITS] = n_units
-        si[IS.SUBSTEPS] = tm.substeps
-        si[IS.INTERVALS_PER_BLOCK] = tm.intervals_per_block
-        si[IS.HIST_LEN] = hist_len
-        si[IS.RING_LEN] = ring_len
-        si[IS.ACT_ROW_ERROR] = mon_row.get((b.act_unit, 0), -1)
-        si[IS.ACT_ROW_RESET] = mon_row.get((b.act_unit, 1), -1)
-        si[IS.AFF_DELAY] = b.afferent_delay_substeps
-        si[IS.MOTOR_DELAY] = b.motor_delay_substeps
-        si[IS.AFF_SLOTS] = aff_slots
-        si[IS.NOISE_ON] = 1
-        ip = _Packer(I, np.int64)
-        ip.put(I.SCALARS, si)
-        ip.put(I.MODEL, b.model)
-        ip.put(I.NOISE_ROW, self._noise_row)
-        ip.put(I.ADAPT_ROW, adapt_row)
-        ip.put(I.DRIVE_SYN, drive_syn)
-        ip.put(I.DRIVE_DST, b.post[drive_syn] * tm.substeps)
-        ip.put(I.DRIVE_SRC, b.pre[drive_syn] * 2 * hist_len + hist_len
-               - b.delay_substeps[drive_syn])
-        ip.put(I.MON_SYN, mon_syn)
-        ip.put(I.MON_DST, mon_dst * tm.substeps)
-        ip.put(I.MON_SRC, b.pre[mon_syn] * 2 * hist_len + hist_len - b.delay_substeps[mon_syn])
-        ip.put(I.MON_UNIT, [u for u, _ in mon_pairs])
-        ip.put(I.MON_DRIVES, mon_drives)
-        ip.put(I.PORT_START, port_start)
-        ip.put(I.PRE, b.pre)
-        ip.put(I.POST, b.post)
-        ip.put(I.DELAY_STEP, b.delay_steps)
-        ip.put(I.DH_LIST, dh)
-        ip.put(I.IC_LIST, ic)
-        ip.put(I.CHG_LIST, chg)
-        ip.put(I.DH_POSTS, dh_posts)
-        ip.put(I.IC_POSTS, ic_posts)
-        ip.put(I.DH_PRES, dh_pres)
-        ip.put(I.OUT_LIST, np.flatnonzero(np.isin(b.pre, dh_pres) & in_sum))
-        ip.put(I.DH_ERR_PORT, b.dh_err_port)
-        ip.put(I.DH_LAT_PORT, b.dh_lat_port)
-        ip.put(I.DH_DELAY, b.dh_delay_steps)
-        ip.put(I.IC_ERR_ROW, ic_err_row)
-        ip.put(I.AFF_UNITS, b.afferent_units)
-        ip.put(I.ALPHA_UNITS, b.alpha_units)
-        self._ints, self._ih = ip.pack()
+        self._hist_len, self._ring_len, self._aff_slots = hist_len, ring_len, aff_slots
+        # static synapses of weight 0 (null links) are left out of the input sums
+        self._summed = (b.rule != RULE_CODES[STATIC]) | (b.w0 != 0.0)
+        self._pack_ints()
 
         ap = b.act_params
         sf = np.zeros(FS.N_SCALARS)
@@ -196,7 +117,7 @@ class Network:
         sf[FS.ADAPT_CAP] = b.adapt_cap
         sf[FS.D2_STEP] = b.second_derivative_rate * tm.interval
         init = b.init
-        n_mon = len(mon_pairs)
+        n_mon = self._n_mon
         fp = _Packer(F, np.float64)
         fp.put(F.SCALARS, sf)
         fp.put(F.BETA, b.beta)
@@ -237,7 +158,6 @@ class Network:
         fp.put(F.KICK, np.zeros(tm.substeps * n_units))
         fp.put(F.AFF_SUM, np.zeros(n_units))
         self._floats, self._fh = fp.pack()
-        self._ic_aff_port = ic_aff_port
         self._views()
         self._apply_settings()
         self._refresh_sums()
@@ -270,6 +190,102 @@ class Network:
             ("adapt", F.ADAPT))}
         self._mon_slow = fv(F.MON_SLOW)
         self._plastic = b.plastic
+
+    def _pack_ints(self, running=None):
+        """The integer array: wiring, synapse lists (of the summed synapses) and the clock."""
+        b = self.built
+        tm = b.timing
+        n_units, n_syn = b.n_units, b.pre.size
+        hist_len, ring_len, aff_slots = self._hist_len, self._ring_len, self._aff_slots
+        port_start = np.searchsorted(b.post * N_PORTS + b.port,
+                                     np.arange(n_units * N_PORTS + 1)).astype(np.int64)
+        dh = np.flatnonzero(b.rule == RULE_CODES[DH])
+        ic = np.flatnonzero(b.rule == RULE_CODES[IC])
+        chg = np.flatnonzero(b.rule == RULE_CODES[CHG])
+        ic_aff_port = np.full(n_units, -1, dtype=np.int64)
+        for s in ic:
+            if ic_aff_port[b.post[s]] not in (-1, b.port[s]):
+                raise ValueError(f"unit {b.unit_names[b.post[s]]} has input-correlation "
+                                 "synapses at two ports")
+            ic_aff_port[b.post[s]] = b.port[s]
+        dh_posts = np.unique(b.post[dh])
+        dh_pres = np.unique(b.pre[dh])
+        ic_posts = np.unique(b.post[ic])
+        if dh.size and np.any(b.dh_err_port[dh_posts] < 0):
+            raise ValueError("a DH synapse ends on a unit without DH ports")
+
+        # monitored (unit, port) input sums: adaptation triggers, ACT's inputs, IC error ports
+        act_model = int(kernel.Model.ACT)
+        mon_pairs = [(u, int(b.adapt_port[u])) for u in range(n_units) if b.adapt_port[u] >= 0]
+        if b.act_unit >= 0:
+            mon_pairs += [(b.act_unit, 0), (b.act_unit, 1)]
+        mon_pairs += [(int(u), int(b.ic_err_port[u])) for u in ic_posts]
+        mon_pairs = list(dict.fromkeys(mon_pairs))
+        mon_row = {pair: r for r, pair in enumerate(mon_pairs)}
+        adapt_row = np.array([mon_row.get((u, int(b.adapt_port[u])), -1) for u in range(n_units)],
+                             dtype=np.int64)
+        ic_err_row = np.array([mon_row.get((u, int(b.ic_err_port[u])), -1)
+                               for u in range(n_units)], dtype=np.int64)
+        in_sum = self._summed
+        drives = (b.drive[b.post, b.port] > 0) & (b.model[b.post] != act_model)
+        monitored = np.array([(b.post[s], b.port[s]) in mon_row for s in range(n_syn)], dtype=bool)
+        drive_syn = np.flatnonzero(in_sum & drives & ~monitored)
+        mon_drives = np.array([b.drive[u, p] > 0 and b.model[u] != act_model
+                               for u, p in mon_pairs], dtype=np.int64)
+        mon_syn = np.array([s for s in np.flatnonzero(in_sum) if (b.post[s], b.port[s]) in mon_row],
+                           dtype=np.int64)
+        mon_dst = np.array([mon_row[(b.post[s], b.port[s])] for s in mon_syn], dtype=np.int64)
+
+        si = np.zeros(IS.N_SCALARS, dtype=np.int64)
+        si[IS.N_UNITS] = n_units
+        si[IS.SUBSTEPS] = tm.substeps
+        si[IS.INTERVALS_PER_BLOCK] = tm.intervals_per_block
+        si[IS.HIST_LEN] = hist_len
+        si[IS.RING_LEN] = ring_len
+        si[IS.ACT_ROW_ERROR] = mon_row.get((b.act_unit, 0), -1)
+        si[IS.ACT_ROW_RESET] = mon_row.get((b.act_unit, 1), -1)
+        si[IS.AFF_DELAY] = b.afferent_delay_substeps
+        si[IS.MOTOR_DELAY] = b.motor_delay_substeps
+        si[IS.AFF_SLOTS] = aff_slots
+        si[IS.NOISE_ON] = 1
+        if running is not None:  # re-packing a running network keeps its clock
+            for key in (IS.POS, IS.INTERVAL, IS.BLOCK, IS.NOISE_ON):
+                si[key] = running[key]
+        ip = _Packer(I, np.int64)
+        ip.put(I.SCALARS, si)
+        ip.put(I.MODEL, b.model)
+        ip.put(I.NOISE_ROW, self._noise_row)
+        ip.put(I.ADAPT_ROW, adapt_row)
+        ip.put(I.DRIVE_SYN, drive_syn)
+        ip.put(I.DRIVE_DST, b.post[drive_syn] * tm.substeps)
+        ip.put(I.DRIVE_SRC, b.pre[drive_syn] * 2 * hist_len + hist_len
+               - b.delay_substeps[drive_syn])
+        ip.put(I.MON_SYN, mon_syn)
+        ip.put(I.MON_DST, mon_dst * tm.substeps)
+        ip.put(I.MON_SRC, b.pre[mon_syn] * 2 * hist_len + hist_len - b.delay_substeps[mon_syn])
+        ip.put(I.MON_UNIT, [u for u, _ in mon_pairs])
+        ip.put(I.MON_DRIVES, mon_drives)
+        ip.put(I.PORT_START, port_start)
+        ip.put(I.PRE, b.pre)
+        ip.put(I.POST, b.post)
+        ip.put(I.DELAY_STEP, b.delay_steps)
+        ip.put(I.DH_LIST, dh)
+        ip.put(I.IC_LIST, ic)
+        ip.put(I.CHG_LIST, chg)
+        ip.put(I.DH_POSTS, dh_posts)
+        ip.put(I.IC_POSTS, ic_posts)
+        ip.put(I.DH_PRES, dh_pres)
+        ip.put(I.OUT_LIST, np.flatnonzero(np.isin(b.pre, dh_pres) & in_sum))
+        ip.put(I.DH_ERR_PORT, b.dh_err_port)
+        ip.put(I.DH_LAT_PORT, b.dh_lat_port)
+        ip.put(I.DH_DELAY, b.dh_delay_steps)
+        ip.put(I.IC_ERR_ROW, ic_err_row)
+        ip.put(I.AFF_UNITS, b.afferent_units)
+        ip.put(I.ALPHA_UNITS, b.alpha_units)
+        self._ints, self._ih = ip.pack()
+        self._ic_aff_port = ic_aff_port
+        self._n_mon = len(mon_pairs)
+
 
     def _refresh_sums(self):
         """Recompute the kept weight sums (AFF_SUM) after weights change from outside."""
@@ -422,7 +438,8 @@ class Network:
     def get_state(self) -> dict:
         """A deep copy of the complete state (activities, delay buffers, filters, weights,
         adaptation, RNG state, settings); ``set_state`` restores it bit for bit."""
-        return {"ints": self._ints.copy(), "floats": self._floats.copy(),
+        return {"ints": self._ints.copy(), "int_header": self._ih.copy(),
+                "summed": self._summed.copy(), "floats": self._floats.copy(),
                 "rng": copy.deepcopy(self._noise_rng.bit_generator.state),
                 "noise": (None if self._noise is None else self._noise.copy(), self._noise_next),
                 "settings": (self._lr_scale, self._gain, self._noise_enabled),
@@ -432,8 +449,10 @@ class Network:
         if state.get("config") != self.config.name or state.get("n_units") != self.n_units or \
                 state["floats"].shape != self._floats.shape:
             raise ValueError("state comes from a different network")
-        self._ints[:] = state["ints"]
+        self._ints, self._ih = state["ints"].copy(), state["int_header"].copy()
+        self._summed = state["summed"].copy()
         self._floats[:] = state["floats"]
+        self._views()
         self._noise_rng.bit_generator.state = copy.deepcopy(state["rng"])
         noise, self._noise_next = state["noise"]
         self._noise = None if noise is None else noise.copy()
@@ -504,6 +523,11 @@ class Network:
                 raise KeyError(f"no synapse {p}->{q}")
             self._w[index[key]] = wv
             count += 1
+        newly = (self._w != 0.0) & ~self._summed
+        if np.any(newly):
+            self._summed |= newly
+            self._pack_ints(running=self._si.copy())
+            self._views()
         self._refresh_sums()
         return count
 

@@ -295,3 +295,28 @@ def test_alpha_output_is_the_activity_one_motor_delay_before_the_next_block():
         recent = net.recent_activity(lag + 1)
         assert np.array_equal(out, recent[alpha, 0])
     assert sub < lag
+
+
+def test_giving_a_null_link_a_weight_makes_it_count():
+    """Zero-weight static links are left out of the input sums until they get a weight."""
+    nets = [Network(CFG, seed=2) for _ in range(2)]
+    for net in nets:
+        net.set_noise(False)
+        net.set_sp_target(DATA["B2_SP"])
+        for k in range(50):
+            net.step_block(DATA["aff_table"][k])
+    state = nets[1].get_state()
+    table = nets[1].synapse_table()
+    pairs = set(zip(table["pre"], table["post"]))
+    assert ("CE1", "CE5") in pairs and nets[1].weights[
+        list(zip(table["pre"], table["post"])).index(("CE1", "CE5"))] == 0.0   # unrelated
+    assert nets[1].set_weights(["CE1"], ["CE5"], [2.0]) == 1
+    for k in range(50, 60):
+        for net in nets:
+            net.step_block(DATA["aff_table"][k])
+    ce5 = nets[0].populations["CE"][5]
+    assert nets[1].activities[ce5] != nets[0].activities[ce5]
+    nets[1].set_state(state)                   # back to before the change, bit for bit
+    for k in range(50, 60):
+        nets[1].step_block(DATA["aff_table"][k])
+    assert np.array_equal(nets[1].activities, nets[0].activities)
