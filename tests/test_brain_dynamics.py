@@ -320,3 +320,21 @@ def test_giving_a_null_link_a_weight_makes_it_count():
     for k in range(50, 60):
         nets[1].step_block(DATA["aff_table"][k])
     assert np.array_equal(nets[1].activities, nets[0].activities)
+
+
+def test_noisy_units_have_the_langevin_stationary_spread():
+    """eq:langevin by Euler-Maruyama, noise not divided by tau (notes §3.3): with a constant
+    input the unit is an Ornstein-Uhlenbeck process of variance sigma^2 tau / 2."""
+    sigma, tau = 0.63, 0.14
+    spec = NetworkSpec("noise", populations=[
+        _source("SRC"),
+        PopulationSpec("C", 4, SIGMOID, tau=(tau,) * 4, beta=(1.63,) * 4, eta=(2.0,) * 4,
+                       init=(0.3,) * 4, noise_sigma=sigma)],
+        projections=[ProjectionSpec("SRC->C", "SRC", "C", 0, 0.01,
+                                    tuple((0, j) for j in range(4)), (1.0,) * 4)])
+    net = Network(CFG, seed=11, spec=spec)
+    net.set_source("SRC", 2.0)
+    x = _run(net, 20000)[:, 1:]                    # 200 s, 4 units
+    x = x[len(x) // 20:]                           # after the initial transient
+    assert np.mean(x) == pytest.approx(0.5, abs=0.02)          # sigma(beta (2 - 2)) = 0.5
+    assert np.std(x) == pytest.approx(sigma * np.sqrt(tau / 2), rel=0.08)
