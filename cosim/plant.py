@@ -453,14 +453,16 @@ class Plant:
 
     def forward_kinematics(self, q1: float, q2: float) -> tuple[float, float]:
         """Hand position of this plant at joint angles (q1, q2), from its port map's link lengths."""
-        return forward_kinematics(q1, q2, *self._require_link_lengths())
+        return forward_kinematics(q1, q2, *self.require_link_lengths())
 
     def inverse_kinematics(self, x: float, y: float) -> tuple[float, float]:
         """Joint angles (q1, q2) that put this plant's hand at (x, y), elbow-up (notes 1.2), from its
         port map's link lengths; ValueError when (x, y) is out of reach."""
-        return inverse_kinematics(x, y, *self._require_link_lengths())
+        return inverse_kinematics(x, y, *self.require_link_lengths())
 
-    def _require_link_lengths(self) -> tuple[float, float]:
+    def require_link_lengths(self) -> tuple[float, float]:
+        """(L1, L2) [m] from the port map's ``geometry.link_lengths``; PlantError naming the map
+        when it gives none (hand targets cannot then be converted)."""
         if self.link_lengths is None:
             raise PlantError(f"the port map {self.port_map.source} of {self.fmu_path} gives no "
                              "geometry.link_lengths, so hand positions and joint angles cannot be converted")

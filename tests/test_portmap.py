@@ -253,6 +253,14 @@ def test_partial_map_records_nan_and_uses_numeric_link_lengths(arm6, tmp_path):
         assert geometry["muscles"] == []
         assert geometry["elbow"] == pytest.approx((0.3 * math.cos(row[2]), 0.3 * math.sin(row[2])), abs=1e-15)
         assert plant.forward_kinematics(*plant.inverse_kinematics(0.35, 0.25)) == pytest.approx((0.35, 0.25))
+    no_geometry = write_map(tmp_path, text.split("[geometry]")[0], "no_geometry.toml")
+    with pytest.warns(PlantWarning) as caught, Plant(arm6, no_geometry) as plant:
+        assert plant.link_lengths is None
+        with pytest.raises(PlantError, match="gives no geometry.link_lengths"):
+            plant.inverse_kinematics(0.3, 0.3)
+        with pytest.raises(PlantError, match="gives no geometry.link_lengths"):
+            plant.require_link_lengths()
+    assert "geometry.link_lengths: not given" in " ".join(str(w.message) for w in caught)
     with pytest.raises(PlantError, match="gives no geometry.start_pose parameters"):
         Plant(arm6, path, start_pose=(0.1, 1.0))
     with pytest.raises(PlantError, match="gives no geometry.start_pose parameters"):
