@@ -52,7 +52,7 @@ def main() -> None:
     plant = Plant(start_pose=START_POSE)
     net = Network(load_config(args.config), seed=args.seed)
     schedule = build_schedule(protocol, np.random.default_rng([args.seed, 0x7A46E7]))
-    patterns = target_patterns(net, schedule, plant.fmu_path)
+    patterns = target_patterns(net, schedule, plant)
     # warm the JIT outside the timed region (numba caches it on disk after the first run anyway)
     state = net.get_state()
     net.step_block(plant.afferents())

@@ -27,7 +27,7 @@ def _positive_int(text: str) -> int:
 def _cmd_build_fmu(args) -> int:
     from plant_fmu.build import build_fmu
 
-    path = build_fmu(Path(args.out) if args.out else None, force=args.force)
+    path = build_fmu(Path(args.out) if args.out else None, force=args.force, variant=args.variant)
     print(path)
     return 0
 
@@ -70,7 +70,7 @@ def _cmd_run(args) -> int:
 
     protocol = _protocol_from_args(args)
     summary = run_trial(args.config, args.seed, args.out, plant_path=args.plant,
-                        protocol=protocol, progress=not args.no_progress,
+                        port_map=args.port_map, protocol=protocol, progress=not args.no_progress,
                         ablate=frozenset(args.ablate or ()))
     keys = ("config", "seed", "learned", "error_last4_m", "failed_reaches",
             "center_out_error_cm", "simulated_s", "wall_s")
@@ -84,6 +84,7 @@ def _cmd_sweep(args) -> int:
     configs = [c.strip() for c in args.configs.split(",") if c.strip()]
     summaries = run_sweep(configs, parse_seeds(args.seeds), args.out,
                           protocol=_protocol_from_args(args), plant_path=args.plant,
+                          port_map=args.port_map,
                           ablate=tuple(args.ablate or ()), scheduler=args.scheduler,
                           workers=args.workers, keep_run_files=not args.no_run_files,
                           figures=not args.no_figures, progress=not args.no_progress)
@@ -95,6 +96,8 @@ def _cmd_sweep(args) -> int:
 
 def _add_protocol_options(cmd) -> None:
     cmd.add_argument("--plant", default=None, help="plant FMU (default: models/arm6.fmu, built if stale)")
+    cmd.add_argument("--port-map", default=None,
+                     help="port map TOML (default: models/portmaps/<FMU name>.toml, else arm6.toml)")
     cmd.add_argument("--protocol", default=None, help="protocol TOML (default models/protocols/paper.toml)")
     cmd.add_argument("--train-targets", type=_positive_int, default=None,
                      help="override the number of training presentations")
@@ -136,6 +139,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_protocol_options(sweep)
     sweep.set_defaults(func=_cmd_sweep)
 
+    from .portmap import add_validate_arguments, main_validate
+
+    validate = sub.add_parser("validate-plant", help="check a plant FMU against its port map")
+    add_validate_arguments(validate)
+    validate.set_defaults(func=main_validate)
+
     info = sub.add_parser("info", help="summary of a configuration's network")
     info.add_argument("--config", default="spinal")
     info.add_argument("--json", action="store_true")
@@ -144,6 +153,8 @@ def build_parser() -> argparse.ArgumentParser:
     build = sub.add_parser("build-fmu", help="build the plant FMU with gcc")
     build.add_argument("--force", action="store_true", help="rebuild even if up to date")
     build.add_argument("--out", default=None, help="FMU path (default models/arm6.fmu)")
+    build.add_argument("--variant", default=None, choices=["arm6", "arm6_alt"],
+                       help="which plant to build (default arm6)")
     build.set_defaults(func=_cmd_build_fmu)
 
     demo = sub.add_parser("demo", help="drive the plant open loop and plot it")
@@ -156,6 +167,7 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     """Exception types that mean bad input, reported without a traceback."""
     errors: list[type[BaseException]] = [FileNotFoundError]
     for module, name in (("brain", "ConfigError"), ("cosim.plant", "PlantError"),
+                         ("cosim.portmap", "PlantValidationError"), ("plant_fmu.build", "BuildError"),
                          ("cosim.protocols", "ProtocolError"), ("cosim.loop", "CoSimulationError")):
         try:
             errors.append(getattr(__import__(module, fromlist=[name]), name))

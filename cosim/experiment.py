@@ -17,7 +17,7 @@ import numpy as np
 from brain import Network, load_config
 
 from .loop import ClosedLoop
-from .plant import Plant, inverse_kinematics, rest_afferents
+from .plant import Plant, rest_afferents
 from .protocols import Protocol, build_schedule, load_protocol
 
 START_POSE = (0.0, math.pi / 2)
@@ -34,19 +34,20 @@ def package_versions() -> dict[str, str]:
     return versions
 
 
-def target_patterns(net, schedule, fmu_path, plant_parameters=None) -> dict:
+def target_patterns(net, schedule, plant, plant_parameters=None) -> dict:
     """S_P pattern of every distinct target of the schedule (notes §3.8).
 
-    The II afferents at rest with the hand on the target come from the plant FMU itself
-    (instantiated at that pose), so a swapped plant gets patterns consistent with its own
-    geometry; the brain maps them through A and S_A.
+    The pose comes from the plant's own kinematics and the II afferents at rest with the hand on
+    the target from the plant FMU itself (instantiated at that pose), so a swapped plant gets
+    patterns consistent with its own geometry; the brain maps them through A and S_A.
     """
     patterns = {}
     for pres in schedule:
         key = pres.target_xy
         if key not in patterns:
-            pose = inverse_kinematics(*key)
-            afferents = rest_afferents(pose, fmu_path, parameters=plant_parameters)
+            pose = plant.inverse_kinematics(*key)
+            afferents = rest_afferents(pose, plant.fmu_path, parameters=plant_parameters,
+                                       port_map=plant.port_map)
             patterns[key] = np.asarray(net.sp_pattern_from_II(afferents[12:18]), dtype=float)
     return patterns
 
@@ -55,7 +56,7 @@ def default_out_dir(config_name: str, seed: int) -> Path:
     return Path("results") / f"{config_name}_seed{seed}"
 
 
-def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None,
+def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, port_map=None,
               protocol: Protocol | None = None, progress: bool = True, figures: bool = True,
               ablate=frozenset(), plant_parameters=None) -> dict:
     """Run training + center-out for one configuration and seed; return the summary dict.
@@ -73,12 +74,12 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None,
     out_dir = Path(out_dir) if out_dir is not None else default_out_dir(cfg.name, seed)
     out_dir.mkdir(parents=True, exist_ok=True)
 
-    plant = Plant(plant_path, start_pose=START_POSE, parameters=plant_parameters)
+    plant = Plant(plant_path, port_map, start_pose=START_POSE, parameters=plant_parameters)
     fmu_path = plant.fmu_path
     net = Network(cfg, seed=seed, ablate=frozenset(ablate))
     rng = np.random.default_rng([seed, 0x7A46E7])  # protocol stream, independent of the brain's
-    schedule = build_schedule(protocol, rng)
-    patterns = target_patterns(net, schedule, fmu_path, plant_parameters)
+    schedule = build_schedule(protocol, rng, link_lengths=plant.require_link_lengths())
+    patterns = target_patterns(net, schedule, plant, plant_parameters)
 
     meta = {
         "config": cfg.name,
@@ -88,6 +89,8 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None,
         "protocol_toml": protocol.source,
         "protocol": {k: v for k, v in protocol.__dict__.items() if k != "source"},
         "fmu": str(fmu_path),
+        "port_map": plant.port_map.source,
+        "link_lengths": plant.link_lengths,
         "plant_parameters": plant_parameters or {},
         "versions": package_versions(),
         "geometry": plant.geometry(),

@@ -40,20 +40,20 @@ def trial_dir(out_dir: Path, config: str, seed: int, ablate=()) -> Path:
     return Path(out_dir) / f"{config}{suffix}_seed{seed}"
 
 
-def _run_task(config: str, seed: int, out: str, protocol_fields: dict, plant_path,
+def _run_task(config: str, seed: int, out: str, protocol_fields: dict, plant_path, port_map,
               ablate: tuple, keep_run_file: bool, figures: bool) -> dict:
     """One trial in a worker process; returns its summary (and leaves summary.json behind)."""
     from .experiment import run_trial
 
     protocol = Protocol(**protocol_fields)
-    summary = run_trial(config, seed, out, plant_path=plant_path, protocol=protocol,
+    summary = run_trial(config, seed, out, plant_path=plant_path, port_map=port_map, protocol=protocol,
                         progress=False, figures=figures, ablate=frozenset(ablate))
     if not keep_run_file:
         (Path(out) / "run.h5").unlink(missing_ok=True)
     return summary
 
 
-def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, ablate=(),
+def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, port_map=None, ablate=(),
               scheduler: str | None = None, workers: int = 2, keep_run_files: bool = True,
               figures: bool = True, progress: bool = True) -> list[dict]:
     """Run every (configuration, seed) trial not already finished; return all their summaries.
@@ -97,7 +97,8 @@ def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, a
             # build the FMU once here, not concurrently in every worker
             from plant_fmu.build import ensure_fmu
             plant = str(ensure_fmu())
-        futures = [client.submit(_run_task, name, seed, str(folder), fields, plant, tuple(ablate),
+        port_map = str(port_map) if port_map is not None else None
+        futures = [client.submit(_run_task, name, seed, str(folder), fields, plant, port_map, tuple(ablate),
                                  keep_run_files, figures, key=f"trial-{folder.name}", pure=False)
                    for name, seed, folder in todo]
         bar = None

@@ -20,7 +20,7 @@ def _closed_loop(config, seed, target_xy, seconds, noise=True):
     plant = Plant(start_pose=START)
     net = Network(load_config(config), seed=seed)
     net.set_noise(noise)
-    sp = target_patterns(net, [Presentation(0, "target", seconds, target_xy, 0)], plant.fmu_path)
+    sp = target_patterns(net, [Presentation(0, "target", seconds, target_xy, 0)], plant)
     net.set_sp_target(sp[target_xy])
     loop = ClosedLoop(plant, net)
     hands = []
@@ -58,7 +58,7 @@ def test_target_pattern_is_the_S_A_activity_at_rest_on_the_target():
     pose = inverse_kinematics(*target)
     plant = Plant(start_pose=pose)
     net = Network(load_config("static"), seed=1, heterogeneity=False)
-    sp = target_patterns(net, [Presentation(0, "target", 1.0, target, 0)], plant.fmu_path)[target]
+    sp = target_patterns(net, [Presentation(0, "target", 1.0, target, 0)], plant)[target]
     afferents = plant.afferents()
     for _ in range(100):          # 1 s with the arm frozen (no motor command reaches it)
         net.step_block(afferents)
