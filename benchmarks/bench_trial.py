@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from brain import Network, load_config
-from cosim.experiment import START_POSE, target_patterns
+from cosim.experiment import START_POSE, loop_config, target_patterns
 from cosim.loop import ClosedLoop
 from cosim.plant import Plant
 from cosim.protocols import build_schedule, load_protocol
@@ -49,8 +49,9 @@ def main() -> None:
     args = parser.parse_args()
 
     protocol = load_protocol()
-    plant = Plant(start_pose=START_POSE)
-    net = Network(load_config(args.config), seed=args.seed)
+    cfg = loop_config(load_config(args.config))
+    plant = Plant(start_pose=START_POSE, parameters=cfg.values.get("plant", {}))
+    net = Network(cfg, seed=args.seed)
     schedule = build_schedule(protocol, np.random.default_rng([args.seed, 0x7A46E7]))
     patterns = target_patterns(net, schedule, plant)
     # warm the JIT outside the timed region (numba caches it on disk after the first run anyway)

@@ -221,8 +221,9 @@ def with_overrides(cfg: BrainConfig, **values) -> BrainConfig:
         current, done = "", False
         for i, line in enumerate(lines):
             stripped = line.strip()
-            if stripped.startswith("[") and stripped.endswith("]"):
-                current = stripped[1:-1].strip()
+            header = stripped.split("#", 1)[0].strip()  # a table header may carry a comment
+            if header.startswith("[") and header.endswith("]"):
+                current = header[1:-1].strip()
             elif current == section and re.match(rf"{re.escape(key)}\s*=", stripped):
                 comment = line[line.index("#"):] if "#" in line.split("=", 1)[1] else ""
                 lines[i] = f"{key} = {literal}" + (f"   {comment}" if comment else "")
@@ -251,10 +252,30 @@ def parse_config(text: str, path) -> BrainConfig:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"invalid TOML: {exc}", file=str(path)) from None
+    plant = _validate_plant_table(data.pop("plant", {}), str(path))
     values = _validate_table(data, SCHEMA, str(path), prefix="")
+    values["plant"] = plant
     _check_timing(values, str(path))
     return BrainConfig(name=values["name"], number=values["number"], path=path,
                        source_text=text, values=values)
+
+
+def _validate_plant_table(table, file: str) -> dict:
+    """The optional ``[plant]`` table: plant FMU parameters this configuration needs (FMU variable
+    name -> number or boolean), e.g. configuration 4's own muscle gains (notes §2.1). The brain
+    never reads them; the co-simulation master sets them on the plant."""
+    if not isinstance(table, dict):
+        raise ConfigError("expected a table", file=file, key="plant", value=table)
+    out = {}
+    for name, value in table.items():
+        if isinstance(value, bool):
+            out[name] = value
+        elif isinstance(value, (int, float)) and math.isfinite(value):
+            out[name] = float(value)
+        else:
+            raise ConfigError("expected a finite number or a boolean", file=file,
+                              key=f"plant.{name}", value=value)
+    return out
 
 
 def _validate_table(data: dict, schema: dict, file: str, prefix: str) -> dict:

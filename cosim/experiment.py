@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from brain import Network, load_config
+from brain.config import with_overrides
 
-from .loop import ClosedLoop
+from .loop import ClosedLoop, exchange_hold_compensation
 from .plant import Plant, rest_afferents
 from .protocols import Protocol, build_schedule, load_protocol
 
@@ -52,6 +53,19 @@ def target_patterns(net, schedule, plant, plant_parameters=None) -> dict:
     return patterns
 
 
+def loop_config(cfg, block_dt: float | None = None):
+    """The brain configuration with its plant-side delays shortened by the exchange's hold.
+
+    ``delays.afferent`` and ``delays.motor`` in the configuration are the paper's transmission
+    delays (20 ms). Across the 10 ms exchange each signal is also held for one interval, which adds
+    h/2 on average; the brain applies the rest (see ``cosim.loop``).
+    """
+    h = cfg["timing"]["block"] if block_dt is None else block_dt
+    delays = cfg["delays"]
+    return with_overrides(cfg, delays__afferent=exchange_hold_compensation(delays["afferent"], h),
+                          delays__motor=exchange_hold_compensation(delays["motor"], h))
+
+
 def default_out_dir(config_name: str, seed: int) -> Path:
     return Path("results") / f"{config_name}_seed{seed}"
 
@@ -69,7 +83,9 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
     from .record import RunWriter
 
     wall_start = time.perf_counter()
-    cfg = load_config(config)
+    cfg = loop_config(load_config(config))
+    # the configuration's own plant parameters (e.g. configuration 4's muscle gains), then the caller's
+    plant_parameters = {**cfg.values.get("plant", {}), **(plant_parameters or {})}
     protocol = protocol or load_protocol()
     out_dir = Path(out_dir) if out_dir is not None else default_out_dir(cfg.name, seed)
     out_dir.mkdir(parents=True, exist_ok=True)

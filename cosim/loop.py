@@ -21,6 +21,19 @@ import math
 import numpy as np
 
 
+def exchange_hold_compensation(delay: float, block_dt: float) -> float:
+    """Brain-side part of a plant-side transmission delay: ``delay - block_dt / 2``.
+
+    The sample-and-hold of the exchange supplies the other ``block_dt / 2`` on average, so the
+    mean effective delay equals ``delay``. Raises if the delay is shorter than the hold.
+    """
+    brain_side = delay - 0.5 * block_dt
+    if brain_side < 0:
+        raise CoSimulationError(f"a {1e3 * delay:g} ms delay is shorter than half the "
+                                f"{1e3 * block_dt:g} ms exchange interval")
+    return round(brain_side, 12)
+
+
 class CoSimulationError(RuntimeError):
     """The closed loop cannot continue (non-finite brain output, plant failure)."""
 

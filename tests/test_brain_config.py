@@ -118,3 +118,23 @@ def test_deviations_from_the_paper_are_commented_with_the_notes_section(name):
         if line is None or where is None:
             continue  # e.g. SPA_M.weight does not exist in the mixed configuration
         assert f"notes {where}" in line, f"{name}: {section}.{key} lacks 'notes {where}'"
+
+
+def test_plant_table_is_validated_and_passed_through(tmp_path):
+    from brain.config import parse_config
+    base = load_config("spinal").source_text
+    cfg = parse_config(base + "\n[plant]\nmuscle_gain_1 = 60\nlegacy_forearm_velocity = true\n",
+                       tmp_path / "p.toml")
+    assert cfg["plant"] == {"muscle_gain_1": 60.0, "legacy_forearm_velocity": True}
+    assert load_config("spinal")["plant"] == {}
+    assert load_config("synergistic")["plant"]["muscle_gain_5"] == 69.0
+    with pytest.raises(ConfigError, match="plant.muscle_gain_1") as info:
+        parse_config(base + "\n[plant]\nmuscle_gain_1 = 'strong'\n", tmp_path / "p.toml")
+    assert "p.toml" in str(info.value)
+
+
+def test_overrides_reach_tables_whose_header_has_a_comment():
+    from brain.config import with_overrides
+    cfg = with_overrides(load_config("spinal"), delays__afferent=0.015, timing__plasticity_interval=0.005)
+    assert cfg["delays"]["afferent"] == 0.015 and cfg["timing"]["plasticity_interval"] == 0.005
+    assert "afferent = 0.015" in cfg.source_text

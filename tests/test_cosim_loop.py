@@ -7,7 +7,7 @@ import pytest
 
 from brain import Network, load_config
 from cosim.cli import main
-from cosim.experiment import target_patterns
+from cosim.experiment import loop_config, target_patterns
 from cosim.loop import ClosedLoop
 from cosim.plant import Plant, PlantError, inverse_kinematics
 from cosim.protocols import Presentation
@@ -18,7 +18,7 @@ START = (0.0, math.pi / 2)
 
 def _closed_loop(config, seed, target_xy, seconds, noise=True):
     plant = Plant(start_pose=START)
-    net = Network(load_config(config), seed=seed)
+    net = Network(loop_config(load_config(config)), seed=seed)
     net.set_noise(noise)
     sp = target_patterns(net, [Presentation(0, "target", seconds, target_xy, 0)], plant)
     net.set_sp_target(sp[target_xy])
@@ -57,7 +57,7 @@ def test_target_pattern_is_the_S_A_activity_at_rest_on_the_target():
     target = (0.35, 0.32)
     pose = inverse_kinematics(*target)
     plant = Plant(start_pose=pose)
-    net = Network(load_config("static"), seed=1, heterogeneity=False)
+    net = Network(loop_config(load_config("static")), seed=1, heterogeneity=False)
     sp = target_patterns(net, [Presentation(0, "target", 1.0, target, 0)], plant)[target]
     afferents = plant.afferents()
     for _ in range(100):          # 1 s with the arm frozen (no motor command reaches it)
@@ -102,3 +102,30 @@ def test_broken_fmu_is_a_clear_error(tmp_path, capsys):
                  "--presentation-s", "1", "--center-out-reps", "0"])
     assert code == 2
     assert "broken.fmu" in capsys.readouterr().err
+
+
+def test_exchange_hold_compensation_makes_the_mean_delay_the_papers():
+    from cosim.loop import CoSimulationError, exchange_hold_compensation
+    assert exchange_hold_compensation(0.020, 0.010) == pytest.approx(0.015)
+    cfg = loop_config(load_config("spinal"))
+    assert cfg["delays"]["afferent"] == pytest.approx(0.015) and cfg["delays"]["motor"] == pytest.approx(0.015)
+    with pytest.raises(CoSimulationError, match="shorter than half"):
+        exchange_hold_compensation(0.004, 0.010)
+
+
+def test_motor_command_reaches_the_plant_with_a_20ms_mean_delay():
+    """An α step inside the brain shows in the plant's input 15 ms later, held for 10 ms."""
+    net = Network(loop_config(load_config("static")), seed=1, heterogeneity=False)
+    alpha_idx = net.populations["alpha"]
+    afferents = np.zeros(18)
+    history, outputs = [], []
+    for _ in range(30):
+        outputs.append(net.step_block(afferents).copy())
+        history.append(net.recent_activity(16)[alpha_idx, :].T)  # the block's 16 substeps
+    # output of block k is held by the plant on [t_{k+1}, t_{k+2}); it equals α at t_{k+1} - 15 ms
+    substep = 0.000625
+    trace = np.concatenate(history)   # α after substep j, j = 1..(16 * 30)
+    for k in range(5, 30):
+        t_sample = (k + 1) * 0.010 - 0.015
+        j = round(t_sample / substep)
+        assert np.allclose(outputs[k], trace[j - 1], atol=0, rtol=0)
