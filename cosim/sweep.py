@@ -67,10 +67,12 @@ def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, p
     out_dir.mkdir(parents=True, exist_ok=True)
     from brain import load_config
 
-    names = [load_config(c).name for c in configs]  # validate every configuration up front
+    # validate every configuration up front; a path stays a path for the workers
+    named = [(str(Path(c).resolve()) if str(c).endswith(".toml") else c, load_config(c).name)
+             for c in configs]
     done: list[dict] = []
     todo: list[tuple[str, int, Path]] = []
-    for name in names:
+    for config, name in named:
         for seed in seeds:
             folder = trial_dir(out_dir, name, seed, ablate)
             summary_file = folder / "summary.json"
@@ -79,7 +81,7 @@ def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, p
             else:
                 if folder.exists():
                     shutil.rmtree(folder)
-                todo.append((name, seed, folder))
+                todo.append((config, seed, folder))
     if not todo:
         return done
 
@@ -98,9 +100,9 @@ def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, p
             from plant_fmu.build import ensure_fmu
             plant = str(ensure_fmu())
         port_map = str(port_map) if port_map is not None else None
-        futures = [client.submit(_run_task, name, seed, str(folder), fields, plant, port_map, tuple(ablate),
+        futures = [client.submit(_run_task, config, seed, str(folder), fields, plant, port_map, tuple(ablate),
                                  keep_run_files, figures, key=f"trial-{folder.name}", pure=False)
-                   for name, seed, folder in todo]
+                   for config, seed, folder in todo]
         bar = None
         if progress:
             from tqdm import tqdm
