@@ -9,7 +9,7 @@ Muscles are numbered 0..5 (notes §1.2); antagonist pairs (0,3), (1,2), (4,5).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -424,3 +424,49 @@ def _add_spinal_cord(proj, cfg, ablate, c_names, layout):
                                tuple((i, i) for i in range(6)), (sc["CE_alpha"],) * 6))
     proj.append(ProjectionSpec(f"{ci}->alpha", ci, "alpha", 2, d["C_alpha"],
                                tuple((i, i) for i in range(6)), (sc["CI_alpha"],) * 6))
+
+
+INPUT_UNIT = "INP"
+"""The constant source unit of the isolated cord (value 1)."""
+
+
+def spinal_sites(cfg: BrainConfig) -> tuple[str, str, int]:
+    """(excitatory name, inhibitory name, number of sites) of the configuration's spinal cord:
+    ("CE", "CI", 6) for the pairs layout, ("SYNE", "SYNI", 12) for the synergistic one."""
+    if cfg.values["spinal_cord"]["layout"] == "synergistic":
+        return "SYNE", "SYNI", len(SYNERGY_PAIRS)
+    return "CE", "CI", N_MUSCLES
+
+
+def isolated_cord_spec(cfg: BrainConfig, stimulated=(), *, e_amp: float = 5.0,
+                       i_amp: float = 2.0, delay: float = 0.01) -> NetworkSpec:
+    """The isolated spinal cord of the direction-field experiments (paper, Results "Spinal
+    stimulation produces convergent direction fields"; notes §4 "Direction fields").
+
+    Only the C interneurons (CE/CI, or SYNE/SYNI in the synergistic layout) and the α
+    motoneurons of ``cfg``, with their own C->C, C->α and α->α connections, plus one source
+    unit ``INP`` (value 1): no A, S_A, S_P, S_PA, M, ACT or CHG, hence no afferent input, no
+    plasticity, no noise and no adaptation (ACT never triggers it). ``INP`` drives the CE unit
+    of every site in ``stimulated`` at its port 0 with weight ``e_amp`` (E_amp) and the CI unit
+    of the same site with ``i_amp`` (I_amp), after ``delay`` s; unstimulated sites get nothing.
+    """
+    ce, ci, n_sites = spinal_sites(cfg)
+    sites = tuple(int(k) for k in stimulated)
+    if len(set(sites)) != len(sites) or any(not 0 <= k < n_sites for k in sites):
+        raise ValueError(f"stimulated sites must be distinct integers in 0..{n_sites - 1}, "
+                         f"got {tuple(stimulated)!r}")
+    full = build_spec(cfg)
+    keep = {ce, ci, "alpha"}
+    populations = [replace(pop, noise_sigma=0.0, adapt_amp=0.0, adapt_port=-1, dh_ports=None,
+                           ic_error_port=-1)
+                   for pop in full.populations if pop.name in keep]
+    populations.append(PopulationSpec(INPUT_UNIT, 1, SOURCE, init=(1.0,)))
+    projections = [pr for pr in full.projections if pr.source in keep and pr.target in keep]
+    if sites:
+        pairs = tuple((0, k) for k in sites)
+        projections.append(ProjectionSpec(f"{INPUT_UNIT}->{ce}", INPUT_UNIT, ce, 0, delay, pairs,
+                                          (float(e_amp),) * len(sites)))
+        projections.append(ProjectionSpec(f"{INPUT_UNIT}->{ci}", INPUT_UNIT, ci, 0, delay, pairs,
+                                          (float(i_amp),) * len(sites)))
+    return NetworkSpec(config_name=f"{cfg.name} (isolated cord)", populations=populations,
+                       projections=projections, afferent_targets=("A", ()), afferent_weights=())
