@@ -435,6 +435,17 @@ class Network:
         self._gain = (float(m_slope_scale), float(sa_slope_scale))
         self._apply_settings()
 
+    @property
+    def gain(self) -> tuple[float, float]:
+        """(m_slope_scale, sa_slope_scale) last given to ``set_gain`` (read-only)."""
+        return self._gain
+
+    @property
+    def slopes(self) -> np.ndarray:
+        """β of every unit as the kernel uses it, ``set_gain``'s multipliers applied (a copy;
+        NaN for units without a sigmoid). Read by ``cosim.linear`` to linearise eq:sig."""
+        return self._beta.copy()
+
     def get_state(self) -> dict:
         """A deep copy of the complete state (activities, delay buffers, filters, weights,
         adaptation, RNG state, settings); ``set_state`` restores it bit for bit."""
