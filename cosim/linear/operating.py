@@ -1,0 +1,205 @@
+"""The operating point of the closed loop: the arm at rest at a pose with S_P = S_A's pattern
+there, noise off, plasticity frozen (``learning_rate_scale = 0``), slopes at a multiplier k.
+
+Finding it. The equilibrium is where the co-simulation comes to rest. Above the oscillation
+onset the loop never does, so the search runs the loop with *virtual damping*: the plant
+receives α + c · dl/dt (each muscle's lengthening velocity, a stretch-reflex-like term). At rest
+every velocity is zero, so the damped and the undamped loop share their equilibria exactly (the
+same numbers to the last digit where both settle); the damping only makes the unstable ones
+reachable. The linearisation (``cosim.linear.analysis``) is of the undamped loop.
+
+Returning to it. Plant identification perturbs the FMU from the operating point many times.
+With ``canGetAndSetFMUstate`` the saved FMU state is restored (``Plant.get_state``/``set_state``);
+without it a fresh instance replays every input the plant received since its initialisation
+(the FMU is deterministic, so the replay reaches the same state).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from brain import Network, load_config
+
+from ..experiment import START_POSE, loop_config, target_patterns
+from ..loop import ClosedLoop
+from ..plant import Plant
+from ..protocols import Presentation, build_schedule, load_protocol
+from .brain_model import LinearisationError
+
+DAMPING_STEPS = (10.0, 30.0, 100.0)
+"""Virtual damping gains c (α per m/s of muscle lengthening) tried in turn."""
+
+
+class OperatingPointError(LinearisationError):
+    """The closed loop does not come to rest where asked (the message gives the residual motion)."""
+
+
+class LoopPlant:
+    """A plant as the master sees it, plus what linearisation needs: every input it received
+    (for reset-and-replay), marks to return to, and optional virtual damping.
+
+    ``Plant(fmu_path, port_map, start_pose=..., parameters=...)`` is re-created from the same
+    arguments when the FMU cannot save its state. ``force_replay`` uses replay even when it can.
+    """
+
+    def __init__(self, fmu_path=None, port_map=None, *, start_pose=START_POSE, parameters=None,
+                 force_replay: bool = False):
+        self._args = dict(fmu_path=fmu_path, port_map=port_map, start_pose=start_pose,
+                          parameters=dict(parameters or {}))
+        self.plant = Plant(**self._args)
+        self.RECORDED_OUTPUT_NAMES = self.plant.RECORDED_OUTPUT_NAMES
+        self.can_save = bool(self.plant.capabilities.can_get_and_set_state) and not force_replay
+        self.inputs: list[np.ndarray] = []
+        self.steps: list[float] = []
+        self.damping = 0.0
+
+    # --- the master's interface (cosim.loop.ClosedLoop)
+    def afferents(self):
+        return self.plant.afferents()
+
+    def record(self, out=None):
+        return self.plant.record(out)
+
+    def exchange(self, alpha, h):
+        alpha = np.asarray(alpha, dtype=float)
+        if self.damping:
+            velocity = self.plant.record()[12:18]
+            if not np.all(np.isfinite(velocity)):
+                raise OperatingPointError("virtual damping needs the muscle velocities, which the "
+                                          "plant's port map does not provide")
+            alpha = np.maximum(alpha + self.damping * velocity, 0.0)
+        self.inputs.append(alpha.copy())
+        self.steps.append(h)
+        return self.plant.exchange(alpha, h)
+
+    # --- returning to a point
+    def mark(self):
+        """A point to return to: the input count and, when the FMU can, its saved state."""
+        return (len(self.inputs), self.plant.get_state() if self.can_save else None)
+
+    def restore(self, mark) -> None:
+        """Bring the plant back to ``mark`` (restoring its state, or by reset and replay)."""
+        count, state = mark
+        del self.inputs[count:]
+        del self.steps[count:]
+        if state is not None:
+            self.plant.set_state(state)
+            return
+        self.plant.close()
+        self.plant = Plant(**self._args)
+        for alpha, h in zip(self.inputs, self.steps):
+            self.plant.exchange(alpha, h)
+
+    @property
+    def method(self) -> str:
+        return "state save (fmi2GetFMUstate)" if self.can_save else "reset and replay"
+
+    def close(self) -> None:
+        self.plant.close()
+
+
+@dataclass
+class LoopState:
+    """A brain and a plant that can be put back to a given point (the start of every search)."""
+    net: Network
+    plant: LoopPlant
+    brain_state: dict = field(repr=False)
+    plant_mark: tuple = field(repr=False)
+
+    def restore(self) -> None:
+        self.net.set_state(self.brain_state)
+        self.plant.restore(self.plant_mark)
+
+
+def new_loop(config="static", seed: int = 1, *, pose=None, plant_path=None, port_map=None,
+             force_replay: bool = False) -> LoopState:
+    """A fresh brain (``loop_config``: the exchange-hold delay compensation of ``cosim.loop``)
+    and plant at rest at ``pose`` (joint angles; default the start pose)."""
+    cfg = loop_config(load_config(config))
+    plant = LoopPlant(plant_path, port_map, start_pose=START_POSE if pose is None else tuple(pose),
+                      parameters=cfg.values.get("plant", {}), force_replay=force_replay)
+    net = Network(cfg, seed=seed)
+    return LoopState(net, plant, net.get_state(), plant.mark())
+
+
+def train(state: LoopState, seed: int = 1, **protocol_overrides) -> LoopState:
+    """Run the paper's training phase (``models/protocols/paper.toml``; overrides as in
+    ``load_protocol``) from ``state``; return the state at its end (noise and learning on)."""
+    protocol = load_protocol(**protocol_overrides)
+    net, plant = state.net, state.plant
+    rng = np.random.default_rng([seed, 0x7A46E7])      # the protocol stream of cosim run
+    schedule = [p for p in build_schedule(protocol, rng, plant.plant.require_link_lengths())
+                if p.phase == "train"]
+    patterns = target_patterns(net, schedule, plant.plant, plant._args["parameters"])
+    loop = ClosedLoop(plant, net)
+    for pres in schedule:
+        net.set_sp_target(patterns[pres.target_xy])
+        loop.run(round(pres.duration_s / net.block_dt))
+    return LoopState(net, plant, net.get_state(), plant.mark())
+
+
+@dataclass
+class OperatingPoint:
+    """The closed loop at rest (see the module docstring).
+
+    ``alpha``: the motor command the plant holds; ``afferents``: y* at the exchange instants;
+    ``hand``: hand position; ``damping``: the virtual damping gain the search needed;
+    ``residual``: peak-to-peak change of α over the last second of the search.
+    """
+    net: Network
+    plant: LoopPlant
+    mark: tuple = field(repr=False)
+    multiplier: float
+    target_xy: tuple
+    pose: tuple
+    alpha: np.ndarray
+    afferents: np.ndarray
+    hand: np.ndarray
+    damping: float
+    settle_s: float
+    residual: float
+
+
+def operating_point(start: LoopState, multiplier: float = 1.0, *, target_xy=(0.3, 0.3),
+                    max_settle_s: float = 120.0, tol: float = 1e-9) -> OperatingPoint:
+    """Bring the loop from ``start`` to rest with S_P = the resting S_A pattern at ``target_xy``
+    and the M and S_A slopes multiplied by ``multiplier`` (``Network.set_gain``).
+
+    Settled: α changes by less than ``tol`` (peak to peak) over one second. Tries the damping
+    gains of ``DAMPING_STEPS`` in turn from ``start``; raises OperatingPointError if none settles
+    within ``max_settle_s``.
+    """
+    net, plant = start.net, start.plant
+    pose = plant.plant.inverse_kinematics(*target_xy)
+    last = math.inf
+    for damping in DAMPING_STEPS:
+        start.restore()
+        net.set_noise(False)
+        net.learning_rate_scale = 0.0
+        net.set_gain(multiplier, multiplier)
+        sp = target_patterns(net, [Presentation(0, "target", 1.0, tuple(target_xy), 0)],
+                             plant.plant, plant._args["parameters"])[tuple(target_xy)]
+        net.set_sp_target(sp)
+        plant.damping = damping
+        loop = ClosedLoop(plant, net)
+        per_second = round(1.0 / net.block_dt)
+        for second in range(1, int(max_settle_s) + 1):
+            first = len(plant.inputs)
+            loop.run(per_second)
+            recent = np.array(plant.inputs[first:])
+            last = float(np.max(np.ptp(recent, axis=0)))
+            if last < tol:
+                break
+        plant.damping = 0.0
+        if last < tol:
+            return OperatingPoint(
+                net=net, plant=plant, mark=plant.mark(), multiplier=float(multiplier),
+                target_xy=tuple(target_xy), pose=tuple(pose), alpha=recent[-1].copy(),
+                afferents=plant.afferents(), hand=plant.record()[0:2].copy(), damping=damping,
+                settle_s=float(second), residual=last)
+    raise OperatingPointError(
+        f"the closed loop at slope multiplier {multiplier:g} does not come to rest at "
+        f"{tuple(target_xy)} within {max_settle_s:g} s even with virtual damping "
+        f"c = {DAMPING_STEPS[-1]:g} (alpha still moves by {last:.3g}); try a lower multiplier")
