@@ -1,17 +1,25 @@
-"""Seeds × configurations as independent trials on Dask distributed.
+"""Independent tasks on Dask distributed, with resume: the runner behind ``cosim sweep`` and
+``cosim paper``.
 
-Each (configuration, seed) pair is one task running :func:`cosim.experiment.run_trial` in a
-worker process, writing into ``OUT/<config>_seed<N>/``. A task whose ``summary.json`` already
-exists is skipped, so rerunning the same command resumes after a crash or a kill. By default a
-local cluster of single-threaded worker processes is started; ``scheduler`` connects to an
-existing Dask scheduler instead.
+:func:`run_tasks` runs a list of :class:`Task` objects, each a top-level function called in a
+worker process that writes its results into a folder and, as its last act, its ``done_file``
+(JSON). A task whose ``done_file`` exists is finished: it is read back, not rerun, so rerunning
+the same command resumes after a crash or a kill; a task folder without it (killed mid-way) is
+removed and the task started again from scratch. By default a local cluster of single-threaded
+worker processes is started; ``scheduler`` connects to an existing Dask scheduler instead (its
+workers must see the same file system).
+
+``cosim sweep``: each (configuration, seed) pair is one task running
+:func:`cosim.experiment.run_trial`, writing into ``OUT/<config>_seed<N>/`` (done file
+``summary.json``).
 """
 from __future__ import annotations
 
 import json
 import shutil
-from dataclasses import asdict
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Callable
 
 from .protocols import Protocol
 
@@ -40,6 +48,113 @@ def trial_dir(out_dir: Path, config: str, seed: int, ablate=()) -> Path:
     return Path(out_dir) / f"{config}{suffix}_seed{seed}"
 
 
+@dataclass(frozen=True)
+class Task:
+    """One independent unit of work for :func:`run_tasks`.
+
+    ``function(*args)`` runs in a worker (it must be importable there: a module-level function)
+    and returns a JSON-ready dict; it writes ``done_file`` last. ``folder``: the task's own output
+    folder, removed before a rerun when ``done_file`` is missing. ``key``: unique name (the Dask
+    key, and the label in progress messages).
+    """
+    key: str
+    function: Callable[..., dict]
+    args: tuple = ()
+    done_file: Path = field(default=Path())
+    folder: Path | None = None
+
+
+@dataclass
+class TaskRun:
+    """What :func:`run_tasks` did: every finished task's result (done file or return value)
+    by key, which keys ran now and which were skipped as finished, and the errors of failed ones."""
+    results: dict = field(default_factory=dict)
+    ran: list = field(default_factory=list)
+    skipped: list = field(default_factory=list)
+    failed: dict = field(default_factory=dict)
+
+
+class TaskError(RuntimeError):
+    """Some tasks failed; the message lists them (their folders stay for inspection)."""
+
+
+def read_done(task: Task) -> dict | None:
+    """The finished task's result from its done file, or None when it has not finished."""
+    path = Path(task.done_file)
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None     # a half-written done file: the task runs again
+
+
+def run_tasks(tasks, *, scheduler: str | None = None, workers: int = 2, progress: bool = True,
+              desc: str = "tasks", describe: Callable[[Task, dict], str] | None = None) -> TaskRun:
+    """Run every task whose done file is missing, on Dask distributed; collect all results.
+
+    Finished tasks are read back, not rerun. A failing task does not stop the others: its error
+    is kept in ``TaskRun.failed`` (and the next call runs it again). ``describe(task, result)``
+    gives the progress bar's postfix after each task.
+    """
+    tasks = list(tasks)
+    keys = [t.key for t in tasks]
+    if len(set(keys)) != len(keys):
+        raise ValueError(f"task keys must be unique; repeated: {sorted({k for k in keys if keys.count(k) > 1})}")
+    outcome = TaskRun()
+    todo = []
+    for task in tasks:
+        result = read_done(task)
+        if result is not None:
+            outcome.results[task.key] = result
+            outcome.skipped.append(task.key)
+            continue
+        if task.folder is not None and Path(task.folder).exists():
+            shutil.rmtree(task.folder)
+        todo.append(task)
+    if not todo:
+        return outcome
+
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+    else:
+        cluster = None
+        client = Client(scheduler)
+    bar = None
+    try:
+        futures = {client.submit(task.function, *task.args, key=task.key, pure=False): task
+                   for task in todo}
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=len(futures), desc=desc, unit="task", dynamic_ncols=True)
+        for future in as_completed(futures):
+            task = futures[future]
+            try:
+                result = future.result()
+            except Exception as error:  # noqa: BLE001 - reported with the task's key
+                outcome.failed[task.key] = f"{type(error).__name__}: {error}"
+                result = None
+            else:
+                outcome.results[task.key] = result
+                outcome.ran.append(task.key)
+            if bar is not None:
+                text = (f"{task.key} FAILED" if result is None
+                        else describe(task, result) if describe is not None else task.key)
+                bar.set_postfix_str(text, refresh=False)
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return outcome
+
+
 def _run_task(config: str, seed: int, out: str, protocol_fields: dict, plant_path, port_map,
               ablate: tuple, keep_run_file: bool, figures: bool) -> dict:
     """One trial in a worker process; returns its summary (and leaves summary.json behind)."""
@@ -53,6 +168,14 @@ def _run_task(config: str, seed: int, out: str, protocol_fields: dict, plant_pat
     return summary
 
 
+def ensure_plant(plant_path) -> str:
+    """The FMU path as a string, building the default FMU here (once, not in every worker)."""
+    if plant_path is not None:
+        return str(plant_path)
+    from plant_fmu.build import ensure_fmu
+    return str(ensure_fmu())
+
+
 def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, port_map=None, ablate=(),
               scheduler: str | None = None, workers: int = 2, keep_run_files: bool = True,
               figures: bool = True, progress: bool = True) -> list[dict]:
@@ -61,67 +184,34 @@ def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, p
     Finished trials (``summary.json`` present) are read back, not rerun. A trial whose folder
     exists without a summary (killed mid-way) is started again from scratch.
     """
-    from dask.distributed import Client, LocalCluster, as_completed
+    from brain import load_config
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    from brain import load_config
-
-    # validate every configuration up front; a path stays a path for the workers
-    named = [(str(Path(c).resolve()) if str(c).endswith(".toml") else c, load_config(c).name)
-             for c in configs]
-    done: list[dict] = []
-    todo: list[tuple[str, int, Path]] = []
-    for config, name in named:
+    names = [load_config(c).name for c in configs]  # validate every configuration up front
+    fields = asdict(protocol)
+    plant = ensure_plant(plant_path)
+    port_map = str(port_map) if port_map is not None else None
+    tasks = []
+    for name in names:
         for seed in seeds:
             folder = trial_dir(out_dir, name, seed, ablate)
-            summary_file = folder / "summary.json"
-            if summary_file.is_file():
-                done.append(json.loads(summary_file.read_text()))
-            else:
-                if folder.exists():
-                    shutil.rmtree(folder)
-                todo.append((config, seed, folder))
-    if not todo:
-        return done
+            tasks.append(Task(f"trial-{folder.name}", _run_task,
+                              (name, seed, str(folder), fields, plant, port_map, tuple(ablate),
+                               keep_run_files, figures),
+                              folder / "summary.json", folder))
+    outcome = run_tasks(tasks, scheduler=scheduler, workers=workers, progress=progress,
+                        desc="trials", describe=_describe_trial)
+    if outcome.failed:
+        raise TaskError(f"{len(outcome.failed)} of {len(tasks)} trials failed: "
+                        + "; ".join(f"{k}: {v}" for k, v in outcome.failed.items()))
+    return [outcome.results[t.key] for t in tasks]
 
-    fields = {k: v for k, v in asdict(protocol).items()}
-    plant = str(plant_path) if plant_path is not None else None
-    if scheduler is None:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
-        client = Client(cluster)
-    else:
-        cluster = None
-        client = Client(scheduler)
-    try:
-        if plant is None:
-            # build the FMU once here, not concurrently in every worker
-            from plant_fmu.build import ensure_fmu
-            plant = str(ensure_fmu())
-        port_map = str(port_map) if port_map is not None else None
-        futures = [client.submit(_run_task, config, seed, str(folder), fields, plant, port_map, tuple(ablate),
-                                 keep_run_files, figures, key=f"trial-{folder.name}", pure=False)
-                   for config, seed, folder in todo]
-        bar = None
-        if progress:
-            from tqdm import tqdm
-            bar = tqdm(total=len(futures), desc="trials", unit="trial")
-        for future in as_completed(futures):
-            summary = future.result()
-            done.append(summary)
-            if bar is not None:
-                bar.set_postfix_str(f"{summary['config']} seed {summary['seed']}: "
-                                    f"center-out {summary.get('center_out_error_cm') or float('nan'):.2f} cm",
-                                    refresh=False)
-                bar.update(1)
-        if bar is not None:
-            bar.close()
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
-    return done
+
+def _describe_trial(task: Task, summary: dict) -> str:
+    co = summary.get("center_out_error_cm")
+    return (f"{summary.get('config')} seed {summary.get('seed')}: center-out "
+            f"{float('nan') if co is None else co:.2f} cm")
 
 
 def seed_table(summaries: list[dict]) -> str:

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from cosim.plant import forward_kinematics, inverse_kinematics
-from cosim.protocols import ProtocolError, build_schedule, center_out_targets, load_protocol
+from cosim.protocols import (DEFAULT_STAGES, MASS_STAGES, PAPER_STAGES, ProtocolError,
+                             build_schedule, center_out_targets, load_protocol)
 
 
 def test_paper_protocol_durations_match_the_paper():
@@ -84,3 +85,73 @@ def test_overrides_are_validated():
         load_protocol(training_targets=-3)
     with pytest.raises(ProtocolError, match="unknown protocol override"):
         load_protocol(nonsense=1)
+
+
+# --- the stages after center-out: PD drift and mass change -------------------------------------
+
+def test_paper_protocol_drift_and_mass_change_values():
+    p = load_protocol()
+    assert (p.drift_targets, p.drift_repetitions, p.drift_hold_s, p.drift_noise) == (10, 4, 5.0, False)
+    assert p.mass_light == (("m_upper", 0.8), ("m_fore", 0.8))
+    assert p.mass_heavy == (("m_upper", 1.2), ("m_fore", 1.2))
+    assert p.stages_duration_s(PAPER_STAGES) == pytest.approx(640 + 480 + 400)
+    assert p.stages_duration_s(MASS_STAGES) == pytest.approx(640 + 3 * 480)
+    assert p.duration_s == p.stages_duration_s(DEFAULT_STAGES)
+
+
+def test_drift_stage_has_40_reaches_to_10_targets_without_noise():
+    p = load_protocol()
+    schedule = build_schedule(p, np.random.default_rng(2), stages=PAPER_STAGES)
+    drift = [s for s in schedule if s.stage == "drift"]
+    assert [s.phase for s in drift] == ["center", "target"] * 40
+    assert Counter(s.target_id for s in drift if s.phase == "target") == {k: 4 for k in range(10)}
+    assert all(not s.noise and s.duration_s == 5.0 for s in drift)
+    targets = {s.target_id: s.target_xy for s in drift if s.phase == "target"}
+    assert targets[0] == pytest.approx((0.4, 0.3))
+    for k, xy in targets.items():
+        assert math.atan2(xy[1] - 0.3, xy[0] - 0.3) % (2 * math.pi) == pytest.approx(
+            2 * math.pi * k / 10, abs=1e-12)
+    assert sum(s.duration_s for s in schedule) == pytest.approx(p.stages_duration_s(PAPER_STAGES))
+    # adding stages leaves training and center-out exactly as `cosim run` has them
+    default = build_schedule(p, np.random.default_rng(2))
+    assert schedule[:len(default)] == default
+    assert all(s.noise == (s.phase == "train") for s in default)
+
+
+def test_mass_stages_change_the_masses_at_their_first_presentation_only():
+    p = load_protocol()
+    schedule = build_schedule(p, np.random.default_rng(0), stages=MASS_STAGES)
+    changes = [(s.index, s.stage, s.plant_parameters) for s in schedule if s.plant_parameters]
+    first = {stage: next(s.index for s in schedule if s.stage == stage) for stage in ("light", "heavy")}
+    assert changes == [(first["light"], "light", (("m_upper", 0.8), ("m_fore", 0.8))),
+                       (first["heavy"], "heavy", (("m_upper", 1.2), ("m_fore", 1.2)))]
+    for stage in ("light", "heavy"):
+        reaches = [s for s in schedule if s.stage == stage and s.phase == "target"]
+        assert Counter(s.target_id for s in reaches) == {k: 6 for k in range(8)}
+
+
+@pytest.mark.parametrize("stages", [("center_out",), ("training", "center_out", "heavy", "light"),
+                                    ("training", "center_out", "drift", "drift"),
+                                    ("training", "center_out", "swim")])
+def test_bad_stage_lists_are_rejected(stages):
+    with pytest.raises(ProtocolError, match="stage"):
+        build_schedule(load_protocol(), np.random.default_rng(0), stages=stages)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[drift]\ntargets = 2\n", "key 'drift.targets': invalid value 2"),
+    ("[mass_change]\nlight = { m_upper = -0.8 }\n", "key 'mass_change.light'"),
+    ("[mass_change]\nheavy = 1.2\n", "key 'mass_change.heavy': invalid value 1.2"),
+    ("[direction_fields]\nbootstrap_level = 1.5\n", "key 'direction_fields.bootstrap_level'"),
+    ("[direction_fields]\ngrid_points = 1\n", "key 'direction_fields.grid_points'"),
+])
+def test_bad_stage_keys_name_the_key_and_value(tmp_path, text, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ProtocolError, match=message.replace("[", r"\[")):
+        load_protocol(path)
+
+
+def test_mass_override_takes_a_table():
+    p = load_protocol(mass_light={"m_upper": 0.5, "m_fore": 0.7})
+    assert p.mass_light == (("m_upper", 0.5), ("m_fore", 0.7))

@@ -1,0 +1,775 @@
+"""``cosim paper``: the whole study of the paper as independent Dask tasks, then ``report.md``.
+
+Tasks (all through :func:`cosim.sweep.run_tasks`, so a rerun skips what has finished):
+
+* ``trials/<config>_seed<N>/``: every (configuration, seed) trial, stages training, center-out
+  and PD drift (``PAPER_STAGES``), analysed in the worker (``analysis.json``,
+  ``cosim.trial_analysis``); the first seed's folder keeps the figures of Figs. 2–4.
+* ``mass/<config>_seed<first>/``: once per configuration, training, center-out, then the light
+  and heavy arm (``MASS_STAGES``), analysed likewise.
+* ``fields/<config>/<condition>.json``: once per configuration, every condition of the
+  isolated-cord direction fields (``cosim.direction_fields``), then ``analysis.json`` (γ and its
+  bootstrap, computed here once all conditions are in).
+* ``ablations/<config>_no-<element>_seed<N>/``: each applicable element removed (Appendix "The
+  model fails when elements are removed"), ``--ablation-seeds`` seeds, training and center-out;
+  the intact reference is the main trials of the same seeds.
+
+Each task writes ``task.json`` (or its condition file) last: its presence marks it finished.
+The ``*.h5`` results files are deleted once analysed unless ``keep_run_files``.
+Then :func:`write_report` puts our numbers beside the paper's (``report.md``) and draws the
+figures of Figs. 5–9 into ``figures/`` (``cosim.paper_figures``).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+
+from .protocols import DEFAULT_STAGES, MASS_STAGES, PAPER_STAGES, Protocol, load_protocol
+from .sweep import Task, TaskRun, ensure_plant, parse_seeds, run_tasks, seed_table, trial_dir
+
+DEFAULT_OUT = Path("results") / "paper"
+CONFIG_NUMBERS = {"spinal": 1, "cortical": 2, "static": 3, "synergistic": 4, "mixed": 5}
+ABLATIONS = ("dh", "ic", "act", "noise", "ia_ib", "agonist_antagonist")
+ABLATION_LABELS = {"dh": "no differential Hebbian learning", "ic": "no input-correlation learning",
+                   "act": "no ACT", "noise": "no noise", "ia_ib": "no Ia/Ib (II instead)",
+                   "agonist_antagonist": "no agonist-antagonist links"}
+SHORT_PROTOCOL = dict(training_targets=2, training_presentation_s=2.0, center_out_repetitions=1,
+                      center_out_hold_s=1.0, drift_repetitions=1, drift_hold_s=1.0,
+                      fields_grid_points=3, fields_duration_s=0.3, fields_bootstrap_iterations=50)
+"""``--short``: a protocol of ~40 simulated s per trial for smoke tests and CI (not the paper's)."""
+RUN_FILES = ("run.h5", "drift.h5", "light.h5", "heavy.h5")
+
+
+# --- the paper's numbers ------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class PaperRow:
+    """One measurement of the paper's Appendix table "Comparison of the 5 configurations" (or the
+    Results text): per configuration number, (mean, sd) — sd None where the paper gives a single
+    value. ``ours``: how our value is read from a trial (see ``_ours``); ``per_unit`` rows pool
+    the units of every trial (the paper's sd is over the units of one trial)."""
+    key: str
+    label: str
+    paper: dict
+    ours: str
+    note: str = ""
+    sd_scale: float = 1.0
+
+
+PAPER_ROWS = (
+    PaperRow("failed_reaches", "Failed reaches before the first success",
+             {1: (1.8, 2), 2: (1.2, .9), 3: (0, 0), 4: (1.6, 1.3), 5: (4, 2.5)}, "failed_reaches"),
+    PaperRow("center_out_error", "Center-out error (cm)",
+             {1: (3.3, .01), 2: (2.9, .001), 3: (2.9, .0003), 4: (3, .008), 5: (2.8, .0007)},
+             "center_out_error", sd_scale=100.0,
+             note="the printed sd looks like metres next to a mean in cm ([RD]'s batch for config "
+                  "1 has error_r 0.033 ± 0.010 m, notes §5); the band uses sd × 100"),
+    PaperRow("n_tuned", "M units tuned to direction",
+             {1: (11.8, .4), 2: (12, 0), 3: (12, 0), 4: (12, 0), 5: (12, 0)}, "n_tuned"),
+    PaperRow("r2", "R² for predicted PD (original's definition)",
+             {1: (.74, .18), 2: (.88, .14), 3: (.86, .01), 4: (.89, .06), 5: (.82, .03)},
+             "r2_original"),
+    PaperRow("main_axis", "PD distribution main axis (deg, original's definition)",
+             {1: (59, 7), 2: (52, 2), 3: (54, .5), 4: (60, 3), 5: (58, 1)}, "main_axis_original"),
+    PaperRow("pd_drift", "PD drift angle (deg, M units)",
+             {1: (3.3, 2.4), 2: (4.9, 2.1), 3: (.3, .2), 4: (1.8, 1.3), 5: (7, 6)}, "pd_drift",
+             note="paper: the 12 units of one trial; ours: the units of every trial pooled"),
+    PaperRow("muscle_pd_drift", "Muscle PD drift angle (deg, tension A units)",
+             {1: (3.8, 2.1), 2: (6.4, 2.9), 3: (.2, .2), 4: (11.4, 15.2), 5: (27.7, 34.5)},
+             "muscle_pd_drift", note="paper: the 6 muscles of one trial; ours: pooled"),
+    PaperRow("drift_error", "Center-out error, 10 targets (cm)",
+             {1: (3, None), 2: (3.6, None), 3: (2.9, None), 4: (2.6, None), 5: (4.5, None)},
+             "drift_error"),
+    PaperRow("jpca", "Variance in first jPCA plane (original's eigenvalue share, 0.2 s window)",
+             {1: (.42, .04), 2: (.42, .04), 3: (.46, .03), 4: (.45, .04), 5: (.47, .07)},
+             "jpca_share_original"),
+    PaperRow("light_error", "Center-out error, light arm (cm)",
+             {1: (2.5, None), 2: (3.2, None), 3: (3, None), 4: (6.1, None), 5: (2.9, None)},
+             "light_error"),
+    PaperRow("heavy_error", "Center-out error, heavy arm (cm)",
+             {1: (2.4, None), 2: (3.3, None), 3: (2.9, None), 4: (5.6, None), 5: (3.2, None)},
+             "heavy_error"),
+)
+
+OURS_ONLY_ROWS = (
+    ("r2_paper", "R² for predicted PD (paper's definition)"),
+    ("main_axis_paper", "PD main axis (deg, paper's definition)"),
+    ("jpca_variance_paper", "jPCA: variance fraction in the first plane (paper's definition, 50 ms window)"),
+    ("jpca_variance_original_window", "jPCA: variance fraction (0.2 s window)"),
+    ("jpca_share_paper_window", "jPCA: original's eigenvalue share (50 ms window)"),
+    ("jpca_frequency", "jPCA: rotation frequency of the first plane (Hz, 50 ms window)"),
+    ("alpha_pd_drift", "α PD drift angle (deg)"),
+    ("error_last4", "Mean error of the last 4 training presentations (cm)"),
+    ("final_1s_error", "Center-out error, last 1 s of each reach (cm)"),
+)
+
+# Results "Spinal stimulation ..." and Appendix "Variations": gamma_global and the shuffled mean.
+PAPER_FIELDS = {1: {"gamma_global_deg": 13.5, "shuffled_mean_deg": 37.6},
+                4: {"gamma_global_deg": 19.8, "shuffled_mean_deg": 72.3}}
+
+# Appendix "The model fails when elements are removed" (5 trials each, one-sided t-test).
+PAPER_ABLATIONS = {
+    ("dh", 1): "last-4 error 22 ± 10 cm, p = 0.028; no trial learned",
+    ("dh", 2): "last-4 error 22 ± 4 cm, p < 0.001; no trial learned",
+    ("dh", 4): "last-4 error 24 ± 9 cm, p < 0.001; no trial learned",
+    ("dh", 5): "last-4 error 22 ± 5 cm, p < 0.001; no trial learned",
+    ("ic", 1): "A→C and A→M frozen: center-out error maybe slightly higher",
+    ("ic", 2): "center-out error about doubled, p < 0.001",
+    ("ic", 4): "center-out error about doubled, p < 0.001",
+    ("ic", 5): "seemingly unaffected",
+    ("act", 1): "learns; failed reaches about 3 times, p < 0.001",
+    ("act", 2): "learns; seemingly unaffected",
+    ("act", 4): "learns; center-out error about doubled (p < 0.001), failed reaches up (p = .016)",
+    ("act", 5): "learns; seemingly unaffected",
+    ("noise", 1): "learns normally; failed reaches 2.5 → 6.4, p = 0.001",
+    ("noise", 2): "learned in 1 trial of 5; center-out error 15 ± 8 cm, p < 0.001",
+    ("noise", 4): "no trial learned; center-out error 17 ± 11 cm, p < 0.001",
+    ("noise", 5): "no trial learned; center-out error 9 ± 3 cm, p < 0.001",
+    ("ia_ib", 1): "prevents reaching (except one trial)",
+    ("ia_ib", 2): "prevents reaching",
+    ("ia_ib", 3): "prevents reaching",
+    ("ia_ib", 4): "prevents reaching",
+    ("ia_ib", 5): "learns; last-4 and center-out errors higher, p < 0.001",
+    ("agonist_antagonist", 1): "prevented reaching in 5 trials",
+    ("agonist_antagonist", 2): "prevented reaching in 0 trials; center-out error not higher",
+    ("agonist_antagonist", 3): "prevented reaching in 0 trials; center-out error not higher",
+    ("agonist_antagonist", 4): "prevented reaching in 3 trials; center-out error higher",
+    ("agonist_antagonist", 5): "prevented reaching in 2 trials; center-out error higher",
+}
+# the Appendix's numbers with an sd, for the ±2σ check: (ablation, config, metric) -> (mean, sd)
+PAPER_ABLATION_VALUES = {
+    ("dh", 1, "error_last4_cm"): (22, 10), ("dh", 2, "error_last4_cm"): (22, 4),
+    ("dh", 4, "error_last4_cm"): (24, 9), ("dh", 5, "error_last4_cm"): (22, 5),
+    ("noise", 2, "center_out_error_cm"): (15, 8), ("noise", 4, "center_out_error_cm"): (17, 11),
+    ("noise", 5, "center_out_error_cm"): (9, 3),
+}
+
+
+# --- the plan -----------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class PaperPlan:
+    """What ``cosim paper`` runs (see the module docstring)."""
+    configs: tuple[str, ...]
+    seeds: tuple[int, ...]
+    out_dir: Path = DEFAULT_OUT
+    protocol: Protocol = field(default_factory=load_protocol)
+    ablation_seeds: tuple[int, ...] = (1, 2, 3, 4, 5)
+    ablations: tuple[str, ...] = ABLATIONS
+    mass: bool = True
+    fields: bool = True
+    plant_path: str | None = None
+    port_map: str | None = None
+    keep_run_files: bool = False
+    short: bool = False
+
+    @property
+    def mass_seed(self) -> int:
+        return self.seeds[0]
+
+
+def applicable_ablations(config) -> tuple[str, ...]:
+    """The ablations that remove something from ``config``: ``dh``/``ic`` where it has such
+    plastic synapses, ``noise`` where a population is noisy, ``act`` where ACT triggers
+    adaptation; ``ia_ib`` and ``agonist_antagonist`` always."""
+    from brain import load_config
+    from brain.spec import DH, IC, build_spec
+
+    spec = build_spec(load_config(config))
+    rules = {p.rule for p in spec.projections}
+    found = []
+    if DH in rules:
+        found.append("dh")
+    if IC in rules:
+        found.append("ic")
+    if any(p.adapt_amp > 0 for p in spec.populations):
+        found.append("act")
+    if any(p.noise_sigma > 0 for p in spec.populations):
+        found.append("noise")
+    return tuple(a for a in ABLATIONS if a in found or a in ("ia_ib", "agonist_antagonist"))
+
+
+def _folders(plan: PaperPlan) -> dict:
+    out = Path(plan.out_dir)
+    return {"trials": out / "trials", "mass": out / "mass", "fields": out / "fields",
+            "ablations": out / "ablations", "figures": out / "figures"}
+
+
+def trial_task(config: str, seed: int, folder: str, protocol_fields: dict, plant_path, port_map,
+               stages: tuple, ablate: tuple, figures: bool, analyse: bool,
+               keep_run_files: bool) -> dict:
+    """One trial in a worker: ``run_trial`` (analysed when ``analyse``), the ``*.h5`` files
+    deleted unless kept, then ``task.json`` (the done file) with the summary's main numbers."""
+    from .experiment import run_trial
+
+    summary = run_trial(config, seed, folder, plant_path=plant_path, port_map=port_map,
+                        protocol=Protocol(**protocol_fields), progress=False, figures=figures,
+                        ablate=frozenset(ablate), stages=stages, analyse=analyse)
+    if not keep_run_files:
+        for name in RUN_FILES:
+            (Path(folder) / name).unlink(missing_ok=True)
+    keys = ("config", "seed", "ablate", "learned", "error_last4_m", "failed_reaches",
+            "first_success", "center_out_error_cm", "center_out_target_final_1s_error_cm",
+            "simulated_s", "wall_s")
+    done = {k: summary.get(k) for k in keys}
+    done["stages"] = list(stages)
+    done["stage_errors_cm"] = {s: v.get("center_out_error_cm")
+                               for s, v in summary.get("stages", {}).items()}
+    from .trial_analysis import write_analysis
+
+    write_analysis(done, Path(folder) / "task.json")
+    return done
+
+
+def plan_tasks(plan: PaperPlan) -> list[Task]:
+    """Every task of the plan, the long ones first (Dask starts them in this order)."""
+    from brain import load_config
+    from brain.spec import spinal_sites
+
+    from .direction_fields import condition_name, condition_task, field_conditions
+
+    dirs = _folders(plan)
+    fields = asdict(plan.protocol)
+    plant = ensure_plant(plan.plant_path)
+    port_map = str(plan.port_map) if plan.port_map is not None else None
+    tasks: list[Task] = []
+    if plan.mass:
+        for config in plan.configs:
+            folder = trial_dir(dirs["mass"], config, plan.mass_seed)
+            tasks.append(Task(f"mass-{folder.name}", trial_task,
+                              (config, plan.mass_seed, str(folder), fields, plant, port_map,
+                               MASS_STAGES, (), False, True, plan.keep_run_files),
+                              folder / "task.json", folder))
+    intact = sorted(set(plan.seeds) | (set(plan.ablation_seeds) if plan.ablations else set()))
+    for config in plan.configs:
+        for seed in intact:
+            folder = trial_dir(dirs["trials"], config, seed)
+            tasks.append(Task(f"trial-{folder.name}", trial_task,
+                              (config, seed, str(folder), fields, plant, port_map, PAPER_STAGES,
+                               (), seed == plan.seeds[0], True, plan.keep_run_files),
+                              folder / "task.json", folder))
+    for config in plan.configs:
+        for ablation in (a for a in applicable_ablations(config) if a in plan.ablations):
+            for seed in plan.ablation_seeds:
+                folder = trial_dir(dirs["ablations"], config, seed, (ablation,))
+                tasks.append(Task(f"ablation-{folder.name}", trial_task,
+                                  (config, seed, str(folder), fields, plant, port_map,
+                                   DEFAULT_STAGES, (ablation,), False, False,
+                                   plan.keep_run_files),
+                                  folder / "task.json", folder))
+    if plan.fields:
+        for config in plan.configs:
+            _, _, n_sites = spinal_sites(load_config(config))
+            for sites in field_conditions(n_sites):
+                out_file = dirs["fields"] / config / f"{condition_name(sites)}.json"
+                tasks.append(Task(f"field-{config}-{condition_name(sites)}", condition_task,
+                                  (config, sites, str(out_file), fields, plant, port_map,
+                                   plan.seeds[0]), out_file, None))
+    return tasks
+
+
+def _describe(task: Task, result: dict) -> str:
+    if task.key.startswith("field-"):
+        return f"{task.key}: |D| {result.get('mean_displacement_cm', float('nan')):.2f} cm"
+    co = result.get("center_out_error_cm")
+    return f"{task.key}: center-out {float('nan') if co is None else co:.2f} cm"
+
+
+@dataclass
+class PaperOutcome:
+    report: Path
+    tasks: TaskRun
+    wall_s: float
+    outside: list = field(default_factory=list)
+
+
+def run_paper(plan: PaperPlan, *, scheduler: str | None = None, workers: int = 2,
+              progress: bool = True, run: bool = True) -> PaperOutcome:
+    """Run (or, with ``run=False``, only collect) every task of ``plan``, analyse the direction
+    fields, write ``report.md`` and the figures; return what happened."""
+    from .direction_fields import analyse_fields
+
+    start = time.perf_counter()
+    out = Path(plan.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    tasks = plan_tasks(plan)
+    if run:
+        outcome = run_tasks(tasks, scheduler=scheduler, workers=workers, progress=progress,
+                            desc="paper", describe=_describe)
+    else:
+        outcome = run_tasks([t for t in tasks if Path(t.done_file).is_file()], progress=False)
+    field_errors = {}
+    if plan.fields:
+        for config in plan.configs:
+            folder = _folders(plan)["fields"] / config
+            if not all(outcome.results.get(t.key) is not None for t in tasks
+                       if t.key.startswith(f"field-{config}-")):
+                continue
+            try:
+                analyse_fields(folder, config, plan.protocol, seed=plan.seeds[0])
+            except (ValueError, FileNotFoundError) as why:
+                field_errors[config] = str(why)
+    wall = time.perf_counter() - start
+    report, outside = write_report(plan, outcome, wall_s=wall, field_errors=field_errors)
+    return PaperOutcome(report=report, tasks=outcome, wall_s=wall, outside=outside)
+
+
+# --- collecting results -------------------------------------------------------------------------
+
+def _read_json(path: Path):
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _get(d, *keys):
+    for k in keys:
+        if not isinstance(d, dict) or k not in d:
+            return None
+        d = d[k]
+    return d
+
+
+def _ours(kind: str, trial: dict, mass: dict | None):
+    """Our value(s) of one measurement from one trial's task and analysis (None: not available);
+    lists for the per-unit measurements."""
+    task, analysis = trial.get("task") or {}, trial.get("analysis") or {}
+    co, drift = analysis.get("center_out", {}), analysis.get("drift", {})
+    cm = (lambda v: None if v is None else 100 * v)
+    table = {
+        "failed_reaches": lambda: task.get("failed_reaches"),
+        "center_out_error": lambda: task.get("center_out_error_cm"),
+        "n_tuned": lambda: _get(co, "tuning", "n_tuned"),
+        "r2_original": lambda: _get(co, "tuning", "r2_original"),
+        "r2_paper": lambda: _get(co, "tuning", "r2_paper"),
+        "main_axis_original": lambda: _get(co, "tuning", "main_axis_original_deg"),
+        "main_axis_paper": lambda: _get(co, "tuning", "main_axis_paper_deg"),
+        "pd_drift": lambda: drift.get("m_drift_deg"),
+        "muscle_pd_drift": lambda: drift.get("tension_drift_deg"),
+        "alpha_pd_drift": lambda: drift.get("alpha_drift_deg"),
+        "drift_error": lambda: drift.get("error_cm"),
+        "jpca_share_original": lambda: _get(co, "jpca", "original", "eigenvalue_share_original"),
+        "jpca_share_paper_window": lambda: _get(co, "jpca", "paper", "eigenvalue_share_original"),
+        "jpca_variance_paper": lambda: _get(co, "jpca", "paper", "variance_fraction"),
+        "jpca_variance_original_window": lambda: _get(co, "jpca", "original", "variance_fraction"),
+        "jpca_frequency": lambda: _get(co, "jpca", "paper", "rotation_frequency_hz"),
+        "error_last4": lambda: cm(task.get("error_last4_m")),
+        "final_1s_error": lambda: task.get("center_out_target_final_1s_error_cm"),
+        "light_error": lambda: _get(mass, "analysis", "light", "error_cm") if mass else None,
+        "heavy_error": lambda: _get(mass, "analysis", "heavy", "error_cm") if mass else None,
+    }
+    return table[kind]()
+
+
+def collect(plan: PaperPlan) -> dict:
+    """Everything finished on disk: {'trials': {config: [trial...]}, 'mass': {config: trial},
+    'fields': {config: analysis}, 'ablations': {(config, ablation): [task...]}}; a trial is
+    {'seed', 'task', 'analysis', 'folder'}."""
+    dirs = _folders(plan)
+
+    def trial(folder: Path, seed: int):
+        task = _read_json(folder / "task.json")
+        if task is None:
+            return None
+        return {"seed": seed, "task": task, "analysis": _read_json(folder / "analysis.json"),
+                "folder": folder}
+
+    data = {"trials": {}, "intact": {}, "mass": {}, "fields": {}, "ablations": {}}
+    for config in plan.configs:
+        found = [trial(trial_dir(dirs["trials"], config, s), s) for s in plan.seeds]
+        data["trials"][config] = [t for t in found if t is not None]
+        found = [trial(trial_dir(dirs["trials"], config, s), s) for s in plan.ablation_seeds]
+        data["intact"][config] = [t for t in found if t is not None]
+        data["mass"][config] = trial(trial_dir(dirs["mass"], config, plan.mass_seed), plan.mass_seed)
+        data["fields"][config] = _read_json(dirs["fields"] / config / "analysis.json")
+        for ablation in applicable_ablations(config):
+            if ablation not in plan.ablations:
+                continue
+            found = [trial(trial_dir(dirs["ablations"], config, s, (ablation,)), s)
+                     for s in plan.ablation_seeds]
+            data["ablations"][(config, ablation)] = [t for t in found if t is not None]
+    return data
+
+
+def _values(kind, trials, mass=None) -> list[float]:
+    values = []
+    for t in trials:
+        v = _ours(kind, t, mass)
+        if v is None:
+            continue
+        values.extend(float(x) for x in (v if isinstance(v, list) else [v]) if x is not None)
+    return values
+
+
+# --- the report ---------------------------------------------------------------------------------
+
+def _fmt(x, digits: int = 3) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "–"
+    if x == 0:
+        return "0"
+    return f"{x:.{digits}g}"
+
+
+def _mean_sd(values) -> tuple[float, float] | None:
+    from .analysis.stats import mean_sd
+
+    if not values:
+        return None
+    m = mean_sd(values)
+    return m.mean, m.sd
+
+
+def comparison_rows(plan: PaperPlan, data: dict) -> list[dict]:
+    """One row per (measurement, configuration): paper mean/sd, ours mean/sd/n, inside ±2σ."""
+    from .analysis.stats import inside_paper_band
+
+    rows = []
+    for spec in PAPER_ROWS:
+        for config in plan.configs:
+            number = CONFIG_NUMBERS.get(config)
+            if number not in spec.paper:
+                continue
+            paper_mean, paper_sd = spec.paper[number]
+            if spec.ours in ("light_error", "heavy_error"):
+                mass = data["mass"].get(config)
+                values = _values(spec.ours, [mass] if mass else [], mass)
+            else:
+                values = _values(spec.ours, data["trials"][config])
+            ours = _mean_sd(values)
+            inside = None
+            if ours is not None and paper_sd is not None:
+                inside = inside_paper_band(ours[0], paper_mean, paper_sd * spec.sd_scale)
+            rows.append({"key": spec.key, "label": spec.label, "config": config, "number": number,
+                         "paper_mean": paper_mean, "paper_sd": paper_sd, "ours": ours,
+                         "n": len(values), "inside": inside, "note": spec.note,
+                         "sd_scale": spec.sd_scale})
+    return rows
+
+
+def _paper_cell(row) -> str:
+    if row["paper_sd"] is None:
+        return _fmt(row["paper_mean"])
+    return f"{_fmt(row['paper_mean'])} ± {_fmt(row['paper_sd'])}"
+
+
+def _ours_cell(ours) -> str:
+    return "–" if ours is None else f"{_fmt(ours[0])} ± {_fmt(ours[1], 2)}"
+
+
+def _inside_cell(inside) -> str:
+    return {True: "yes", False: "**no**", None: "n/a"}[inside]
+
+
+def write_report(plan: PaperPlan, outcome: TaskRun, *, wall_s: float, field_errors=None):
+    """``report.md`` and ``figures/``; returns (report path, rows outside the paper's ±2σ)."""
+    from .analysis.stats import inside_paper_band, one_sided_t_test
+    from .paper_figures import make_paper_figures
+
+    out = Path(plan.out_dir)
+    data = collect(plan)
+    rows = comparison_rows(plan, data)
+    outside = [r for r in rows if r["inside"] is False]
+    figures = make_paper_figures(plan, data, _folders(plan)["figures"])
+    task_wall = sum(float(r.get("wall_s") or 0.0) for r in outcome.results.values()
+                    if isinstance(r, dict))
+    p = plan.protocol
+    lines = [
+        "# Reproduction report: Verduzco-Flores & De Schutter (2022)", "",
+        f"Configurations {', '.join(f'{CONFIG_NUMBERS.get(c, c)} {c}' for c in plan.configs)}; "
+        f"seeds {_seed_text(plan.seeds)}; ablation seeds {_seed_text(plan.ablation_seeds)}; "
+        f"protocol: {'**shortened** (not the paper' + chr(39) + 's)' if plan.short else 'the paper' + chr(39) + 's'} "
+        f"({p.training_targets} × {p.training_presentation_s:g} s training, "
+        f"{p.center_out_targets} × {p.center_out_repetitions} center-out reaches of "
+        f"{p.center_out_hold_s:g} s, drift {p.drift_targets} × {p.drift_repetitions}).", "",
+        f"This call: {wall_s:.0f} s wall; tasks run now {len(outcome.ran)}, skipped as finished "
+        f"{len(outcome.skipped)}, failed {len(outcome.failed)}; the tasks run now took "
+        f"{sum(float(outcome.results[k].get('wall_s') or 0) for k in outcome.ran if isinstance(outcome.results.get(k), dict)):.0f} s "
+        f"of worker time (all finished tasks: {task_wall:.0f} s).", "",
+        "Like-with-like: the paper's numbers came from the original code, so the rows compare "
+        "them with our `original` variants (docs/analysis.md); the paper's own definitions are "
+        "in the second table. σ: population sd over trials (ddof 0).", "",
+        "## 1. The paper's table beside ours",
+        "",
+        "Appendix \"Comparison of the 5 configurations\" and the Results text. *inside ±2σ*: "
+        "|ours − paper| ≤ 2 σ_paper; n/a where the paper gives a single value.", "",
+        "| measurement | config | paper (mean ± σ) | ours (mean ± σ) | n | inside ±2σ |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(f"| {r['label']} | {r['number']} {r['config']} | {_paper_cell(r)} | "
+                     f"{_ours_cell(r['ours'])} | {r['n']} | {_inside_cell(r['inside'])} |")
+    notes = sorted({(r["label"], r["note"]) for r in rows if r["note"]})
+    lines += [""] + [f"- {label}: {note}." for label, note in notes]
+
+    lines += ["", "Learned (last-4 error < 10 cm) and bimodality (\"in every simulation the PD "
+              "distribution showed significant bimodality\"):", "",
+              "| config | learned: paper | learned: ours | bimodal, paper's test | bimodal, original's check |",
+              "|---|---|---|---|---|"]
+    for config in plan.configs:
+        trials = data["trials"][config]
+        learned = sum(bool(t["task"].get("learned")) for t in trials)
+        bim = [_get(t["analysis"], "center_out", "tuning", "bimodality_paper", "bimodal") for t in trials]
+        bio = [_get(t["analysis"], "center_out", "tuning", "bimodality_original", "bimodal") for t in trials]
+        lines.append(f"| {CONFIG_NUMBERS.get(config)} {config} | "
+                     f"{'19/20' if config == 'spinal' else '20/20'} | {learned}/{len(trials)} | "
+                     f"{sum(bool(b) for b in bim)}/{sum(b is not None for b in bim)} | "
+                     f"{sum(bool(b) for b in bio)}/{sum(b is not None for b in bio)} |")
+
+    lines += ["", "## 2. Our numbers in the paper's own definitions and other measures", "",
+              "| measurement | " + " | ".join(f"{CONFIG_NUMBERS.get(c)} {c}" for c in plan.configs) + " |",
+              "|---|" + "---|" * len(plan.configs)]
+    for key, label in OURS_ONLY_ROWS:
+        cells = [_ours_cell(_mean_sd(_values(key, data["trials"][c]))) for c in plan.configs]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+
+    lines += ["", "## 3. Outside the paper's ±2σ", ""]
+    if outside:
+        for r in outside:
+            lines.append(f"- {r['label']}, configuration {r['number']} ({r['config']}): paper "
+                         f"{_paper_cell(r)}, ours {_ours_cell(r['ours'])} (n = {r['n']}).")
+    else:
+        lines.append("None of the cells with a paper σ.")
+
+    lines += _mass_section(plan, data)
+    lines += _fields_section(plan, data, field_errors or {})
+    lines += _ablation_section(plan, data, one_sided_t_test, inside_paper_band)
+
+    lines += ["", "## 7. Figures", ""]
+    for config in plan.configs:
+        first = trial_dir(_folders(plan)["trials"], config, plan.seeds[0])
+        for name, what in (("fig2_training.png", "Fig. 2 training"),
+                           ("fig3_center_out.png", "Fig. 3 center-out"),
+                           ("fig4_reach_profiles.png", "Fig. 4 reach profiles")):
+            if (first / name).is_file():
+                lines.append(f"- {what}, configuration {CONFIG_NUMBERS.get(config)}: "
+                             f"[{first.relative_to(out) / name}]({first.relative_to(out) / name})")
+    for path, what in figures:
+        rel = Path(path).relative_to(out)
+        lines.append(f"- {what}: [{rel}]({rel})")
+        lines.append(f"  ![{what}]({rel})")
+
+    lines += ["", "## 8. Every trial", "", seed_table([_seed_row(t) for c in plan.configs
+                                                       for t in data["trials"][c]])
+              if any(data["trials"].values()) else "No finished trial."]
+    if outcome.failed:
+        lines += ["", "## Failed tasks (rerun the command to retry them)", ""]
+        lines += [f"- `{k}`: {v}" for k, v in sorted(outcome.failed.items())]
+    report = out / "report.md"
+    report.write_text("\n".join(lines) + "\n")
+    return report, outside
+
+
+def _seed_text(seeds) -> str:
+    seeds = list(seeds)
+    if seeds and seeds == list(range(seeds[0], seeds[-1] + 1)) and len(seeds) > 2:
+        return f"{seeds[0]}–{seeds[-1]}"
+    return ", ".join(str(s) for s in seeds)
+
+
+def _seed_row(trial: dict) -> dict:
+    t = trial["task"]
+    return {"config": t.get("config"), "seed": t.get("seed"), "learned": t.get("learned"),
+            "error_last4_m": t.get("error_last4_m") or math.nan,
+            "failed_reaches": t.get("failed_reaches"),
+            "center_out_error_cm": t.get("center_out_error_cm"), "wall_s": t.get("wall_s") or 0.0}
+
+
+def _mass_section(plan: PaperPlan, data: dict) -> list[str]:
+    lines = ["", "## 4. The effect of changing the mass", "",
+             f"One trial per configuration (seed {plan.mass_seed}): after center-out, "
+             f"{', '.join(f'{k} = {v:g}' for k, v in plan.protocol.mass_light)} kg and center-out "
+             f"again, then {', '.join(f'{k} = {v:g}' for k, v in plan.protocol.mass_heavy)} kg "
+             "and center-out again (one simulation). The paper: \"PD vectors could be predicted "
+             "with R² between .74 and .92; all units in M were significantly tuned; the main axis "
+             "ranged between 56 and 61 degrees, and the first jPCA plane captured between 33% "
+             "and 58% of the variance\".", "",
+             "| config | stage | error (cm) | paper error (cm) | tuned | R² (orig.) | main axis (orig., deg) | jPCA share (orig.) |",
+             "|---|---|---|---|---|---|---|---|"]
+    paper = {row.key: row.paper for row in PAPER_ROWS}
+    for config in plan.configs:
+        mass = data["mass"].get(config)
+        if not mass or not mass.get("analysis"):
+            lines.append(f"| {CONFIG_NUMBERS.get(config)} {config} | – | not run | | | | | |")
+            continue
+        for stage in ("center_out", "light", "heavy"):
+            a = mass["analysis"].get(stage, {})
+            ref = {"light": "light_error", "heavy": "heavy_error", "center_out": "center_out_error"}[stage]
+            lines.append(
+                f"| {CONFIG_NUMBERS.get(config)} {config} | {stage} | {_fmt(a.get('error_cm'))} | "
+                f"{_fmt(paper[ref].get(CONFIG_NUMBERS.get(config), (None,))[0])} | "
+                f"{_fmt(_get(a, 'tuning', 'n_tuned'))} | {_fmt(_get(a, 'tuning', 'r2_original'))} | "
+                f"{_fmt(_get(a, 'tuning', 'main_axis_original_deg'))} | "
+                f"{_fmt(_get(a, 'jpca', 'original', 'eigenvalue_share_original'))} |")
+    return lines
+
+
+def _fields_section(plan: PaperPlan, data: dict, errors: dict) -> list[str]:
+    p = plan.protocol
+    lines = ["", "## 5. Direction fields of the isolated spinal cord", "",
+             f"C units, α motoneurons, a constant INP and the plant; {p.fields_grid_points} × "
+             f"{p.fields_grid_points} starting poses, {p.fields_duration_s:g} s each, E_amp "
+             f"{p.fields_e_amp:g}, I_amp {p.fields_i_amp:g}; γ = angle between D(a+b) and "
+             f"D(a) + D(b), grid mean, then mean over pairs; bootstrap "
+             f"{p.fields_bootstrap_iterations} iterations, significant below the "
+             f"{100 * p.fields_bootstrap_level:g} % quantile. The paper reports configuration 1's "
+             "cord (C_1, the layout of configurations 1, 2, 3, 5) and configuration 4's.", "",
+             "| config | resting field | γ_global (deg) | paper | shuffled mean (deg) | paper | p | significant | γ_global, resting removed | shuffled, removed | |D(a+b)|/|D(a)+D(b)| |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    if not plan.fields:
+        return lines[:2] + ["Not run (--no-fields)."]
+    for config in plan.configs:
+        a = data["fields"].get(config)
+        number = CONFIG_NUMBERS.get(config)
+        if a is None:
+            why = errors.get(config, "not finished")
+            lines.append(f"| {number} {config} | {why} |" + " |" * 9)
+            continue
+        w, r = a["with_resting"], a["resting_removed"]
+        ref = PAPER_FIELDS.get(number, {})
+        lines.append(
+            f"| {number} {config} | {_fmt(a['resting_mean_cm'])} cm (stimulated "
+            f"{_fmt(a['singles_mean_cm'])} cm) | {_fmt(w['gamma_global_deg'])} | "
+            f"{_fmt(ref.get('gamma_global_deg'))} | {_fmt(w['shuffled_mean_deg'])} | "
+            f"{_fmt(ref.get('shuffled_mean_deg'))} | {_fmt(w['p_value'])} | "
+            f"{'yes' if w['significant'] else 'no'} | {_fmt(r['gamma_global_deg'])} | "
+            f"{_fmt(r['shuffled_mean_deg'])} | {_fmt(w['magnitude_ratio_mean'])} |")
+    return lines
+
+
+def _ablation_section(plan: PaperPlan, data: dict, t_test, band) -> list[str]:
+    lines = ["", "## 6. Ablations (Appendix \"The model fails when elements are removed\")", ""]
+    if not plan.ablations:
+        return lines + ["Not run (--ablations none)."]
+    lines += [f"{len(plan.ablation_seeds)} seeds each ({_seed_text(plan.ablation_seeds)}); the "
+              "intact reference is the main trials of the same seeds. p: one-sided t-test "
+              "(Student), H1 = the ablation raises the value. Paper cells with a σ are checked "
+              "against ±2σ.", "",
+              "| removed | config | learned | last-4 error cm: intact → ablated (p) | failed reaches (p) | center-out error cm (p) | paper | inside ±2σ |",
+              "|---|---|---|---|---|---|---|---|"]
+    metrics = (("error_last4_cm", lambda t: None if t.get("error_last4_m") is None
+                else 100 * t["error_last4_m"]),
+               ("failed_reaches", lambda t: t.get("failed_reaches")),
+               ("center_out_error_cm", lambda t: t.get("center_out_error_cm")))
+    for (config, ablation), trials in data["ablations"].items():
+        intact = data["intact"].get(config, [])
+        number = CONFIG_NUMBERS.get(config)
+        cells, checks = [], []
+        for name, get in metrics:
+            a = [get(t["task"]) for t in trials]
+            b = [get(t["task"]) for t in intact]
+            a = [float(x) for x in a if x is not None]
+            b = [float(x) for x in b if x is not None]
+            ma, mb = _mean_sd(a), _mean_sd(b)
+            p = None
+            if len(a) >= 2 and len(b) >= 2:
+                p = t_test(a, b, "greater").p_value
+            cells.append(f"{_ours_cell(mb)} → {_ours_cell(ma)} ({_fmt(p, 2)})")
+            ref = PAPER_ABLATION_VALUES.get((ablation, number, name))
+            if ref is not None and ma is not None:
+                checks.append(f"{name}: {_inside_cell(band(ma[0], *ref))}")
+        learned = sum(bool(t["task"].get("learned")) for t in trials)
+        lines.append(f"| {ABLATION_LABELS[ablation]} | {number} {config} | {learned}/{len(trials)} | "
+                     + " | ".join(cells) + f" | {PAPER_ABLATIONS.get((ablation, number), '–')} | "
+                     f"{'; '.join(checks) or 'n/a'} |")
+    return lines
+
+
+# --- command line -------------------------------------------------------------------------------
+
+def plan_from_args(args) -> PaperPlan:
+    """The plan of a ``cosim paper`` command line (see :func:`add_paper_parser`)."""
+    from brain import load_config
+
+    configs = tuple(load_config(c.strip()).name for c in args.configs.split(",") if c.strip())
+    if not configs:
+        raise ValueError("--configs names no configuration")
+    overrides = dict(SHORT_PROTOCOL) if args.short else {}
+    for option, name in (("train_targets", "training_targets"),
+                         ("presentation_s", "training_presentation_s"),
+                         ("center_out_reps", "center_out_repetitions"),
+                         ("hold_s", "center_out_hold_s"), ("drift_reps", "drift_repetitions")):
+        value = getattr(args, option)
+        if value is not None:
+            overrides[name] = value
+    if "center_out_hold_s" in overrides and "drift_hold_s" not in overrides:
+        overrides["drift_hold_s"] = overrides["center_out_hold_s"]
+    protocol = load_protocol(args.protocol, **overrides)
+    if args.ablations.strip().lower() in ("none", ""):
+        ablations = ()
+    elif args.ablations.strip().lower() == "all":
+        ablations = ABLATIONS
+    else:
+        ablations = tuple(a.strip() for a in args.ablations.split(",") if a.strip())
+        unknown = [a for a in ablations if a not in ABLATIONS]
+        if unknown:
+            raise ValueError(f"unknown ablation(s) {unknown}; allowed: {', '.join(ABLATIONS)}")
+    return PaperPlan(configs=configs, seeds=tuple(parse_seeds(args.seeds)),
+                     out_dir=Path(args.out), protocol=protocol,
+                     ablation_seeds=tuple(parse_seeds(args.ablation_seeds)) if ablations else (),
+                     ablations=ablations, mass=not args.no_mass, fields=not args.no_fields,
+                     plant_path=args.plant, port_map=args.port_map,
+                     keep_run_files=args.keep_run_files, short=bool(args.short or overrides))
+
+
+def main_paper(args) -> int:
+    """``cosim paper``: run the plan, write the report; exit status 1 if a task failed."""
+    plan = plan_from_args(args)
+    outcome = run_paper(plan, scheduler=args.scheduler, workers=args.workers,
+                        progress=not args.no_progress, run=not args.report_only)
+    print(f"{outcome.report} ({outcome.wall_s:.0f} s; ran {len(outcome.tasks.ran)}, skipped "
+          f"{len(outcome.tasks.skipped)}, failed {len(outcome.tasks.failed)}; "
+          f"{len(outcome.outside)} cells outside the paper's ±2σ)")
+    if outcome.tasks.failed:
+        for key, error in sorted(outcome.tasks.failed.items()):
+            print(f"cosim paper: task {key} failed: {error}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _count(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def add_paper_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``cosim paper`` on the ``cosim`` command's subparsers."""
+    paper = subparsers.add_parser(
+        "paper", help="the whole study on Dask (configurations x seeds, mass change, direction "
+                      "fields, ablations), then report.md beside the paper's numbers")
+    paper.add_argument("--configs", default="1,2,3,4,5", help="comma-separated names or numbers")
+    paper.add_argument("--seeds", default="20", help="'20' (seeds 1..20), '1-5' or '1,3,5'")
+    paper.add_argument("--ablation-seeds", default="5", help="seeds of each ablation (default 1..5)")
+    paper.add_argument("--ablations", default="all",
+                       help=f"'all', 'none' or a comma-separated subset of {','.join(ABLATIONS)}")
+    paper.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
+    paper.add_argument("--workers", type=int, default=2, help="local worker processes")
+    paper.add_argument("--out", default=str(DEFAULT_OUT), help="results folder")
+    paper.add_argument("--short", action="store_true",
+                       help="a shortened protocol (~40 s simulated per trial) for a quick check")
+    paper.add_argument("--train-targets", type=_count, default=None)
+    paper.add_argument("--presentation-s", type=float, default=None)
+    paper.add_argument("--center-out-reps", type=_count, default=None)
+    paper.add_argument("--hold-s", type=float, default=None, help="center-out and drift hold (s)")
+    paper.add_argument("--drift-reps", type=_count, default=None)
+    paper.add_argument("--protocol", default=None, help="protocol TOML (default paper.toml)")
+    paper.add_argument("--plant", default=None, help="plant FMU (default models/arm6.fmu)")
+    paper.add_argument("--port-map", default=None, help="port map TOML")
+    paper.add_argument("--no-mass", action="store_true", help="skip the mass-change trials")
+    paper.add_argument("--no-fields", action="store_true", help="skip the direction fields")
+    paper.add_argument("--keep-run-files", action="store_true",
+                       help="keep the *.h5 results files (~300 MB per trial)")
+    paper.add_argument("--report-only", action="store_true",
+                       help="write the report from finished tasks without running any")
+    paper.add_argument("--no-progress", action="store_true", help="no progress bar")
+    paper.set_defaults(func=main_paper)
+    return paper
