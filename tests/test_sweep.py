@@ -40,3 +40,26 @@ def test_sweep_on_local_cluster_and_resume(tmp_path):
     assert summary["seed"] == 2 and summary["simulated_s"] == pytest.approx(2 + 8)
     table = seed_table(both)
     assert "| spinal | 2 |" in table and "| static | 2 |" in table
+
+
+def test_run_tasks_keeps_going_past_a_failed_task(tmp_path):
+    from dataclasses import asdict
+
+    from cosim.direction_fields import condition_task
+    from cosim.sweep import Task, run_tasks
+
+    fields = asdict(load_protocol(fields_grid_points=2, fields_duration_s=0.1))
+
+    def task(key, sites):
+        out = tmp_path / f"{key}.json"
+        return Task(key, condition_task, ("static", sites, str(out), fields, None, None, 1), out)
+
+    tasks = [task("rest", ()), task("bad", (7,)), task("s1", (1,))]
+    outcome = run_tasks(tasks, workers=2, progress=False)
+    assert sorted(outcome.ran) == ["rest", "s1"] and list(outcome.failed) == ["bad"]
+    assert "distinct integers in 0..5" in outcome.failed["bad"]
+    assert outcome.results["s1"]["sites"] == [1] and (tmp_path / "s1.json").is_file()
+    again = run_tasks(tasks[::2], progress=False)          # finished: read back, no cluster
+    assert again.ran == [] and sorted(again.skipped) == ["rest", "s1"]
+    with pytest.raises(ValueError, match="unique"):
+        run_tasks([tasks[0], tasks[0]], progress=False)
