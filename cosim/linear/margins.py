@@ -193,7 +193,7 @@ def siso_margins(response, omega, dt, closed_loop_stable: bool) -> dict:
             delay = min(delay, math.radians(p_deg % 360.0) / w)
     if not closed_loop_stable:
         delay = 0.0
-    disk = disk_margin(np.asarray(response).reshape(-1, 1, 1), omega)
+    disk = disk_margin(np.asarray(response).reshape(-1, 1, 1), omega, closed_loop_stable)
     return {"gain_margin": float(gm), "phase_margin_deg": float(pm),
             "phase_crossover_rad_s": float(wpc), "gain_crossover_rad_s": float(wgc),
             "stability_margin": float(sm), "delay_margin_s": float(delay),
@@ -210,7 +210,7 @@ def system_margins(L, omega=None) -> dict:
     poles = closed_loop_poles(L)
     stable = is_stable(poles, L.dt)
     per_channel = [siso_margins(r, omega, L.dt, stable) for r in loop_at_a_time(Lw).T]
-    return {"loop_at_a_time": per_channel, "multiloop_disk": disk_margin(Lw, omega),
+    return {"loop_at_a_time": per_channel, "multiloop_disk": disk_margin(Lw, omega, stable),
             "closed_loop_poles": poles, "closed_loop_stable": stable}
 
 
@@ -238,7 +238,7 @@ def mu_upper_bound(M, d0=None) -> tuple:
     return (bound, res.x) if bound < unscaled else (unscaled, np.zeros(n - 1))
 
 
-def disk_margin(Lw, omega) -> dict:
+def disk_margin(Lw, omega, closed_loop_stable: bool = True) -> dict:
     """Balanced (σ = 0) disk margin from loop responses ``Lw`` (len(omega), n, n) at ``omega``
     (see the module docstring; n = 1: the SISO disk margin).
 
@@ -246,7 +246,8 @@ def disk_margin(Lw, omega) -> dict:
     disk_phase_margin_deg 2 atan(α/2) in degrees, and the frequency (rad/s) where it is smallest.
     For n = 1 it equals ``control.disk_margins``'s balanced margin. Only the frequencies whose
     unscaled bound σ̄(S − I/2) exceeds the best scaled bound found so far are optimised (in
-    decreasing order of σ̄): the others cannot hold the maximum.
+    decreasing order of σ̄): the others cannot hold the maximum. An unstable closed loop has no
+    margin: α = 0.
     """
     Lw = np.asarray(Lw)
     omega = np.asarray(omega)
@@ -261,13 +262,14 @@ def disk_margin(Lw, omega) -> dict:
         mu, _ = mu_upper_bound(Ms[k])
         if mu > best:
             best, where = mu, int(k)
-    alpha = 1.0 / best
+    alpha = 1.0 / best if closed_loop_stable else 0.0
     return {"disk_margin": float(alpha), **disk_gain_phase(alpha),
             "frequency_rad_s": float(omega[where])}
 
 
 def disk_gain_phase(alpha: float) -> dict:
-    """Gain (dB) and phase (deg) margins of a balanced disk of size α (Seiler et al. 2020, eq. 9)."""
+    """Gain (dB) and phase (deg) margins of a balanced disk of size α (Seiler et al. 2020):
+    gain factors in [(1 − α/2)/(1 + α/2), (1 + α/2)/(1 − α/2)], phase ±2 atan(α/2)."""
     if alpha >= 2.0:
         return {"disk_gain_margin_db": math.inf, "disk_phase_margin_deg": 90.0}
     return {"disk_gain_margin_db": 20.0 * math.log10((1 + alpha / 2) / (1 - alpha / 2)),

@@ -8,6 +8,12 @@ every velocity is zero, so the damped and the undamped loop share their equilibr
 same numbers to the last digit where both settle); the damping only makes the unstable ones
 reachable. The linearisation (``cosim.linear.analysis``) is of the undamped loop.
 
+ACT and adaptation. The linear model holds ACT and I_adapt frozen; in the nonlinear loop ACT's
+outputs are cut for the same reason (:func:`cut_act_outputs`): after training, ACT (above its
+0.8 trigger at rest) otherwise keeps re-triggering adaptation of the spinal interneurons, a
+relaxation oscillation of a few tenths of a hertz that no linearisation about an equilibrium
+describes.
+
 Returning to it. Plant identification perturbs the FMU from the operating point many times.
 With ``canGetAndSetFMUstate`` the saved FMU state is restored (``Plant.get_state``/``set_state``);
 without it a fresh instance replays every input the plant received since its initialisation
@@ -140,6 +146,34 @@ def train(state: LoopState, seed: int = 1, **protocol_overrides) -> LoopState:
     return LoopState(net, plant, net.get_state(), plant.mark())
 
 
+def cut_act_outputs(net) -> int:
+    """Set every weight leaving ACT to 0 (what the ``act`` ablation builds), so no adaptation is
+    triggered (eq:decay) while the loop is held: the linear model holds ACT and I_adapt frozen,
+    and their relaxation oscillations (seconds long, thresholded) are outside it. Returns the
+    number of synapses cut."""
+    table = net.synapse_table()
+    act = set(net.unit_names[i] for i in net.populations.get("ACT", ()))
+    pairs = [(p, q) for p, q in zip(table["pre"], table["post"]) if p in act and q not in act]
+    if pairs:
+        net.set_weights([p for p, _ in pairs], [q for _, q in pairs], [0.0] * len(pairs))
+    return len(pairs)
+
+
+def prepare_hold(start: LoopState, multiplier: float, target_xy) -> np.ndarray:
+    """Restore ``start``; noise off, plasticity frozen, ACT's outputs cut, slopes × multiplier,
+    S_P = the resting S_A pattern at ``target_xy``. Returns that pattern."""
+    start.restore()
+    net, plant = start.net, start.plant
+    net.set_noise(False)
+    net.learning_rate_scale = 0.0
+    cut_act_outputs(net)
+    net.set_gain(multiplier, multiplier)
+    sp = target_patterns(net, [Presentation(0, "target", 1.0, tuple(target_xy), 0)],
+                         plant.plant, plant._args["parameters"])[tuple(target_xy)]
+    net.set_sp_target(sp)
+    return sp
+
+
 @dataclass
 class OperatingPoint:
     """The closed loop at rest (see the module docstring).
@@ -163,9 +197,10 @@ class OperatingPoint:
 
 
 def operating_point(start: LoopState, multiplier: float = 1.0, *, target_xy=(0.3, 0.3),
-                    max_settle_s: float = 120.0, tol: float = 1e-9) -> OperatingPoint:
+                    max_settle_s: float = 120.0, tol: float = 1e-6) -> OperatingPoint:
     """Bring the loop from ``start`` to rest with S_P = the resting S_A pattern at ``target_xy``
-    and the M and S_A slopes multiplied by ``multiplier`` (``Network.set_gain``).
+    and the M and S_A slopes multiplied by ``multiplier`` (``Network.set_gain``), noise off,
+    plasticity frozen, ACT's outputs cut (:func:`prepare_hold`).
 
     Settled: α changes by less than ``tol`` (peak to peak) over one second. Tries the damping
     gains of ``DAMPING_STEPS`` in turn from ``start``; raises OperatingPointError if none settles
@@ -175,13 +210,7 @@ def operating_point(start: LoopState, multiplier: float = 1.0, *, target_xy=(0.3
     pose = plant.plant.inverse_kinematics(*target_xy)
     last = math.inf
     for damping in DAMPING_STEPS:
-        start.restore()
-        net.set_noise(False)
-        net.learning_rate_scale = 0.0
-        net.set_gain(multiplier, multiplier)
-        sp = target_patterns(net, [Presentation(0, "target", 1.0, tuple(target_xy), 0)],
-                             plant.plant, plant._args["parameters"])[tuple(target_xy)]
-        net.set_sp_target(sp)
+        prepare_hold(start, multiplier, target_xy)
         plant.damping = damping
         loop = ClosedLoop(plant, net)
         per_second = round(1.0 / net.block_dt)
