@@ -621,7 +621,7 @@ def _fields_section(plan: PaperPlan, data: dict, errors: dict) -> list[str]:
              f"{p.fields_bootstrap_iterations} iterations, significant below the "
              f"{100 * p.fields_bootstrap_level:g} % quantile. The paper reports configuration 1's "
              "cord (C_1, the layout of configurations 1, 2, 3, 5) and configuration 4's.", "",
-             "| config | resting field | γ_global (deg) | paper | shuffled mean (deg) | paper | p | significant | γ_global, resting removed | shuffled, removed | |D(a+b)|/|D(a)+D(b)| |",
+             "| config | resting field | γ_global (deg) | paper | shuffled mean (deg) | paper | p | significant | γ_global, resting removed | shuffled, removed | magnitude ratio ‖D(a+b)‖ / ‖D(a) + D(b)‖ |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     if not plan.fields:
         return lines[:2] + ["Not run (--no-fields)."]

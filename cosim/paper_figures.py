@@ -93,7 +93,7 @@ def pd_polar_figure(analysis: dict, label: str) -> Figure:
 
 def pd_distribution_figure(panels) -> Figure:
     """Fig. 6: ``panels`` = [(label, pds (12, 2), main axis in degrees)]."""
-    fig = Figure(figsize=(4 * len(panels), 4.4), layout="constrained")
+    fig = Figure(figsize=(max(4 * len(panels), 7), 4.6), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, len(panels)))
     for ax, (label, pds, axis_deg) in zip(axes, panels):
         pds = np.asarray(pds, dtype=float)
@@ -114,7 +114,7 @@ def pd_distribution_figure(panels) -> Figure:
 
 def jpca_figure(panels) -> Figure:
     """Fig. 7: ``panels`` = [(label, projections (K, T, 2), window text)]."""
-    fig = Figure(figsize=(4 * len(panels), 4.4), layout="constrained")
+    fig = Figure(figsize=(max(4 * len(panels), 7), 4.6), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, len(panels)))
     for ax, (label, projections, window) in zip(axes, panels):
         proj = np.asarray(projections, dtype=float)
@@ -137,7 +137,7 @@ def mass_change_figure(panels) -> Figure:
     """Fig. 8: ``panels`` = {stage: [(label, paths dict)]} for the stages light and heavy."""
     stages = [s for s in ("light", "heavy") if panels.get(s)]
     n = max(len(panels[s]) for s in stages)
-    fig = Figure(figsize=(4 * n, 4.2 * len(stages)), layout="constrained")
+    fig = Figure(figsize=(max(4 * n, 7), 4.2 * len(stages)), layout="constrained")
     axes = np.atleast_2d(fig.subplots(len(stages), n, squeeze=False))
     colors = [f"C{k}" for k in range(10)]
     for row, stage in zip(axes, stages):
