@@ -481,18 +481,19 @@ def write_report(plan: PaperPlan, outcome: TaskRun, *, wall_s: float, field_erro
     task_wall = sum(float(r.get("wall_s") or 0.0) for r in outcome.results.values()
                     if isinstance(r, dict))
     p = plan.protocol
+    which = "**shortened** (not the paper's)" if plan.short else "the paper's"
+    ran_wall = sum(float(outcome.results[k].get("wall_s") or 0) for k in outcome.ran
+                   if isinstance(outcome.results.get(k), dict))
     lines = [
         "# Reproduction report: Verduzco-Flores & De Schutter (2022)", "",
         f"Configurations {', '.join(f'{CONFIG_NUMBERS.get(c, c)} {c}' for c in plan.configs)}; "
         f"seeds {_seed_text(plan.seeds)}; ablation seeds {_seed_text(plan.ablation_seeds)}; "
-        f"protocol: {'**shortened** (not the paper' + chr(39) + 's)' if plan.short else 'the paper' + chr(39) + 's'} "
-        f"({p.training_targets} × {p.training_presentation_s:g} s training, "
+        f"protocol: {which} ({p.training_targets} × {p.training_presentation_s:g} s training, "
         f"{p.center_out_targets} × {p.center_out_repetitions} center-out reaches of "
         f"{p.center_out_hold_s:g} s, drift {p.drift_targets} × {p.drift_repetitions}).", "",
         f"This call: {wall_s:.0f} s wall; tasks run now {len(outcome.ran)}, skipped as finished "
         f"{len(outcome.skipped)}, failed {len(outcome.failed)}; the tasks run now took "
-        f"{sum(float(outcome.results[k].get('wall_s') or 0) for k in outcome.ran if isinstance(outcome.results.get(k), dict)):.0f} s "
-        f"of worker time (all finished tasks: {task_wall:.0f} s).", "",
+        f"{ran_wall:.0f} s of worker time (all finished tasks: {task_wall:.0f} s).", "",
         "Like-with-like: the paper's numbers came from the original code, so the rows compare "
         "them with our `original` variants (docs/analysis.md); the paper's own definitions are "
         "in the second table. σ: population sd over trials (ddof 0).", "",
@@ -720,8 +721,13 @@ def plan_from_args(args) -> PaperPlan:
 
 
 def main_paper(args) -> int:
-    """``cosim paper``: run the plan, write the report; exit status 1 if a task failed."""
-    plan = plan_from_args(args)
+    """``cosim paper``: run the plan, write the report; exit status 1 if a task failed, 2 for
+    a bad command line (configuration, seeds, ablations or protocol)."""
+    try:
+        plan = plan_from_args(args)
+    except ValueError as error:      # ConfigError and ProtocolError are ValueErrors too
+        print(f"cosim paper: error: {error}", file=sys.stderr)
+        return 2
     outcome = run_paper(plan, scheduler=args.scheduler, workers=args.workers,
                         progress=not args.no_progress, run=not args.report_only)
     print(f"{outcome.report} ({outcome.wall_s:.0f} s; ran {len(outcome.tasks.ran)}, skipped "

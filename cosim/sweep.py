@@ -100,7 +100,8 @@ def run_tasks(tasks, *, scheduler: str | None = None, workers: int = 2, progress
     tasks = list(tasks)
     keys = [t.key for t in tasks]
     if len(set(keys)) != len(keys):
-        raise ValueError(f"task keys must be unique; repeated: {sorted({k for k in keys if keys.count(k) > 1})}")
+        repeated = sorted({k for k in keys if keys.count(k) > 1})
+        raise ValueError(f"task keys must be unique; repeated: {repeated}")
     outcome = TaskRun()
     todo = []
     for task in tasks:

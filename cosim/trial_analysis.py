@@ -34,9 +34,8 @@ import numpy as np
 
 from .analysis import (ORIGINAL_WINDOW_S, PAPER, PAPER_WINDOW_S, center_out_target_positions,
                        center_out_tuning, condition_average_traces, condition_means,
-                       contraction_directions,
-                       jpca_analysis, pd_angles, pd_drift_deg, preferred_directions, reach_means,
-                       required_contraction, vector_sum_directions)
+                       contraction_directions, jpca_analysis, pd_drift_deg, preferred_directions,
+                       reach_means, required_contraction, vector_sum_directions)
 from .metrics import presentation_rows, reach_profiles
 from .plant import Plant, inverse_kinematics
 from .protocols import Protocol, center_out_targets
@@ -257,8 +256,3 @@ def write_analysis(analysis: dict, path) -> Path:
     tmp.write_text(json.dumps(_jsonable(analysis)))
     tmp.replace(path)
     return path
-
-
-def pd_angles_deg(pds) -> np.ndarray:
-    """Angles of PD vectors in degrees, (-180, 180]."""
-    return np.degrees(pd_angles(np.asarray(pds, dtype=float)))

@@ -7,7 +7,8 @@ import os
 import pytest
 
 from cosim.paper import (ABLATIONS, PaperPlan, SHORT_PROTOCOL, add_paper_parser,
-                         applicable_ablations, comparison_rows, plan_from_args, run_paper)
+                         applicable_ablations, comparison_rows, main_paper, plan_from_args,
+                         run_paper)
 from cosim.protocols import load_protocol
 
 PROTOCOL = load_protocol(**{**SHORT_PROTOCOL, "fields_grid_points": 2})
@@ -99,3 +100,4 @@ def test_command_line_plan(tmp_path):
     assert full.protocol.training_targets == 16
     with pytest.raises(ValueError, match="unknown ablation"):
         plan_from_args(_parse("--ablations", "cerebellum"))
+    assert main_paper(_parse("--configs", "7")) == 2            # one-line error, no traceback
