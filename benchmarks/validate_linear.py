@@ -3,7 +3,9 @@
 For one configuration (default: the static network, untrained; ``--train-targets N``: after a
 training run of N presentations) this predicts the slope multiplier k* at which the linearised
 closed loop loses stability and the frequency there (``cosim.linear``), then sweeps k in the
-nonlinear co-simulation holding the center (``cosim.linear.validation``) and reports both.
+nonlinear co-simulation holding the center (reach and hold: amplitude and frequency of the
+hand's oscillation) and disturbing each equilibrium slightly (local: growth rate), and reports
+both (``cosim.linear.validation``).
 
     python benchmarks/validate_linear.py [--config static] [--seed 1] [--train-targets 0]
         [--presentation-s 40] [--multipliers 0.7,0.75,...] [--seconds 20] [--out results/linear_validation]
@@ -22,7 +24,7 @@ import numpy as np
 
 from cosim.linear.analysis import GainSearch
 from cosim.linear.operating import new_loop, train
-from cosim.linear.validation import simulated_onset
+from cosim.linear.validation import local_onset, simulated_onset
 
 
 def main() -> None:
@@ -43,19 +45,23 @@ def main() -> None:
     if args.train_targets:
         start = train(start, args.seed, training_targets=args.train_targets,
                       training_presentation_s=args.presentation_s)
-    predicted = GainSearch(start).onset(1.0)
+    search = GainSearch(start)
+    predicted = search.onset(1.0)
     k_pred = predicted["onset_multiplier"]
     if args.multipliers:
         ks = [float(x) for x in args.multipliers.split(",")]
     else:
         ks = list(np.round(k_pred * np.array([0.7, 0.8, 0.9, 0.95, 1.0, 1.05, 1.1, 1.2, 1.3, 1.4]), 4))
     simulated = simulated_onset(start, ks, seconds=args.seconds)
+    local = local_onset(search, np.round(k_pred * np.array([0.9, 0.95, 0.98, 1.02, 1.05, 1.1]), 4))
     result = {"config": args.config, "seed": args.seed, "train_targets": args.train_targets,
-              "predicted": predicted, "simulated": simulated, "wall_s": time.perf_counter() - wall}
-    k_sim, f_sim = simulated["onset_multiplier"], simulated["onset_frequency_hz"]
-    if k_sim is not None:
-        result["onset_error"] = abs(k_pred - k_sim) / k_sim
-        result["frequency_error"] = abs(predicted["onset_frequency_hz"] - f_sim) / f_sim
+              "predicted": predicted, "simulated": simulated, "local": local,
+              "wall_s": time.perf_counter() - wall}
+    for key, sim in (("reach_hold", simulated), ("local", local)):
+        k_sim, f_sim = sim["onset_multiplier"], sim["onset_frequency_hz"]
+        if k_sim is not None:
+            result[f"{key}_onset_error"] = abs(k_pred - k_sim) / k_sim
+            result[f"{key}_frequency_error"] = abs(predicted["onset_frequency_hz"] - f_sim) / f_sim
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     name = f"{args.config}_seed{args.seed}_train{args.train_targets}.json"
@@ -64,12 +70,19 @@ def main() -> None:
     for row in simulated["sweep"]:
         print(f"{row['multiplier']:7.4f} {1e3 * row['amplitude_m']:15.4f} {row['growth']:7.3f} "
               f"{row['frequency_hz']:7.3f} {row['sustained']}")
+    print(f"{'k':>7} {'growth (1/s)':>13} {'f (Hz)':>7}   (small disturbance of the equilibrium)")
+    for row in local["sweep"]:
+        print(f"{row['multiplier']:7.4f} {row['growth_per_s']:13.4f} {row['frequency_hz']:7.3f}")
     print(f"predicted onset k* = {k_pred:.4f} at {predicted['onset_frequency_hz']:.3f} Hz")
-    if k_sim is not None:
-        print(f"simulated onset k* = {k_sim:.4f} at {f_sim:.3f} Hz; errors: onset "
-              f"{100 * result['onset_error']:.1f} %, frequency {100 * result['frequency_error']:.1f} %")
-    else:
-        print("simulated onset: fewer than two sustained oscillations in the sweep")
+    for key, sim in (("reach and hold", simulated), ("local", local)):
+        tag = key.replace(" and ", "_").replace(" ", "_")
+        if sim["onset_multiplier"] is not None:
+            print(f"simulated onset ({key}) k* = {sim['onset_multiplier']:.4f} at "
+                  f"{sim['onset_frequency_hz']:.3f} Hz; errors: onset "
+                  f"{100 * result[tag + '_onset_error']:.1f} %, frequency "
+                  f"{100 * result[tag + '_frequency_error']:.1f} %")
+        else:
+            print(f"simulated onset ({key}): not bracketed by the sweep")
     print(f"wall {result['wall_s']:.1f} s -> {out / name}")
 
 

@@ -114,7 +114,7 @@ def test_sign_convention_stable_below_and_unstable_above_the_onset(start, op, pl
     warnings.simplefilter("ignore", UserWarning)
     low = loop_model(op, plant_model=plant_model)
     assert low.spectral_radius < 1.0
-    high = loop_model(operating_point(start, 1.2))
+    high = loop_model(operating_point(start, 1.2), steps=200)
     assert high.spectral_radius > 1.0
     # the unstable pair oscillates near the simulated 0.6 Hz, not at DC or Nyquist
     assert 0.3 < high.critical_frequency_hz < 1.2

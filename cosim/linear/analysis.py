@@ -20,9 +20,9 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .brain_model import BrainModel, LinearisationError, linearise_brain
-from .margins import (closed_loop_poles, frequency_grid, frequency_response,
+from .margins import (closed_loop_poles, disk_margin, frequency_grid, frequency_response,
                       negative_feedback_loop, singular_values, system_margins)
-from .operating import LoopState, OperatingPoint, OperatingPointError, operating_point
+from .operating import LoopState, OperatingPoint, operating_point
 from .plant_id import PlantModel, identify_plant
 
 MUSCLES = tuple(f"alpha{i}" for i in range(6))
@@ -119,29 +119,30 @@ class GainSearch:
                 lo, hi = lo / factor, lo
                 if lo < k_min:
                     raise LinearisationError(f"the loop is unstable down to multiplier {k_min:g}")
-        try:
-            k_star = brentq(lambda k: self.radius(k) - 1.0, lo, hi, rtol=rtol, xtol=1e-6)
-        except OperatingPointError:
-            raise
+        k_star = brentq(lambda k: self.radius(k) - 1.0, lo, hi, rtol=rtol, xtol=1e-6)
         m = self.model(k_star)
         return {"onset_multiplier": float(k_star), "onset_frequency_hz": m.critical_frequency_hz,
                 "bracket": [lo, hi], "evaluations": len(self.models)}
 
+    def disk_phase_margin(self, k: float) -> float:
+        """Multiloop disk-based phase margin (deg) at multiplier k: the phase every muscle
+        channel can take at once, independently, with the closed loop still stable."""
+        m = self.model(k)
+        omega = frequency_grid(m.L.dt)
+        return disk_margin(frequency_response(m.L, omega), omega,
+                           m.spectral_radius < 1.0)["disk_phase_margin_deg"]
+
     def multiplier_for_phase_margin(self, target_deg: float, k_hi: float, *,
                                     k_lo: float | None = None, rtol: float = 2e-3) -> dict:
-        """Multiplier k in (k_lo, k_hi) whose worst loop-at-a-time phase margin is
-        ``target_deg`` (the phase margin falls as k grows; k_hi: the onset)."""
-        def pm(k):
-            return margins_report(self.model(k))["worst_channel"]["phase_margin_deg"]
-
+        """Multiplier k below the onset ``k_hi`` whose multiloop disk phase margin is
+        ``target_deg`` (it falls to 0 at the onset). The classical loop-at-a-time phase margin
+        does not serve here: most muscle channels have no gain crossover at all."""
+        if not 0.0 < target_deg < 90.0:
+            raise LinearisationError(f"a disk phase margin must lie in (0, 90) deg, got {target_deg:g}")
         lo = k_hi / 2.0 if k_lo is None else k_lo
-        while pm(lo) < target_deg:
+        while self.disk_phase_margin(lo) < target_deg:
             lo /= 2.0
-            if lo < 1e-3:
+            if lo < 1e-2:
                 raise LinearisationError(f"no multiplier gives a phase margin of {target_deg:g} deg")
-        hi = k_hi
-        if pm(hi) >= target_deg:
-            raise LinearisationError(f"the phase margin at multiplier {hi:g} is still above "
-                                     f"{target_deg:g} deg")
-        k = brentq(lambda x: pm(x) - target_deg, lo, hi, rtol=rtol, xtol=1e-6)
-        return {"multiplier": float(k), "phase_margin_deg": pm(k)}
+        k = brentq(lambda x: self.disk_phase_margin(x) - target_deg, lo, k_hi, rtol=rtol, xtol=1e-6)
+        return {"multiplier": float(k), "disk_phase_margin_deg": self.disk_phase_margin(k)}

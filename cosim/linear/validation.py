@@ -10,7 +10,12 @@ hand's oscillation is measured over the second half:
 * frequency: peak of the Hann-windowed spectrum of the detrended hand coordinates, zero-padded
   ×16 and refined by parabolic interpolation.
 
-Simulated onset: past a supercritical Hopf bifurcation the limit cycle's squared amplitude grows
+Two simulated onsets:
+
+* local (:func:`local_onset`): from the equilibrium at each k, one exchange with α* + 10⁻³,
+  then the undamped loop runs free; the growth rate of the hand's deviation crosses zero at the
+  onset. This is the quantity the linearisation predicts.
+* reach and hold (:func:`simulated_onset`): past a supercritical Hopf bifurcation the limit cycle's squared amplitude grows
 linearly with k − k*; k* is where the straight line through the squared amplitudes of the
 sustained oscillations nearest the onset (at most 3) crosses zero. This is slow (tens of
 simulated seconds per multiplier), so it is a function for ``benchmarks/validate_linear.py``
@@ -82,4 +87,43 @@ def simulated_onset(start: LoopState, multipliers, *, target_xy=(0.3, 0.3),
         slope, intercept = np.polyfit(ks, a2, 1)
         out["onset_multiplier"] = float(-intercept / slope) if slope > 0 else None
         out["onset_frequency_hz"] = near[0]["frequency_hz"]
+    return out
+
+
+def local_growth(op, *, seconds: float = 30.0, kick: float = 1e-3) -> dict:
+    """Growth rate (1/s) and frequency (Hz) of a small disturbance of the equilibrium ``op``
+    (``cosim.linear.operating.OperatingPoint``) in the undamped nonlinear loop: one exchange
+    with α* + ``kick``, then the loop runs free; the rate is the slope of the log of the hand's
+    per-second peak deviation over the last two thirds."""
+    net, plant = op.net, op.plant
+    plant.restore(op.mark)
+    plant.plant.exchange(op.alpha + kick, net.block_dt)
+    loop = ClosedLoop(plant, net)
+    per_second = round(1.0 / net.block_dt)
+    dev = np.empty((round(seconds) * per_second, 2))
+    for i in range(dev.shape[0]):
+        loop.run(1)
+        dev[i] = plant.record()[0:2] - op.hand
+    plant.restore(op.mark)
+    peaks = np.max(np.abs(dev).reshape(-1, per_second, 2), axis=(1, 2))
+    first = peaks.size // 3
+    t = np.arange(first, peaks.size)
+    rate = float(np.polyfit(t, np.log(peaks[first:]), 1)[0])
+    return {"growth_per_s": rate, "frequency_hz": oscillation(dev, net.block_dt)["frequency_hz"]}
+
+
+def local_onset(search, multipliers, **options) -> dict:
+    """Growth rate of a small disturbance at each multiplier (the equilibria of ``search``, a
+    ``cosim.linear.analysis.GainSearch``) and the multiplier where it crosses zero (linear
+    interpolation between the two bracketing multipliers), with the frequency there."""
+    rows = []
+    for k in sorted(float(m) for m in multipliers):
+        rows.append({"multiplier": k, **local_growth(search.model(k).op, **options)})
+    out = {"sweep": rows, "onset_multiplier": None, "onset_frequency_hz": None}
+    for a, b in zip(rows, rows[1:]):
+        if a["growth_per_s"] < 0.0 <= b["growth_per_s"]:
+            w = -a["growth_per_s"] / (b["growth_per_s"] - a["growth_per_s"])
+            out["onset_multiplier"] = a["multiplier"] + w * (b["multiplier"] - a["multiplier"])
+            out["onset_frequency_hz"] = a["frequency_hz"] + w * (b["frequency_hz"] - a["frequency_hz"])
+            break
     return out

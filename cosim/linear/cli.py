@@ -1,0 +1,154 @@
+"""``cosim linear``: margins of the linearised loop, the oscillation onset and the auto-gain.
+
+    cosim linear [--config NAME] [--pose Q1 Q2] [--plant FMU] [--target-phase-margin DEG]
+                 [--out DIR] [--json]
+
+Prints a margins table at the analysed multiplier (default 1: the paper's slopes), the onset
+multiplier and frequency, and (with ``--target-phase-margin``) the proposed multiplier; writes
+``linear.json`` and the plots into ``--out``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from pathlib import Path
+
+from .analysis import MUSCLES, GainSearch, margins_report
+from .operating import new_loop, train
+from .plots import loop_plots
+
+
+def add_linear_parser(subparsers):
+    """Add the ``linear`` subcommand to ``cosim``'s subparsers; returns its parser."""
+    cmd = subparsers.add_parser("linear", help="linearised loop gain, stability margins, onset "
+                                               "of oscillations and auto-gain (python-control)")
+    cmd.add_argument("--config", default="static",
+                     help="spinal|cortical|static|synergistic|mixed, 1-5, or a TOML path")
+    cmd.add_argument("--seed", type=int, default=1)
+    cmd.add_argument("--pose", type=float, nargs=2, metavar=("Q1", "Q2"), default=None,
+                     help="operating pose: shoulder and elbow angles (rad); default the center "
+                          "(0.3, 0.3) m")
+    cmd.add_argument("--plant", default=None, help="plant FMU (default models/arm6.fmu)")
+    cmd.add_argument("--port-map", default=None, help="port map TOML of the plant")
+    cmd.add_argument("--multiplier", type=float, default=1.0,
+                     help="slope multiplier of M and S_A to analyse (default 1: the paper's)")
+    cmd.add_argument("--train-targets", type=int, default=0,
+                     help="linearise after a training run of N presentations (default 0)")
+    cmd.add_argument("--presentation-s", type=float, default=None,
+                     help="length of each training presentation (default the protocol's 40 s)")
+    cmd.add_argument("--target-phase-margin", type=float, default=None, metavar="DEG",
+                     help="propose the multiplier whose multiloop disk phase margin is DEG")
+    cmd.add_argument("--out", default="results/linear", help="folder for linear.json and plots")
+    cmd.add_argument("--json", action="store_true", help="print the JSON summary")
+    cmd.set_defaults(func=main_linear)
+    return cmd
+
+
+def _finite(x):
+    return x if isinstance(x, (int, str, bool)) or x is None or math.isfinite(x) else str(x)
+
+
+def _clean(obj):
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if hasattr(obj, "item"):
+        obj = obj.item()
+    return _finite(obj) if isinstance(obj, (int, float)) else obj
+
+
+def main_linear(args) -> int:
+    """Run the analysis described by parsed ``args`` (see :func:`add_linear_parser`)."""
+    warnings.simplefilter("ignore", UserWarning)     # python-control's FRD interpolation notes
+    start = new_loop(args.config, args.seed, pose=args.pose, plant_path=args.plant,
+                     port_map=args.port_map)
+    try:
+        plant = start.plant.plant
+        target = plant.forward_kinematics(*args.pose) if args.pose else (0.3, 0.3)
+        if args.train_targets:
+            overrides = {"training_targets": args.train_targets}
+            if args.presentation_s is not None:
+                overrides["training_presentation_s"] = args.presentation_s
+            start = train(start, args.seed, **overrides)
+        search = GainSearch(start, target_xy=tuple(target))
+        model = search.model(args.multiplier)
+        report = margins_report(model)
+        onset = search.onset(args.multiplier)
+        proposal = None
+        if args.target_phase_margin is not None:
+            proposal = search.multiplier_for_phase_margin(args.target_phase_margin,
+                                                          onset["onset_multiplier"])
+        label = f"({start.net.config.name}, k = {args.multiplier:g})"
+        plots = loop_plots(model, args.out, gain_search=search, label=label)
+        worst, disk = report["worst_channel"], report["multiloop_disk"]
+        summary = {
+            "config": start.net.config.name, "seed": args.seed, "target_xy": list(target),
+            "multiplier": args.multiplier, "train_targets": args.train_targets,
+            "gain_margin": worst["gain_margin"], "phase_margin_deg": worst["phase_margin_deg"],
+            "delay_margin_s": worst["delay_margin_s"], "disk_margin": disk["disk_margin"],
+            "disk_gain_margin_db": disk["disk_gain_margin_db"],
+            "disk_phase_margin_deg": disk["disk_phase_margin_deg"],
+            "closed_loop_stable": report["closed_loop_stable"],
+            "spectral_radius": report["spectral_radius"],
+            "onset_multiplier": onset["onset_multiplier"],
+            "onset_frequency_hz": onset["onset_frequency_hz"],
+            "paper_slopes_over_onset": 1.0 / onset["onset_multiplier"],
+            "proposed_multiplier": None if proposal is None else proposal["multiplier"],
+            "target_phase_margin_deg": args.target_phase_margin,
+            "operating_point": {"hand": model.op.hand.tolist(), "alpha": model.op.alpha.tolist(),
+                                "damping": model.op.damping, "settle_s": model.op.settle_s},
+            "models": {"plant_order": model.plant.system.nstates,
+                       "plant_realization_error": model.plant.realization_error,
+                       "plant_nonlinearity": model.plant.nonlinearity,
+                       "plant_method": model.plant.method,
+                       "brain_order": model.brain.reduced.nstates,
+                       "brain_reduction_error": model.brain.reduction_error,
+                       "brain_steady_residual": model.brain.steady_residual},
+            "loop_at_a_time": report["loop_at_a_time"],
+            "plots": [str(p) for p in plots],
+        }
+    finally:
+        start.plant.close()
+    summary = _clean(summary)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "linear.json").write_text(json.dumps(summary, indent=2))
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(format_table(summary))
+    return 0
+
+
+def format_table(summary: dict) -> str:
+    """The margins table printed by ``cosim linear``."""
+    lines = [f"cosim linear: {summary['config']} (seed {summary['seed']}), target "
+             f"{tuple(round(v, 3) for v in summary['target_xy'])} m, slope multiplier "
+             f"{summary['multiplier']:g}",
+             f"{'channel':8} {'GM':>8} {'PM (deg)':>9} {'delay (ms)':>10} {'disk α':>7} "
+             f"{'disk GM (dB)':>12} {'disk PM':>8}"]
+    for name in MUSCLES:
+        m = summary["loop_at_a_time"][name]
+        lines.append(f"{name:8} {_fmt(m['gain_margin'])} {_fmt(m['phase_margin_deg'], 9)} "
+                     f"{_fmt(m['delay_margin_s'], 10, 1e3)} {_fmt(m['disk_margin'], 7)} "
+                     f"{_fmt(m['disk_gain_margin_db'], 12)} {_fmt(m['disk_phase_margin_deg'])}")
+    lines.append(f"multiloop disk margin α = {summary['disk_margin']:.4f} "
+                 f"(±{_fmt(summary['disk_gain_margin_db'], 0).strip()} dB, "
+                 f"±{summary['disk_phase_margin_deg']:.2f} deg in every channel at once)")
+    lines.append(f"closed loop {'stable' if summary['closed_loop_stable'] else 'UNSTABLE'}: "
+                 f"spectral radius {summary['spectral_radius']:.5f} per 10 ms")
+    lines.append(f"oscillation onset at multiplier {summary['onset_multiplier']:.4f}, "
+                 f"{summary['onset_frequency_hz']:.3f} Hz; the paper's slopes are "
+                 f"{summary['paper_slopes_over_onset']:.3f} x the onset")
+    if summary["proposed_multiplier"] is not None:
+        lines.append(f"multiplier for a {summary['target_phase_margin_deg']:g} deg disk phase "
+                     f"margin: {summary['proposed_multiplier']:.4f}")
+    return "\n".join(lines)
+
+
+def _fmt(x, width: int = 8, scale: float = 1.0) -> str:
+    if isinstance(x, str) or x is None or not math.isfinite(x):
+        return f"{'inf' if x in ('inf', math.inf) else str(x):>{width}}"
+    return f"{x * scale:{width}.3f}"
