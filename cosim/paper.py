@@ -491,8 +491,8 @@ def write_report(plan: PaperPlan, outcome: TaskRun, *, wall_s: float, field_erro
         f"protocol: {which} ({p.training_targets} × {p.training_presentation_s:g} s training, "
         f"{p.center_out_targets} × {p.center_out_repetitions} center-out reaches of "
         f"{p.center_out_hold_s:g} s, drift {p.drift_targets} × {p.drift_repetitions}).", "",
-        f"This call, up to this report: {wall_s:.0f} s wall; tasks run now {len(outcome.ran)}, skipped as finished "
-        f"{len(outcome.skipped)}, failed {len(outcome.failed)}; the tasks run now took "
+        f"This call, up to this report: {wall_s:.0f} s wall; tasks run now {len(outcome.ran)}, "
+        f"skipped as finished {len(outcome.skipped)}, failed {len(outcome.failed)}; the tasks run now took "
         f"{ran_wall:.0f} s of worker time (all finished tasks: {task_wall:.0f} s).", "",
         "Like-with-like: the paper's numbers came from the original code, so the rows compare "
         "them with our `original` variants (docs/analysis.md); the paper's own definitions are "
