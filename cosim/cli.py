@@ -2,6 +2,8 @@
 
     cosim run [--config NAME|PATH] [--seed N] [--out DIR] [--plant FMU]   the main job
     cosim sweep --configs A,B --seeds 1-10 [--workers 2] [--scheduler ADDR] seeds x configs
+    cosim paper [--configs 1,2,3,4,5] [--seeds 20] [--scheduler ADDR] [--out DIR]  the study
+    cosim validate-plant FMU [--port-map TOML]                            check a plant
     cosim info --config NAME [--json]                                     network summary
     cosim build-fmu [--force] [--out FMU]                                 build the plant FMU
     cosim demo [--out DIR]                                                open-loop plant demo
@@ -139,7 +141,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_protocol_options(sweep)
     sweep.set_defaults(func=_cmd_sweep)
 
+    from .paper import add_paper_parser
     from .portmap import add_validate_arguments, main_validate
+
+    add_paper_parser(sub)
 
     validate = sub.add_parser("validate-plant", help="check a plant FMU against its port map")
     add_validate_arguments(validate)
