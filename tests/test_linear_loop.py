@@ -65,18 +65,21 @@ def test_reset_and_replay_gives_the_state_save_model():
     assert np.max(np.abs(a - b)) <= 1e-9 * np.max(np.abs(b))
 
 
-def test_virtual_damping_keeps_the_equilibrium(start, op):
+def test_virtual_damping_keeps_the_equilibrium(start):
     """Where the undamped loop settles too, it settles at the same point."""
     from cosim.linear import operating
 
+    damped = operating_point(start, STABLE_K, tol=1e-10)
     saved = operating.DAMPING_STEPS
     operating.DAMPING_STEPS = (0.0,)
     try:
-        undamped = operating_point(start, STABLE_K)
+        undamped = operating_point(start, STABLE_K, tol=1e-10)
     finally:
         operating.DAMPING_STEPS = saved
-    assert np.max(np.abs(undamped.alpha - op.alpha)) < 1e-8
-    assert np.max(np.abs(undamped.afferents - op.afferents)) < 1e-7
+    # both settled to 1e-10 per second; the slowest closed-loop mode (0.995 per 10 ms) leaves
+    # them within ~1e-9 of the equilibrium
+    assert np.max(np.abs(undamped.alpha - damped.alpha)) < 1e-8
+    assert np.max(np.abs(undamped.afferents - damped.afferents)) < 1e-7
 
 
 def test_lifted_brain_matches_the_nonlinear_brain_step_response():

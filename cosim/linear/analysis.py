@@ -57,6 +57,7 @@ def loop_model(op: OperatingPoint, *, slope_scale: float = 1.0, plant_model=None
     ``slope_scale`` multiplies the M and S_A slopes in the brain's linear model only (the
     operating point stays): used to interpolate between operating points, not for the onset.
     """
+    op.restore()
     pm = plant_model if plant_model is not None else identify_plant(op, **plant_options)
     bm = linearise_brain(op.net, op.afferents, slope_scale=slope_scale)
     L = negative_feedback_loop(pm.system, bm.reduced, delay_samples=1)

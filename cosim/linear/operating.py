@@ -194,6 +194,13 @@ class OperatingPoint:
     damping: float
     settle_s: float
     residual: float
+    brain_state: dict = field(default=None, repr=False)
+
+    def restore(self) -> None:
+        """Put brain and plant back to this operating point (the network object is shared by
+        every operating point found from the same start)."""
+        self.net.set_state(self.brain_state)
+        self.plant.restore(self.mark)
 
 
 def operating_point(start: LoopState, multiplier: float = 1.0, *, target_xy=(0.3, 0.3),
@@ -227,7 +234,7 @@ def operating_point(start: LoopState, multiplier: float = 1.0, *, target_xy=(0.3
                 net=net, plant=plant, mark=plant.mark(), multiplier=float(multiplier),
                 target_xy=tuple(target_xy), pose=tuple(pose), alpha=recent[-1].copy(),
                 afferents=plant.afferents(), hand=plant.record()[0:2].copy(), damping=damping,
-                settle_s=float(second), residual=last)
+                settle_s=float(second), residual=last, brain_state=net.get_state())
     raise OperatingPointError(
         f"the closed loop at slope multiplier {multiplier:g} does not come to rest at "
         f"{tuple(target_xy)} within {max_settle_s:g} s even with virtual damping "

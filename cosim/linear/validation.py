@@ -96,7 +96,7 @@ def local_growth(op, *, seconds: float = 30.0, kick: float = 1e-3) -> dict:
     with α* + ``kick``, then the loop runs free; the rate is the slope of the log of the hand's
     per-second peak deviation over the last two thirds."""
     net, plant = op.net, op.plant
-    plant.restore(op.mark)
+    op.restore()
     plant.plant.exchange(op.alpha + kick, net.block_dt)
     loop = ClosedLoop(plant, net)
     per_second = round(1.0 / net.block_dt)
@@ -104,7 +104,7 @@ def local_growth(op, *, seconds: float = 30.0, kick: float = 1e-3) -> dict:
     for i in range(dev.shape[0]):
         loop.run(1)
         dev[i] = plant.record()[0:2] - op.hand
-    plant.restore(op.mark)
+    op.restore()
     peaks = np.max(np.abs(dev).reshape(-1, per_second, 2), axis=(1, 2))
     first = peaks.size // 3
     t = np.arange(first, peaks.size)
