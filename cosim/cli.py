@@ -4,6 +4,7 @@
     cosim sweep --configs A,B --seeds 1-10 [--workers 2] [--scheduler ADDR] seeds x configs
     cosim paper [--configs 1,2,3,4,5] [--seeds 20] [--scheduler ADDR] [--out DIR]  the study
     cosim validate-plant FMU [--port-map TOML]                            check a plant
+    cosim linear [--config NAME] [--pose Q1 Q2] [--target-phase-margin DEG] loop gain, margins
     cosim info --config NAME [--json]                                     network summary
     cosim build-fmu [--force] [--out FMU]                                 build the plant FMU
     cosim demo [--out DIR]                                                open-loop plant demo
@@ -141,10 +142,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_protocol_options(sweep)
     sweep.set_defaults(func=_cmd_sweep)
 
+    from .linear import add_linear_parser
     from .paper import add_paper_parser
     from .portmap import add_validate_arguments, main_validate
 
     add_paper_parser(sub)
+    add_linear_parser(sub)
 
     validate = sub.add_parser("validate-plant", help="check a plant FMU against its port map")
     add_validate_arguments(validate)
@@ -173,6 +176,7 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     errors: list[type[BaseException]] = [FileNotFoundError]
     for module, name in (("brain", "ConfigError"), ("cosim.plant", "PlantError"),
                          ("cosim.portmap", "PlantValidationError"), ("plant_fmu.build", "BuildError"),
+                         ("cosim.linear.brain_model", "LinearisationError"),
                          ("cosim.protocols", "ProtocolError"), ("cosim.loop", "CoSimulationError")):
         try:
             errors.append(getattr(__import__(module, fromlist=[name]), name))
