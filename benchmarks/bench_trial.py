@@ -27,6 +27,17 @@ from cosim.record import RunWriter
 import numpy as np
 
 
+class TimedPlant:
+    """The plant as the loop sees it, with ``exchange`` timed (Plant has __slots__, so its bound
+    methods cannot be replaced on the instance); everything else is delegated."""
+
+    def __init__(self, plant, timer):
+        self._plant, self.exchange = plant, timer
+
+    def __getattr__(self, name):
+        return getattr(self._plant, name)
+
+
 class Timed:
     """Wrap a bound method, accumulating its wall time."""
 
@@ -67,9 +78,8 @@ def main() -> None:
                            plant_signal_names=list(plant.RECORDED_OUTPUT_NAMES))
         timers = {"plant + exchange": Timed(plant.exchange), "brain": Timed(net.step_block),
                   "recording": Timed(writer.append_block)}
-        plant.exchange, net.step_block, writer.append_block = (
-            timers["plant + exchange"], timers["brain"], timers["recording"])
-        loop = ClosedLoop(plant, net, writer)
+        net.step_block, writer.append_block = timers["brain"], timers["recording"]
+        loop = ClosedLoop(TimedPlant(plant, timers["plant + exchange"]), net, writer)
         flush = Timed(writer.flush)
         simulated = 0.0
         start = time.perf_counter()
