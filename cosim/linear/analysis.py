@@ -8,7 +8,8 @@ python-control's negative-feedback convention; the closed-loop poles are those o
 co-simulation's linearisation at the 10 ms exchange.
 
 Slope multiplier k: ``Network.set_gain(k, k)`` (β of M and S_A; S_P's pattern follows, as in
-``sp_pattern_from_II``). Every evaluation at a new k re-finds the operating point (which moves
+``sp_pattern_from_II``), or on the M or the S_A slopes alone (``knob``,
+``cosim.linear.operating.slope_scales``). Every evaluation at a new k re-finds the operating point (which moves
 with k) and re-identifies plant and brain there.
 """
 from __future__ import annotations
@@ -40,6 +41,19 @@ class LoopModel:
     @property
     def spectral_radius(self) -> float:
         return float(np.max(np.abs(self.poles)))
+
+    @property
+    def growth_per_s(self) -> float:
+        """Growth rate σ = ln ρ / h (1/s) of the least stable closed-loop mode: a disturbance
+        grows as e^{σt} (decays for σ < 0)."""
+        return math.log(self.spectral_radius) / self.L.dt
+
+    def least_stable_pairs(self, n: int = 3) -> list:
+        """(radius per exchange, frequency Hz) of the ``n`` least stable oscillatory pole pairs
+        (one pole of each conjugate pair, Im > 0), least stable first."""
+        upper = self.poles[self.poles.imag > 1e-12]
+        upper = upper[np.argsort(-np.abs(upper))][:n]
+        return [(float(abs(p)), float(np.angle(p)) / (2.0 * math.pi * self.L.dt)) for p in upper]
 
     @property
     def critical_frequency_hz(self) -> float:
@@ -91,13 +105,14 @@ class GainSearch:
     """Closed-loop spectral radius as a function of the slope multiplier, memoised."""
     start: LoopState
     target_xy: tuple = (0.3, 0.3)
+    knob: str = "both"
     plant_options: dict = field(default_factory=dict)
     models: dict = field(default_factory=dict)
 
     def model(self, k: float) -> LoopModel:
         key = round(float(k), 10)
         if key not in self.models:
-            op = operating_point(self.start, key, target_xy=self.target_xy)
+            op = operating_point(self.start, key, target_xy=self.target_xy, knob=self.knob)
             self.models[key] = loop_model(op, **self.plant_options)
         return self.models[key]
 

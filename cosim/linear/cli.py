@@ -1,7 +1,8 @@
 """``cosim linear``: margins of the linearised loop, the oscillation onset and the auto-gain.
 
     cosim linear [--config NAME] [--pose Q1 Q2] [--plant FMU] [--target-phase-margin DEG]
-                 [--out DIR] [--json]
+                 [--out DIR] [--json] [--seed N] [--multiplier K] [--knob both|m|sa]
+                 [--train-targets N] [--presentation-s S] [--port-map TOML]
 
 Prints a margins table at the analysed multiplier (default 1: the paper's slopes), the onset
 multiplier and frequency, and (with ``--target-phase-margin``) the proposed multiplier; writes
@@ -15,7 +16,7 @@ import warnings
 from pathlib import Path
 
 from .analysis import MUSCLES, GainSearch, margins_report
-from .operating import new_loop, train
+from .operating import KNOBS, new_loop, slope_scales, train
 from .plots import loop_plots
 
 
@@ -32,9 +33,13 @@ def add_linear_parser(subparsers):
     cmd.add_argument("--plant", default=None, help="plant FMU (default models/arm6.fmu)")
     cmd.add_argument("--port-map", default=None, help="port map TOML of the plant")
     cmd.add_argument("--multiplier", type=float, default=1.0,
-                     help="slope multiplier of M and S_A to analyse (default 1: the paper's)")
+                     help="slope multiplier to analyse (default 1: the paper's slopes)")
+    cmd.add_argument("--knob", choices=tuple(KNOBS), default="both",
+                     help="which slopes the multiplier scales: M and S_A (both, the paper's "
+                          "gain knob), M alone (m) or S_A alone (sa)")
     cmd.add_argument("--train-targets", type=int, default=0,
-                     help="linearise after a training run of N presentations (default 0)")
+                     help="linearise after a training run of N presentations at the analysed "
+                          "slopes (default 0)")
     cmd.add_argument("--presentation-s", type=float, default=None,
                      help="length of each training presentation (default the protocol's 40 s)")
     cmd.add_argument("--target-phase-margin", type=float, default=None, metavar="DEG",
@@ -71,8 +76,9 @@ def main_linear(args) -> int:
             overrides = {"training_targets": args.train_targets}
             if args.presentation_s is not None:
                 overrides["training_presentation_s"] = args.presentation_s
+            start.net.set_gain(*slope_scales(args.multiplier, args.knob))
             start = train(start, args.seed, **overrides)
-        search = GainSearch(start, target_xy=tuple(target))
+        search = GainSearch(start, target_xy=tuple(target), knob=args.knob)
         model = search.model(args.multiplier)
         report = margins_report(model)
         onset = search.onset(args.multiplier)
@@ -80,12 +86,13 @@ def main_linear(args) -> int:
         if args.target_phase_margin is not None:
             proposal = search.multiplier_for_phase_margin(args.target_phase_margin,
                                                           onset["onset_multiplier"])
-        label = f"({start.net.config.name}, k = {args.multiplier:g})"
+        label = f"({start.net.config.name}, k = {args.multiplier:g}, {args.knob})"
         plots = loop_plots(model, args.out, gain_search=search, label=label)
         worst, disk = report["worst_channel"], report["multiloop_disk"]
         summary = {
             "config": start.net.config.name, "seed": args.seed, "target_xy": list(target),
-            "multiplier": args.multiplier, "train_targets": args.train_targets,
+            "plant": str(plant.fmu_path), "multiplier": args.multiplier, "knob": args.knob,
+            "train_targets": args.train_targets,
             "gain_margin": worst["gain_margin"], "phase_margin_deg": worst["phase_margin_deg"],
             "delay_margin_s": worst["delay_margin_s"], "disk_margin": disk["disk_margin"],
             "disk_gain_margin_db": disk["disk_gain_margin_db"],
@@ -95,6 +102,8 @@ def main_linear(args) -> int:
             "onset_multiplier": onset["onset_multiplier"],
             "onset_frequency_hz": onset["onset_frequency_hz"],
             "paper_slopes_over_onset": 1.0 / onset["onset_multiplier"],
+            "least_stable_pairs": [{"radius": r, "frequency_hz": f}
+                                   for r, f in model.least_stable_pairs()],
             "proposed_multiplier": None if proposal is None else proposal["multiplier"],
             "target_phase_margin_deg": args.target_phase_margin,
             "operating_point": {"hand": model.op.hand.tolist(), "alpha": model.op.alpha.tolist(),
@@ -125,8 +134,9 @@ def main_linear(args) -> int:
 def format_table(summary: dict) -> str:
     """The margins table printed by ``cosim linear``."""
     lines = [f"cosim linear: {summary['config']} (seed {summary['seed']}), target "
-             f"{tuple(round(v, 3) for v in summary['target_xy'])} m, slope multiplier "
-             f"{summary['multiplier']:g}",
+             f"{tuple(round(v, 3) for v in summary['target_xy'])} m, plant "
+             f"{Path(summary['plant']).name}, slope multiplier {summary['multiplier']:g} "
+             f"({KNOBS[summary['knob']]})",
              f"{'channel':8} {'GM':>8} {'PM (deg)':>9} {'delay (ms)':>10} {'disk α':>7} "
              f"{'disk GM (dB)':>12} {'disk PM':>8}"]
     for name in MUSCLES:
@@ -139,6 +149,8 @@ def format_table(summary: dict) -> str:
                  f"±{summary['disk_phase_margin_deg']:.2f} deg in every channel at once)")
     lines.append(f"closed loop {'stable' if summary['closed_loop_stable'] else 'UNSTABLE'}: "
                  f"spectral radius {summary['spectral_radius']:.5f} per 10 ms")
+    lines.append("least stable pole pairs: " + ", ".join(
+        f"{p['radius']:.5f} at {p['frequency_hz']:.3f} Hz" for p in summary["least_stable_pairs"]))
     lines.append(f"oscillation onset at multiplier {summary['onset_multiplier']:.4f}, "
                  f"{summary['onset_frequency_hz']:.3f} Hz; the paper's slopes are "
                  f"{summary['paper_slopes_over_onset']:.3f} x the onset")

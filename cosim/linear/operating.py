@@ -37,6 +37,19 @@ from .brain_model import LinearisationError
 DAMPING_STEPS = (10.0, 30.0, 100.0)
 """Virtual damping gains c (α per m/s of muscle lengthening) tried in turn."""
 
+KNOBS = {"both": "M and S_A", "m": "M", "sa": "S_A"}
+"""Which slopes the multiplier k scales (name → the slopes): M and S_A (the paper's gain knob),
+M alone, S_A alone."""
+
+
+def slope_scales(multiplier: float, knob: str = "both") -> tuple[float, float]:
+    """``(m_slope_scale, sa_slope_scale)`` for ``Network.set_gain`` when the multiplier k
+    scales the slopes named by ``knob`` (one of :data:`KNOBS`)."""
+    if knob not in KNOBS:
+        raise ValueError(f"unknown slope knob {knob!r}; known: {', '.join(KNOBS)}")
+    k = float(multiplier)
+    return (k if knob in ("both", "m") else 1.0, k if knob in ("both", "sa") else 1.0)
+
 
 class OperatingPointError(LinearisationError):
     """The closed loop does not come to rest where asked (the message gives the residual motion)."""
@@ -82,14 +95,16 @@ class LoopPlant:
 
     # --- returning to a point
     def mark(self):
-        """A point to return to: the input count and, when the FMU can, its saved state."""
-        return (len(self.inputs), self.plant.get_state() if self.can_save else None)
+        """A point to return to: the inputs received so far (their list is copied: marks taken
+        on different branches, such as the operating points of several multipliers found from
+        one start, each keep their own history) and, when the FMU can, its saved state."""
+        return (list(self.inputs), list(self.steps),
+                self.plant.get_state() if self.can_save else None)
 
     def restore(self, mark) -> None:
         """Bring the plant back to ``mark`` (restoring its state, or by reset and replay)."""
-        count, state = mark
-        del self.inputs[count:]
-        del self.steps[count:]
+        inputs, steps, state = mark
+        self.inputs, self.steps = list(inputs), list(steps)
         if state is not None:
             self.plant.set_state(state)
             return
@@ -159,15 +174,16 @@ def cut_act_outputs(net) -> int:
     return len(pairs)
 
 
-def prepare_hold(start: LoopState, multiplier: float, target_xy) -> np.ndarray:
-    """Restore ``start``; noise off, plasticity frozen, ACT's outputs cut, slopes × multiplier,
-    S_P = the resting S_A pattern at ``target_xy``. Returns that pattern."""
+def prepare_hold(start: LoopState, multiplier: float, target_xy, knob: str = "both") -> np.ndarray:
+    """Restore ``start``; noise off, plasticity frozen, ACT's outputs cut, the ``knob``'s slopes
+    × multiplier (:func:`slope_scales`), S_P = the resting S_A pattern at ``target_xy``. Returns
+    that pattern."""
     start.restore()
     net, plant = start.net, start.plant
     net.set_noise(False)
     net.learning_rate_scale = 0.0
     cut_act_outputs(net)
-    net.set_gain(multiplier, multiplier)
+    net.set_gain(*slope_scales(multiplier, knob))
     sp = target_patterns(net, [Presentation(0, "target", 1.0, tuple(target_xy), 0)],
                          plant.plant, plant._args["parameters"])[tuple(target_xy)]
     net.set_sp_target(sp)
@@ -186,6 +202,7 @@ class OperatingPoint:
     plant: LoopPlant
     mark: tuple = field(repr=False)
     multiplier: float
+    knob: str
     target_xy: tuple
     pose: tuple
     alpha: np.ndarray
@@ -204,10 +221,11 @@ class OperatingPoint:
 
 
 def operating_point(start: LoopState, multiplier: float = 1.0, *, target_xy=(0.3, 0.3),
-                    max_settle_s: float = 120.0, tol: float = 1e-6) -> OperatingPoint:
+                    knob: str = "both", max_settle_s: float = 120.0,
+                    tol: float = 1e-6) -> OperatingPoint:
     """Bring the loop from ``start`` to rest with S_P = the resting S_A pattern at ``target_xy``
-    and the M and S_A slopes multiplied by ``multiplier`` (``Network.set_gain``), noise off,
-    plasticity frozen, ACT's outputs cut (:func:`prepare_hold`).
+    and the slopes of ``knob`` (default M and S_A) multiplied by ``multiplier``
+    (``Network.set_gain``), noise off, plasticity frozen, ACT's outputs cut (:func:`prepare_hold`).
 
     Settled: α changes by less than ``tol`` (peak to peak) over one second. Tries the damping
     gains of ``DAMPING_STEPS`` in turn from ``start``; raises OperatingPointError if none settles
@@ -217,7 +235,7 @@ def operating_point(start: LoopState, multiplier: float = 1.0, *, target_xy=(0.3
     pose = plant.plant.inverse_kinematics(*target_xy)
     last = math.inf
     for damping in DAMPING_STEPS:
-        prepare_hold(start, multiplier, target_xy)
+        prepare_hold(start, multiplier, target_xy, knob)
         plant.damping = damping
         loop = ClosedLoop(plant, net)
         per_second = round(1.0 / net.block_dt)
@@ -232,7 +250,7 @@ def operating_point(start: LoopState, multiplier: float = 1.0, *, target_xy=(0.3
         if last < tol:
             return OperatingPoint(
                 net=net, plant=plant, mark=plant.mark(), multiplier=float(multiplier),
-                target_xy=tuple(target_xy), pose=tuple(pose), alpha=recent[-1].copy(),
+                knob=knob, target_xy=tuple(target_xy), pose=tuple(pose), alpha=recent[-1].copy(),
                 afferents=plant.afferents(), hand=plant.record()[0:2].copy(), damping=damping,
                 settle_s=float(second), residual=last, brain_state=net.get_state())
     raise OperatingPointError(

@@ -10,6 +10,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from .margins import frequency_grid, frequency_response, loop_at_a_time, singular_values
+from .operating import KNOBS
 
 DPI = 110
 
@@ -95,7 +96,7 @@ def loop_plots(model, out_dir, *, gain_search=None, label: str = "") -> list[Pat
         ax.plot(ks, radius, "o-")
         ax.axhline(1.0, color="k", lw=0.6)
         ax.axvline(1.0, color="0.5", ls="--", lw=0.8, label="paper's slopes")
-        ax.set_xlabel("slope multiplier k (M and S_A)")
+        ax.set_xlabel(f"slope multiplier k ({KNOBS[gain_search.knob]})")
         ax.set_ylabel("closed-loop spectral radius per 10 ms")
         ax.legend()
         paths.append(_save(fig, out / "spectral_radius.png"))

@@ -12,39 +12,87 @@ hand's oscillation is measured over the second half:
 
 Two simulated onsets:
 
-* local (:func:`local_onset`): from the equilibrium at each k, one exchange with α* + 10⁻³,
+* local (:func:`local_onset`): from the equilibrium at each k, one exchange with α* + 10⁻⁴·d,
   then the undamped loop runs free; the growth rate of the hand's deviation crosses zero at the
-  onset. This is the quantity the linearisation predicts.
-* reach and hold (:func:`simulated_onset`): past a supercritical Hopf bifurcation the limit cycle's squared amplitude grows
-linearly with k − k*; k* is where the straight line through the squared amplitudes of the
-sustained oscillations nearest the onset (at most 3) crosses zero. This is slow (tens of
-simulated seconds per multiplier), so it is a function for ``benchmarks/validate_linear.py``
-rather than part of the test suite.
+  onset. This is the quantity the linearisation predicts (rate ln ρ / h at every k, not only
+  its zero).
+* reach and hold (:func:`simulated_onset`): past a supercritical Hopf bifurcation the limit
+  cycle's squared amplitude grows linearly with k − k*; k* is where the straight line through
+  the squared amplitudes of the sustained oscillations nearest the onset (at most 3) crosses
+  zero. A reach ends wherever its transient lands, so where a large limit cycle coexists with a
+  stable equilibrium this finds the cycle's fold, not the linear onset.
+
+Both are slow at the scale of the test suite (tens of simulated seconds per multiplier): they
+serve ``benchmarks/validate_linear.py``; the tests use :func:`local_growth` at two multipliers.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from ..loop import ClosedLoop
-from .operating import LoopState, prepare_hold
+from .operating import LoopState, prepare_hold, slope_scales
 
-SUSTAINED_GROWTH = 0.8
-"""Growth ratio above which an oscillation counts as sustained."""
+class ValidationError(RuntimeError):
+    """A validation run cannot measure what was asked (the message says why)."""
+
+
+SUSTAINED_GROWTH = 0.95
+"""Growth ratio (last quarter of the hold over the quarter before: 15 s each for the default
+120 s hold) above which an oscillation counts as sustained. After a reach, a large oscillation
+can take tens of seconds to die out (configuration 1 after training, docs/linear.md)."""
 MIN_AMPLITUDE_M = 1e-4
 """Smaller oscillations count as none (0.1 mm)."""
 
 
-def hold(start: LoopState, multiplier: float, *, target_xy=(0.3, 0.3), seconds: float = 20.0):
-    """Hand trajectory (n_blocks, 2) of the nonlinear loop holding ``target_xy`` at slope
-    multiplier k from ``start`` (:func:`cosim.linear.operating.prepare_hold`)."""
-    prepare_hold(start, multiplier, target_xy)
-    net, plant = start.net, start.plant
-    loop = ClosedLoop(plant, net)
-    hands = np.empty((round(seconds / net.block_dt), 2))
+def _run_hands(loop, seconds: float) -> np.ndarray:
+    hands = np.empty((round(seconds / loop.h), 2))
     for i in range(hands.shape[0]):
         loop.run(1)
-        hands[i] = plant.record()[0:2]
+        hands[i] = loop.plant.record()[0:2]
     return hands
+
+
+def hold(start: LoopState, multiplier: float, *, target_xy=(0.3, 0.3), seconds: float = 120.0,
+         knob: str = "both"):
+    """Hand trajectory (n_blocks, 2) of the nonlinear loop holding ``target_xy`` at slope
+    multiplier k (on the slopes of ``knob``) from ``start``
+    (:func:`cosim.linear.operating.prepare_hold`)."""
+    prepare_hold(start, multiplier, target_xy, knob)
+    return _run_hands(ClosedLoop(start.plant, start.net), seconds)
+
+
+def continuation(search, multipliers, *, from_equilibrium: bool = True, seconds: float = 120.0,
+                 kick: float = 1e-4, seed: int = 0) -> list:
+    """Follow the attractor the loop is on while k steps through ``multipliers`` (in the order
+    given) without restarting: after each ``seconds`` segment the slopes and S_P's pattern are
+    switched to the next multiplier and the run goes on from its state.
+
+    The first segment starts at the equilibrium of the first multiplier (``search``, a
+    ``cosim.linear.analysis.GainSearch``) with α* + ``kick``·d for one exchange
+    (``from_equilibrium``, as :func:`local_growth`), or with the reach of :func:`hold`. Stepping
+    up from an equilibrium follows the branch born at the linear onset; stepping down from a
+    reach's oscillation finds where that oscillation ceases to exist. Returns one
+    :func:`oscillation` row per multiplier."""
+    start, ks = search.start, [float(k) for k in multipliers]
+    patterns = {k: prepare_hold(start, k, search.target_xy, search.knob) for k in ks}
+    if from_equilibrium:
+        op = search.model(ks[0]).op
+        op.restore()
+        d = np.random.default_rng(seed).standard_normal(6)
+        op.plant.plant.exchange(op.alpha + kick * d / np.linalg.norm(d), op.net.block_dt)
+    else:
+        prepare_hold(start, ks[0], search.target_xy, search.knob)
+    net = start.net
+    loop = ClosedLoop(start.plant, net)
+    rows = []
+    for k in ks:
+        net.set_gain(*slope_scales(k, search.knob))
+        net.set_sp_target(patterns[k])
+        row = {"multiplier": k, **oscillation(_run_hands(loop, seconds), net.block_dt)}
+        row["sustained"] = bool(row["growth"] > SUSTAINED_GROWTH
+                                and row["amplitude_m"] > MIN_AMPLITUDE_M)
+        rows.append(row)
+    return rows
 
 
 def oscillation(hands, dt: float) -> dict:
@@ -68,48 +116,90 @@ def oscillation(hands, dt: float) -> dict:
 
 
 def simulated_onset(start: LoopState, multipliers, *, target_xy=(0.3, 0.3),
-                    seconds: float = 20.0) -> dict:
-    """Sweep the multipliers; return each one's oscillation and the Hopf-fit onset k* with the
-    frequency of the sustained oscillation nearest it."""
+                    seconds: float = 120.0, knob: str = "both") -> dict:
+    """Sweep the multipliers (reach and hold, :func:`hold`); return each one's oscillation and
+    the Hopf-fit onset k* with the frequency of the sustained oscillation nearest it.
+
+    The fit uses the sustained oscillations of one branch: the first (lowest k) and those after
+    it within 20 % of its frequency, at most 3 (a differently timed oscillation is another
+    branch, not the same cycle grown). ``bracket``: the last multiplier without and the first
+    with a sustained oscillation. ``branch``: "hopf" when the fitted k* lies in the bracket (the
+    cycle grows from zero amplitude there: a supercritical onset, whose k* is reported), "jump"
+    when it does not (the first cycle already has a finite amplitude: a subcritical branch or
+    another attractor, which the reach lands on; no k* is reported, the bracket says where), or
+    None without two sustained oscillations."""
     rows = []
     for k in sorted(float(m) for m in multipliers):
-        hands = hold(start, k, target_xy=target_xy, seconds=seconds)
+        hands = hold(start, k, target_xy=target_xy, seconds=seconds, knob=knob)
         row = {"multiplier": k, **oscillation(hands, start.net.block_dt)}
         row["sustained"] = bool(row["growth"] > SUSTAINED_GROWTH
                                 and row["amplitude_m"] > MIN_AMPLITUDE_M)
         rows.append(row)
     sustained = [r for r in rows if r["sustained"]]
-    out = {"sweep": rows, "onset_multiplier": None, "onset_frequency_hz": None}
-    if len(sustained) >= 2:
-        near = sustained[:3]
-        ks = np.array([r["multiplier"] for r in near])
-        a2 = np.array([r["amplitude_m"] ** 2 for r in near])
-        slope, intercept = np.polyfit(ks, a2, 1)
-        out["onset_multiplier"] = float(-intercept / slope) if slope > 0 else None
-        out["onset_frequency_hz"] = near[0]["frequency_hz"]
+    out = {"sweep": rows, "onset_multiplier": None, "onset_frequency_hz": None,
+           "bracket": None, "branch": None, "first_cycle_frequency_hz": None}
+    if sustained:
+        first = sustained[0]
+        quiet = [r["multiplier"] for r in rows if r["multiplier"] < first["multiplier"]]
+        out["bracket"] = [quiet[-1] if quiet else None, first["multiplier"]]
+        f0 = out["first_cycle_frequency_hz"] = first["frequency_hz"]
+        near = [r for r in sustained if abs(r["frequency_hz"] - f0) <= 0.2 * f0][:3]
+        if len(near) >= 2:
+            ks = np.array([r["multiplier"] for r in near])
+            a2 = np.array([r["amplitude_m"] ** 2 for r in near])
+            slope, intercept = np.polyfit(ks, a2, 1)
+            k_fit = float(-intercept / slope) if slope > 0 else -np.inf
+            low = out["bracket"][0] if quiet else -np.inf
+            out["branch"] = "hopf" if low <= k_fit <= first["multiplier"] else "jump"
+            if out["branch"] == "hopf":
+                out["onset_multiplier"] = k_fit
+                out["onset_frequency_hz"] = f0
     return out
 
 
-def local_growth(op, *, seconds: float = 30.0, kick: float = 1e-3) -> dict:
-    """Growth rate (1/s) and frequency (Hz) of a small disturbance of the equilibrium ``op``
-    (``cosim.linear.operating.OperatingPoint``) in the undamped nonlinear loop: one exchange
-    with α* + ``kick``, then the loop runs free; the rate is the slope of the log of the hand's
-    per-second peak deviation over the last two thirds."""
-    net, plant = op.net, op.plant
+def _deviation(op, pulse, seconds: float) -> np.ndarray:
+    """Hand trajectory (n_blocks, 2) of the undamped loop from ``op`` after one exchange with
+    α* + ``pulse``; ``op`` is restored afterwards."""
     op.restore()
-    plant.plant.exchange(op.alpha + kick, net.block_dt)
-    loop = ClosedLoop(plant, net)
-    per_second = round(1.0 / net.block_dt)
-    dev = np.empty((round(seconds) * per_second, 2))
-    for i in range(dev.shape[0]):
-        loop.run(1)
-        dev[i] = plant.record()[0:2] - op.hand
+    op.plant.plant.exchange(op.alpha + pulse, op.net.block_dt)
+    hands = _run_hands(ClosedLoop(op.plant, op.net), seconds)
     op.restore()
-    peaks = np.max(np.abs(dev).reshape(-1, per_second, 2), axis=(1, 2))
-    first = peaks.size // 3
-    t = np.arange(first, peaks.size)
-    rate = float(np.polyfit(t, np.log(peaks[first:]), 1)[0])
-    return {"growth_per_s": rate, "frequency_hz": oscillation(dev, net.block_dt)["frequency_hz"]}
+    return hands
+
+
+def local_growth(op, *, seconds: float = 30.0, kick: float = 1e-4, skip_s: float | None = None,
+                 linear_m: float = 1e-3, seed: int = 0) -> dict:
+    """Growth rate σ (1/s) and frequency (Hz) of a small disturbance of the equilibrium ``op``
+    (``cosim.linear.operating.OperatingPoint``) in the undamped nonlinear loop.
+
+    One exchange with α* + ``kick``·d (d a unit direction of the six α, random with ``seed``),
+    then the loop runs free for ``seconds``; the deviation is taken from the same run without
+    the kick (so the equilibrium's own residual motion cancels). Only the part before the
+    deviation first exceeds ``linear_m`` is used (a growing disturbance saturates into the limit
+    cycle). σ is the slope of log |δhand| through its local maxima after ``skip_s`` (default a
+    third of that part, so that the faster modes have died out), or through every sample when it
+    does not oscillate; the frequency is the spectral peak of that part's second half
+    (:func:`oscillation`). The linearisation predicts σ = ln ρ / h for the spectral radius ρ per
+    exchange h (``LoopModel.growth_per_s``).
+    """
+    d = np.random.default_rng(seed).standard_normal(6)
+    d *= kick / np.linalg.norm(d)
+    h = op.net.block_dt
+    dev = _deviation(op, d, seconds) - _deviation(op, np.zeros(6), seconds)
+    size = np.max(np.abs(dev), axis=1)
+    t = h * np.arange(1, size.size + 1)
+    linear = np.cumsum(size > linear_m) == 0
+    end = t[linear][-1] if linear.any() else 0.0
+    late = linear & (t >= (end / 3.0 if skip_s is None else skip_s))
+    if np.count_nonzero(late) < 2:
+        raise ValidationError(f"the disturbance exceeds {linear_m:g} m within {end:.2f} s: "
+                              f"use a smaller kick than {kick:g}")
+    inner = np.flatnonzero(late[1:-1] & (size[1:-1] >= size[:-2]) & (size[1:-1] > size[2:])) + 1
+    fit = inner if inner.size >= 3 else np.flatnonzero(late)
+    rate = float(np.polyfit(t[fit], np.log(size[fit]), 1)[0])
+    return {"growth_per_s": rate,
+            "frequency_hz": oscillation(dev[:np.count_nonzero(linear)], h)["frequency_hz"],
+            "peak_deviation_m": float(np.max(size))}
 
 
 def local_onset(search, multipliers, **options) -> dict:
@@ -118,7 +208,10 @@ def local_onset(search, multipliers, **options) -> dict:
     interpolation between the two bracketing multipliers), with the frequency there."""
     rows = []
     for k in sorted(float(m) for m in multipliers):
-        rows.append({"multiplier": k, **local_growth(search.model(k).op, **options)})
+        model = search.model(k)
+        rows.append({"multiplier": k, **local_growth(model.op, **options),
+                     "predicted_growth_per_s": model.growth_per_s,
+                     "predicted_frequency_hz": model.critical_frequency_hz})
     out = {"sweep": rows, "onset_multiplier": None, "onset_frequency_hz": None}
     for a, b in zip(rows, rows[1:]):
         if a["growth_per_s"] < 0.0 <= b["growth_per_s"]:
