@@ -129,6 +129,9 @@ def main() -> None:
             lo, hi = sim["bracket"]
             print(f"simulated onset ({key}): a jump between k = {lo:.4f} and {hi:.4f} onto a "
                   f"finite oscillation at {sim['first_cycle_frequency_hz']:.3f} Hz (no Hopf law)")
+        elif sim.get("branch") == "unbracketed":
+            print(f"simulated onset ({key}): an oscillation at every multiplier of the sweep, "
+                  f"{sim['first_cycle_frequency_hz']:.3f} Hz at the lowest")
         else:
             print(f"simulated onset ({key}): not bracketed by the sweep")
     print(f"wall {result['wall_s']:.1f} s -> {out / name}")

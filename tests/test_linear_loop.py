@@ -140,15 +140,16 @@ def test_predicted_stability_matches_the_co_simulation(op, stable_loop, unstable
     co-simulation: a small disturbance of each equilibrium decays at k = 0.6 and grows at
     k = 1.2, at the rate ln ρ / h and (above the onset) the frequency of the least stable pole."""
     assert stable_loop.spectral_radius < 1.0 < unstable_loop.spectral_radius
-    # 1.2: a single complex pair is unstable; fitted over the 2-7 s before the disturbance
-    # reaches 1 mm the rate agrees to 0.02 %; 2 % allows for the 2 s identification
-    grow = local_growth(unstable_loop.op, seconds=10.0)
+    # 1.2: a single complex pair is unstable; a 1e-4 kick stays below 1 mm for 7 s, and fitted
+    # over 2-7 s the rate agrees to 0.02 %; 2 % allows for the 2 s identification
+    grow = local_growth(unstable_loop.op, seconds=10.0, kick=1e-4)
     assert grow["growth_per_s"] == pytest.approx(unstable_loop.growth_per_s, rel=0.02)
     # the spectral peak of a growing 4 s record is biased by ~1 % (measured 0.737 vs 0.745 Hz)
     assert grow["frequency_hz"] == pytest.approx(unstable_loop.critical_frequency_hz, rel=0.05)
     assert 0.3 < unstable_loop.critical_frequency_hz < 1.2      # neither DC nor Nyquist
-    # 0.6: three real poles near 1 (−0.50, −0.60, −0.78 per s); over 10-30 s the slowest
-    # dominates, but the next one's share only decays as e^{−0.1 t}: measured 1.4 % off
+    # 0.6: three real poles near 1 (−0.50, −0.60, −0.78 per s); over the 10-27 s before the
+    # deviation reaches 1e-12 m the slowest dominates, but the next one's share only decays as
+    # e^{−0.1 t}: measured 2.8 % off
     decay = local_growth(op, seconds=30.0)
     assert decay["growth_per_s"] == pytest.approx(stable_loop.growth_per_s, rel=0.1)
     assert decay["growth_per_s"] < 0.0

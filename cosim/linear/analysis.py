@@ -23,7 +23,7 @@ from scipy.optimize import brentq
 from .brain_model import BrainModel, LinearisationError, linearise_brain
 from .margins import (closed_loop_poles, disk_margin, frequency_grid, frequency_response,
                       negative_feedback_loop, singular_values, system_margins)
-from .operating import LoopState, OperatingPoint, operating_point
+from .operating import LoopState, OperatingPoint, OperatingPointError, operating_point
 from .plant_id import PlantModel, identify_plant
 
 MUSCLES = tuple(f"alpha{i}" for i in range(6))
@@ -108,6 +108,7 @@ class GainSearch:
     knob: str = "both"
     plant_options: dict = field(default_factory=dict)
     models: dict = field(default_factory=dict)
+    failures: dict = field(default_factory=dict)
 
     def model(self, k: float) -> LoopModel:
         key = round(float(k), 10)
@@ -119,6 +120,17 @@ class GainSearch:
     def radius(self, k: float) -> float:
         return self.model(k).spectral_radius
 
+    def radius_or_none(self, k: float):
+        """The spectral radius at k, or None where no operating point is found (the reason is
+        kept in ``failures``)."""
+        key = round(float(k), 10)
+        if key not in self.failures:
+            try:
+                return self.radius(key)
+            except OperatingPointError as error:
+                self.failures[key] = str(error)
+        return None
+
     def onset(self, k0: float = 1.0, *, rtol: float = 2e-3, factor: float = 1.25,
               k_min: float = 0.05, k_max: float = 20.0) -> dict:
         """The multiplier k* where the least stable closed-loop pole reaches the unit circle,
@@ -126,10 +138,15 @@ class GainSearch:
         frequency of that pole there (Hz)."""
         lo = hi = float(k0)
         if self.radius(k0) < 1.0:
-            while self.radius(hi) < 1.0:
+            while self.radius_or_none(hi) is not None and self.radius(hi) < 1.0:
                 lo, hi = hi, hi * factor
                 if hi > k_max:
                     raise LinearisationError(f"the loop stays stable up to multiplier {k_max:g}")
+            if self.radius_or_none(hi) is None:
+                raise LinearisationError(
+                    f"the loop is stable up to multiplier {lo:g}, but at {hi:g} it does not come "
+                    f"to rest even with virtual damping, so no onset can be bracketed "
+                    f"(the first evaluation found: {self.failures[round(hi, 10)]})")
         else:
             while self.radius(lo) >= 1.0:
                 lo, hi = lo / factor, lo

@@ -16,6 +16,7 @@ import warnings
 from pathlib import Path
 
 from .analysis import MUSCLES, GainSearch, margins_report
+from .brain_model import LinearisationError
 from .operating import KNOBS, new_loop, slope_scales, train
 from .plots import loop_plots
 
@@ -81,11 +82,19 @@ def main_linear(args) -> int:
         search = GainSearch(start, target_xy=tuple(target), knob=args.knob)
         model = search.model(args.multiplier)
         report = margins_report(model)
-        onset = search.onset(args.multiplier)
-        proposal = None
-        if args.target_phase_margin is not None:
-            proposal = search.multiplier_for_phase_margin(args.target_phase_margin,
-                                                          onset["onset_multiplier"])
+        try:
+            onset = search.onset(args.multiplier)
+        except LinearisationError as error:      # the margins at k still stand
+            onset = {"onset_multiplier": None, "onset_frequency_hz": None, "note": str(error)}
+        proposal, proposal_note = None, None
+        if args.target_phase_margin is not None and onset["onset_multiplier"] is None:
+            proposal_note = "the onset is unknown"
+        elif args.target_phase_margin is not None:
+            try:
+                proposal = search.multiplier_for_phase_margin(args.target_phase_margin,
+                                                              onset["onset_multiplier"])
+            except LinearisationError as error:
+                proposal_note = str(error)
         label = f"({start.net.config.name}, k = {args.multiplier:g}, {args.knob})"
         plots = loop_plots(model, args.out, gain_search=search, label=label)
         worst, disk = report["worst_channel"], report["multiloop_disk"]
@@ -101,11 +110,14 @@ def main_linear(args) -> int:
             "spectral_radius": report["spectral_radius"],
             "onset_multiplier": onset["onset_multiplier"],
             "onset_frequency_hz": onset["onset_frequency_hz"],
-            "paper_slopes_over_onset": 1.0 / onset["onset_multiplier"],
+            "onset_note": onset.get("note"),
+            "paper_slopes_over_onset": (None if onset["onset_multiplier"] is None
+                                        else 1.0 / onset["onset_multiplier"]),
             "least_stable_pairs": [{"radius": r, "frequency_hz": f}
                                    for r, f in model.least_stable_pairs()],
             "proposed_multiplier": None if proposal is None else proposal["multiplier"],
             "target_phase_margin_deg": args.target_phase_margin,
+            "proposal_note": proposal_note,
             "operating_point": {"hand": model.op.hand.tolist(), "alpha": model.op.alpha.tolist(),
                                 "damping": model.op.damping, "settle_s": model.op.settle_s},
             "models": {"plant_order": model.plant.system.nstates,
@@ -151,9 +163,15 @@ def format_table(summary: dict) -> str:
                  f"spectral radius {summary['spectral_radius']:.5f} per 10 ms")
     lines.append("least stable pole pairs: " + ", ".join(
         f"{p['radius']:.5f} at {p['frequency_hz']:.3f} Hz" for p in summary["least_stable_pairs"]))
-    lines.append(f"oscillation onset at multiplier {summary['onset_multiplier']:.4f}, "
-                 f"{summary['onset_frequency_hz']:.3f} Hz; the paper's slopes are "
-                 f"{summary['paper_slopes_over_onset']:.3f} x the onset")
+    if summary["onset_multiplier"] is None:
+        lines.append(f"oscillation onset not found: {summary['onset_note']}")
+    else:
+        lines.append(f"oscillation onset at multiplier {summary['onset_multiplier']:.4f}, "
+                     f"{summary['onset_frequency_hz']:.3f} Hz; the paper's slopes are "
+                     f"{summary['paper_slopes_over_onset']:.3f} x the onset")
+    if summary["proposal_note"] is not None:
+        lines.append(f"no multiplier proposed for a {summary['target_phase_margin_deg']:g} deg "
+                     f"disk phase margin: {summary['proposal_note']}")
     if summary["proposed_multiplier"] is not None:
         lines.append(f"multiplier for a {summary['target_phase_margin_deg']:g} deg disk phase "
                      f"margin: {summary['proposed_multiplier']:.4f}")

@@ -12,7 +12,7 @@ hand's oscillation is measured over the second half:
 
 Two simulated onsets:
 
-* local (:func:`local_onset`): from the equilibrium at each k, one exchange with α* + 10⁻⁴·d,
+* local (:func:`local_onset`): from the equilibrium at each k, one exchange with α* + 10⁻²·d,
   then the undamped loop runs free; the growth rate of the hand's deviation crosses zero at the
   onset. This is the quantity the linearisation predicts (rate ln ρ / h at every k, not only
   its zero).
@@ -123,11 +123,13 @@ def simulated_onset(start: LoopState, multipliers, *, target_xy=(0.3, 0.3),
     The fit uses the sustained oscillations of one branch: the first (lowest k) and those after
     it within 20 % of its frequency, at most 3 (a differently timed oscillation is another
     branch, not the same cycle grown). ``bracket``: the last multiplier without and the first
-    with a sustained oscillation. ``branch``: "hopf" when the fitted k* lies in the bracket (the
-    cycle grows from zero amplitude there: a supercritical onset, whose k* is reported), "jump"
-    when it does not (the first cycle already has a finite amplitude: a subcritical branch or
-    another attractor, which the reach lands on; no k* is reported, the bracket says where), or
-    None without two sustained oscillations."""
+    with a sustained oscillation. ``branch``: "hopf" when the fitted k* lies in the bracket or
+    within one sweep step below it (the cycle grows from zero amplitude there: a supercritical
+    onset, whose k* is reported), "jump" when it lies further below (the first cycle already has
+    a finite amplitude: a subcritical branch or
+    another attractor, which the reach lands on; no k* is reported, the bracket says where),
+    "unbracketed" when even the lowest multiplier oscillates, or None without two sustained
+    oscillations."""
     rows = []
     for k in sorted(float(m) for m in multipliers):
         hands = hold(start, k, target_xy=target_xy, seconds=seconds, knob=knob)
@@ -144,12 +146,15 @@ def simulated_onset(start: LoopState, multipliers, *, target_xy=(0.3, 0.3),
         out["bracket"] = [quiet[-1] if quiet else None, first["multiplier"]]
         f0 = out["first_cycle_frequency_hz"] = first["frequency_hz"]
         near = [r for r in sustained if abs(r["frequency_hz"] - f0) <= 0.2 * f0][:3]
-        if len(near) >= 2:
+        if not quiet:
+            out["branch"] = "unbracketed"       # sustained at every multiplier of the sweep
+        elif len(near) >= 2:
             ks = np.array([r["multiplier"] for r in near])
             a2 = np.array([r["amplitude_m"] ** 2 for r in near])
             slope, intercept = np.polyfit(ks, a2, 1)
             k_fit = float(-intercept / slope) if slope > 0 else -np.inf
-            low = out["bracket"][0] if quiet else -np.inf
+            # within one sweep step below the bracket: the resolution of the sweep
+            low = 2.0 * quiet[-1] - first["multiplier"]
             out["branch"] = "hopf" if low <= k_fit <= first["multiplier"] else "jump"
             if out["branch"] == "hopf":
                 out["onset_multiplier"] = k_fit
@@ -167,19 +172,22 @@ def _deviation(op, pulse, seconds: float) -> np.ndarray:
     return hands
 
 
-def local_growth(op, *, seconds: float = 30.0, kick: float = 1e-4, skip_s: float | None = None,
-                 linear_m: float = 1e-3, seed: int = 0) -> dict:
+def local_growth(op, *, seconds: float = 30.0, kick: float = 1e-2, skip_s: float | None = None,
+                 linear_m: float = 1e-3, floor_m: float = 1e-12, seed: int = 0) -> dict:
     """Growth rate σ (1/s) and frequency (Hz) of a small disturbance of the equilibrium ``op``
     (``cosim.linear.operating.OperatingPoint``) in the undamped nonlinear loop.
 
     One exchange with α* + ``kick``·d (d a unit direction of the six α, random with ``seed``),
     then the loop runs free for ``seconds``; the deviation is taken from the same run without
     the kick (so the equilibrium's own residual motion cancels). Only the part before the
-    deviation first exceeds ``linear_m`` is used (a growing disturbance saturates into the limit
-    cycle). σ is the slope of log |δhand| through its local maxima after ``skip_s`` (default a
-    third of that part, so that the faster modes have died out), or through every sample when it
-    does not oscillate; the frequency is the spectral peak of that part's second half
-    (:func:`oscillation`). The linearisation predicts σ = ln ρ / h for the spectral radius ρ per
+    deviation first exceeds ``linear_m`` (a growing disturbance saturates into the limit cycle)
+    or, after its peak, falls below ``floor_m`` (10⁴ times the rounding of a 0.3 m hand
+    coordinate, where a decayed disturbance drowns) is used. σ is the slope of log |δhand|
+    through its local maxima after ``skip_s`` (default a third of that part, so that the faster
+    modes have died out), or through every sample when it does not oscillate; the frequency is
+    the spectral peak of that part's second half (:func:`oscillation`). The kick (10⁻² of
+    α ≈ 0.17) keeps the plant's response linear to ~0.3 % (its second-order residual is
+    2.6·10⁻⁴ at 10⁻³). The linearisation predicts σ = ln ρ / h for the spectral radius ρ per
     exchange h (``LoopModel.growth_per_s``).
     """
     d = np.random.default_rng(seed).standard_normal(6)
@@ -189,11 +197,14 @@ def local_growth(op, *, seconds: float = 30.0, kick: float = 1e-4, skip_s: float
     size = np.max(np.abs(dev), axis=1)
     t = h * np.arange(1, size.size + 1)
     linear = np.cumsum(size > linear_m) == 0
-    end = t[linear][-1] if linear.any() else 0.0
-    late = linear & (t >= (end / 3.0 if skip_s is None else skip_s))
+    peak = int(np.argmax(np.where(linear, size, 0.0)))
+    drowned = (size < floor_m) & (np.arange(size.size) > peak)
+    usable = linear & (np.cumsum(drowned) == 0)
+    end = t[usable][-1] if usable.any() else 0.0
+    late = usable & (t >= (end / 3.0 if skip_s is None else skip_s))
     if np.count_nonzero(late) < 2:
-        raise ValidationError(f"the disturbance exceeds {linear_m:g} m within {end:.2f} s: "
-                              f"use a smaller kick than {kick:g}")
+        raise ValidationError(f"the disturbance stays between {floor_m:g} and {linear_m:g} m "
+                              f"for only {end:.2f} s: change the kick ({kick:g})")
     inner = np.flatnonzero(late[1:-1] & (size[1:-1] >= size[:-2]) & (size[1:-1] > size[2:])) + 1
     fit = inner if inner.size >= 3 else np.flatnonzero(late)
     rate = float(np.polyfit(t[fit], np.log(size[fit]), 1)[0])
