@@ -404,13 +404,17 @@ class Plant:
         out[:] = self._record_row
         return out
 
+    def _read_channel(self, channel) -> None:
+        """Read a mapped channel's FMU values into ``channel.values``, applying scale and offset."""
+        self._read(channel.vr, channel.count, channel.pointer)
+        if channel.scale is not None:
+            channel.values *= channel.scale
+            channel.values += channel.offset
+
     def _read_mapped_record(self) -> None:
         channel = self._record_channel
         if channel.count:
-            self._read(channel.vr, channel.count, channel.pointer)
-            if channel.scale is not None:
-                channel.values *= channel.scale
-                channel.values += channel.offset
+            self._read_channel(channel)
             if self._record_index is not None:
                 self._record_row[self._record_index] = channel.values
 
@@ -430,10 +434,7 @@ class Plant:
         self._ensure_open()
         channel = self._drawing_channel
         if channel.count:
-            self._read(channel.vr, channel.count, channel.pointer)
-            if channel.scale is not None:
-                channel.values *= channel.scale
-                channel.values += channel.offset
+            self._read_channel(channel)
         g = dict(zip((s.name for s in channel.signals), channel.values.tolist()))
         record = self.record()
         hand = (float(record[0]), float(record[1]))
