@@ -1,5 +1,6 @@
 """The protocol file, its validation, and the schedule it expands into (notes §3.8)."""
 import math
+import re
 from collections import Counter
 
 import numpy as np
@@ -70,11 +71,16 @@ def test_unreachable_target_is_an_error():
     ("[training]\nelbow_range = [2.0, 1.0]\n", "key 'training.elbow_range'"),
     ("[center_out]\nnoise = 1\n", "key 'center_out.noise': invalid value 1"),
     ("[training\n", "not valid TOML"),
+    ("[drift]\ntargets = 2\n", "key 'drift.targets': invalid value 2"),
+    ("[mass_change]\nlight = { m_upper = -0.8 }\n", "key 'mass_change.light'"),
+    ("[mass_change]\nheavy = 1.2\n", "key 'mass_change.heavy': invalid value 1.2"),
+    ("[direction_fields]\nbootstrap_level = 1.5\n", "key 'direction_fields.bootstrap_level'"),
+    ("[direction_fields]\ngrid_points = 1\n", "key 'direction_fields.grid_points'"),
 ])
 def test_bad_protocol_files_name_the_key_and_value(tmp_path, text, message):
     path = tmp_path / "bad.toml"
     path.write_text(text)
-    with pytest.raises(ProtocolError, match=message.replace("[", r"\[").replace("(", r"\(")) as info:
+    with pytest.raises(ProtocolError, match=re.escape(message)) as info:
         load_protocol(path)
     assert str(path) in str(info.value)
 
@@ -136,20 +142,6 @@ def test_mass_stages_change_the_masses_at_their_first_presentation_only():
 def test_bad_stage_lists_are_rejected(stages):
     with pytest.raises(ProtocolError, match="stage"):
         build_schedule(load_protocol(), np.random.default_rng(0), stages=stages)
-
-
-@pytest.mark.parametrize("text, message", [
-    ("[drift]\ntargets = 2\n", "key 'drift.targets': invalid value 2"),
-    ("[mass_change]\nlight = { m_upper = -0.8 }\n", "key 'mass_change.light'"),
-    ("[mass_change]\nheavy = 1.2\n", "key 'mass_change.heavy': invalid value 1.2"),
-    ("[direction_fields]\nbootstrap_level = 1.5\n", "key 'direction_fields.bootstrap_level'"),
-    ("[direction_fields]\ngrid_points = 1\n", "key 'direction_fields.grid_points'"),
-])
-def test_bad_stage_keys_name_the_key_and_value(tmp_path, text, message):
-    path = tmp_path / "bad.toml"
-    path.write_text(text)
-    with pytest.raises(ProtocolError, match=message.replace("[", r"\[")):
-        load_protocol(path)
 
 
 def test_mass_override_takes_a_table():
