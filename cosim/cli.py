@@ -161,7 +161,9 @@ def build_parser() -> argparse.ArgumentParser:
     build = sub.add_parser("build-fmu", help="build the plant FMU with gcc")
     build.add_argument("--force", action="store_true", help="rebuild even if up to date")
     build.add_argument("--out", default=None, help="FMU path (default models/arm6.fmu)")
-    build.add_argument("--variant", default=None, choices=["arm6", "arm6_alt"],
+    from plant_fmu.variables import VARIANTS
+
+    build.add_argument("--variant", default=None, choices=sorted(VARIANTS),
                        help="which plant to build (default arm6)")
     build.set_defaults(func=_cmd_build_fmu)
 
