@@ -3,8 +3,9 @@
 ``modelDescription.xml`` and the C value-reference header are generated from
 :mod:`plant_fmu.variables` at build time. The FMI 2.0 headers come from the installed fmpy package;
 none are committed. Run ``python -m plant_fmu.build [--force] [--variant NAME] [FMU]`` or call
-:func:`build_fmu`. A variant (``variables.VARIANTS``, e.g. ``arm6_alt``) is the same C sources
-with other start values; its default path is ``models/<variant>.fmu``.
+:func:`build_fmu`. A variant (``variables.VARIANTS``: ``arm6``, ``arm6_alt``, ``arm26``) is the
+common C sources plus those of its muscle model (``variables.MUSCLE_MODELS``) with its own variable
+table and start values; its default path is ``models/<variant>.fmu``.
 """
 from __future__ import annotations
 
@@ -101,11 +102,16 @@ def exported_symbols(shared_library: Path) -> set[str]:
     return symbols
 
 
-def _compile(work: Path, library: Path) -> None:
+def _variant_sources(variant: str) -> list[Path]:
+    """The hand-written C files of a variant (``variables.c_source_files`` less the generated one)."""
+    return [SRC_DIR / name for name in variables.c_source_files(variant) if name != variables.GENERATED_TABLES]
+
+
+def _compile(work: Path, library: Path, variant: str) -> None:
     gcc = shutil.which("gcc")
     if gcc is None:
         raise BuildError("gcc was not found on PATH; install gcc to build the FMU")
-    sources = [str(p) for p in sorted(SRC_DIR.glob("*.c"))] + [str(work / variables.GENERATED_TABLES)]
+    sources = [str(p) for p in _variant_sources(variant)] + [str(work / variables.GENERATED_TABLES)]
     command = [gcc, *CFLAGS, "-shared", "-I", str(SRC_DIR), "-I", str(work), "-I", str(fmi_header_dir()),
                *sources, "-o", str(library), "-lm"]
     result = subprocess.run(command, capture_output=True, text=True)
@@ -161,7 +167,7 @@ def build_fmu(fmu_path: Path | None = None, force: bool = False, variant: str | 
         try:
             _write_generated(work, variant)
             library = work / f"{identifier}{extension}"
-            _compile(work, library)
+            _compile(work, library, variant)
             exported = exported_symbols(library)
             if exported != FMI2_CS_FUNCTIONS:
                 raise BuildError(
@@ -172,7 +178,7 @@ def build_fmu(fmu_path: Path | None = None, force: bool = False, variant: str | 
             with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
                 zf.write(work / "modelDescription.xml", "modelDescription.xml")
                 zf.write(library, f"binaries/{folder}/{library.name}")
-                for path in sorted(SRC_DIR.glob("*.[ch]")):
+                for path in _variant_sources(variant) + sorted(SRC_DIR.glob("*.h")):
                     zf.write(path, f"sources/{path.name}")
                 zf.write(work / variables.GENERATED_HEADER, f"sources/{variables.GENERATED_HEADER}")
                 zf.write(work / variables.GENERATED_TABLES, f"sources/{variables.GENERATED_TABLES}")

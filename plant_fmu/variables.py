@@ -109,11 +109,229 @@ def _outputs(name: str, unit: str | None, description: str) -> list[Variable]:
     return _per_muscle(name, description, type="Real", causality="output", unit=unit)
 
 
-def _build_table() -> list[Variable]:
+#: Muscle (and body) models the C sources implement; each names the plant-specific C files the build
+#: links besides the common ones (``model.c``, ``muscles.c``, ``arm_dynamics.c``, ``dopri5.c``,
+#: ``fmi2_arm6.c``). ``viscoelastic``: arm6's linear Hill muscles between insertion points on
+#: uniform rods (notes 1-2). ``hill_rigid_tendon``: arm26's Hill muscles with force-length and
+#: force-velocity curves, rigid tendons, polynomial moment arms and rigid bodies with centres of mass.
+MUSCLE_MODELS: dict[str, tuple[str, ...]] = {
+    "viscoelastic": ("arm_geometry.c", "plant_arm6.c"),
+    "hill_rigid_tendon": ("arm26_geometry.c", "plant_arm26.c"),
+}
+
+
+# --- arm26: the two-joint, six-muscle arm of MotorNet's RigidTendonArm26 ---------------------------
+# Numbers only are taken from these sources; the equations are our own C (plant_arm26.c,
+# arm26_geometry.c) and are given in docs/plant_swap.md.
+#   [MN-E] MotorNet (Codol et al., eLife 2024), motornet/effector.py, class RigidTendonArm26: the
+#          skeleton, joint limits, and per muscle F_max, optimal fibre length, tendon length and the
+#          moment-arm polynomial coefficients a0..a3.
+#   [MN-M] MotorNet, motornet/muscle.py: RigidTendonHillMuscle (force-length, passive and
+#          force-velocity constants) and Muscle.activation_ode (activation time constants).
+#   [NK00] Nijhof & Kouwenhoven (2000), Simulation of multijoint arm movements, in Winters & Crago
+#          (eds.), Biomechanics and Neural Control of Posture and Movement, 363-372: cited by [MN-E]
+#          for the skeleton and the lumped six-muscle geometry.
+#   [K10]  Kistemaker, Wong & Gribble (2010), J Neurophysiol 104:2985-2994: cited by [MN-M] for the
+#          Hill muscle; its velocities are in optimal fibre lengths per second.
+#   [LT04] Li & Todorov (2004), ICINCO: the planar two-joint, six-muscle arm layout (shoulder flexor
+#          and extensor, elbow flexor and extensor, biarticular flexor and extensor).
+#   [T03]  Thelen (2003), J Biomech Eng 125:70-77: activation dynamics, cited by [MN-M].
+@dataclass(frozen=True)
+class Arm26Muscle:
+    """One arm26 muscle in brain order, with MotorNet's name and numbers ([MN-E]).
+
+    Musculotendon length l_MT(q) = a0 + sum_j (a1_j + a2_j (q_j - a3_j)) (q_j - a3_j), with
+    a3 = (pi/2, 0); so dl_MT/dq_j = a1_j + 2 a2_j (q_j - a3_j) and our moment arm is its negative.
+    """
+
+    motornet_name: str
+    max_isometric_force: float  # N
+    optimal_fibre_length: float  # m
+    tendon_slack_length: float  # m
+    length_a0: float  # m
+    length_a1_shoulder: float  # m/rad
+    length_a1_elbow: float  # m/rad
+    length_a2_elbow: float  # m/rad^2
+    length_a2_shoulder: float = 0.0  # m/rad^2 (0 for every muscle in [MN-E])
+
+
+#: arm26's muscles in the brain's order (MUSCLE_NAMES); MotorNet's order is pectoralis, deltoid,
+#: brachioradialis, tricepslat, biceps, tricepslong.
+ARM26_MUSCLES = (
+    Arm26Muscle("biceps", 414.0, 0.137, 0.204, 0.3329, -0.03, -0.016, -5.7e-3),
+    Arm26Muscle("pectoralis", 838.0, 0.134, 0.039, 0.151, -0.03, 0.0, 0.0),
+    Arm26Muscle("deltoid", 1207.0, 0.140, 0.066, 0.2322, 0.03, 0.0, 0.0),
+    Arm26Muscle("tricepslong", 603.0, 0.127, 0.217, 0.2989, 0.03, 0.03, -3.2e-3),
+    Arm26Muscle("brachioradialis", 1422.0, 0.092, 0.172, 0.2859, 0.0, -0.014, -4e-3),
+    Arm26Muscle("tricepslat", 1549.0, 0.093, 0.187, 0.2355, 0.0, 0.025, -2.2e-3),
+)
+#: Angle offsets a3 of the moment-arm polynomials ([MN-E]).
+ARM26_LENGTH_Q_OFFSET = (math.pi / 2, 0.0)
+#: Skeleton ([MN-E], from [NK00]): lengths, masses, centre-of-mass distances from the proximal
+#: joint, inertias about the centre of mass.
+ARM26_SEGMENTS = dict(L_upper=0.309, L_fore=0.333, m_upper=1.82, m_fore=1.43, com_upper=0.135,
+                      com_fore=0.165, inertia_upper=0.051, inertia_fore=0.057)
+#: Joint limits [rad]. [MN-E] uses shoulder [0, 135 deg] and elbow [0, 155 deg]; its comment says the
+#: shoulder range "used to be -90 180". A lower shoulder limit of 0 would exclude the protocol's
+#: workspace (center-out targets need q1 down to about -0.45 rad, training draws q1 >= -0.09), so
+#: arm26 keeps MotorNet's earlier -90 deg lower shoulder limit and its current upper limits.
+ARM26_JOINT_LIMITS = dict(q_shoulder_min=-math.pi / 2, q_shoulder_max=math.radians(135.0),
+                          q_elbow_min=0.0, q_elbow_max=math.radians(155.0))
+
+
+def arm26_musculotendon_length(muscle: Arm26Muscle, q_shoulder: float, q_elbow: float) -> float:
+    """l_MT(q) of [MN-E]'s polynomial (see :class:`Arm26Muscle`)."""
+    ds, de = q_shoulder - ARM26_LENGTH_Q_OFFSET[0], q_elbow - ARM26_LENGTH_Q_OFFSET[1]
+    return (muscle.length_a0 + (muscle.length_a1_shoulder + muscle.length_a2_shoulder * ds) * ds
+            + (muscle.length_a1_elbow + muscle.length_a2_elbow * de) * de)
+
+
+def _arm26_arm_parameters() -> list[Variable]:
+    seg = ARM26_SEGMENTS
+    lim = ARM26_JOINT_LIMITS
+    return [
+        _real_param("L_upper", seg["L_upper"], "m", "Upper-arm length L1 ([MN-E], [NK00])", "positive"),
+        _real_param("L_fore", seg["L_fore"], "m", "Forearm length L2 ([MN-E], [NK00])", "positive"),
+        _real_param("m_upper", seg["m_upper"], "kg",
+                    "Upper-arm mass m1 ([MN-E]); its inertia m1 k1^2 scales with it", "positive", True),
+        _real_param("m_fore", seg["m_fore"], "kg",
+                    "Forearm mass m2 ([MN-E]); its inertia m2 k2^2 scales with it", "positive", True),
+        _real_param("friction_shoulder", 0.0, "N.m.s/rad",
+                    "Viscous friction mu1 at the shoulder ([MN-E]: no joint damping)", "nonnegative"),
+        _real_param("friction_elbow", 0.0, "N.m.s/rad",
+                    "Viscous friction mu2 at the elbow ([MN-E]: no joint damping)", "nonnegative"),
+        _real_param("q_shoulder_min", lim["q_shoulder_min"], "rad",
+                    "Shoulder joint limit s_min (-90 deg: [MN-E]'s former limit; its current 0 excludes the "
+                    "protocol's workspace)"),
+        _real_param("q_shoulder_max", lim["q_shoulder_max"], "rad", "Shoulder joint limit s_max (135 deg, [MN-E])"),
+        _real_param("q_elbow_min", lim["q_elbow_min"], "rad", "Elbow joint limit e_min (0, [MN-E])"),
+        _real_param("q_elbow_max", lim["q_elbow_max"], "rad", "Elbow joint limit e_max (155 deg, [MN-E])"),
+        _real_param("com_upper", seg["com_upper"], "m",
+                    "Distance of the upper arm's centre of mass from the shoulder ([MN-E] l1g)", "nonnegative"),
+        _real_param("com_fore", seg["com_fore"], "m",
+                    "Distance of the forearm's centre of mass from the elbow ([MN-E] l2g)", "nonnegative"),
+        _real_param("gyration_radius_upper", math.sqrt(seg["inertia_upper"] / seg["m_upper"]), "m",
+                    "Radius of gyration k1 of the upper arm about its centre of mass: I1 = m1 k1^2 "
+                    "(0.051 kg.m^2 at m1 = 1.82 kg, [MN-E])", "nonnegative"),
+        _real_param("gyration_radius_fore", math.sqrt(seg["inertia_fore"] / seg["m_fore"]), "m",
+                    "Radius of gyration k2 of the forearm about its centre of mass: I2 = m2 k2^2 "
+                    "(0.057 kg.m^2 at m2 = 1.43 kg, [MN-E])", "nonnegative"),
+    ]
+
+
+def _arm26_per_muscle(name: str, unit: str | None, description: str, attribute: str,
+                      constraint: str = "none") -> list[Variable]:
+    return [Variable(f"{name}_{i}", "Real", "parameter",
+                     f"{description} of muscle {i} ({MUSCLE_NAMES[i]}; MotorNet {muscle.motornet_name})",
+                     unit, getattr(muscle, attribute), False, constraint)
+            for i, muscle in enumerate(ARM26_MUSCLES)]
+
+
+def _arm26_muscle_parameters() -> list[Variable]:
+    """Hill muscle with rigid tendon ([MN-M] after [K10]) and activation dynamics ([MN-M] after [T03])."""
+    v = _arm26_per_muscle("max_isometric_force", "N", "Maximal isometric force F_max ([MN-E])",
+                          "max_isometric_force", "positive")
+    v += _arm26_per_muscle("optimal_fibre_length", "m", "Optimal fibre length l_opt ([MN-E])",
+                           "optimal_fibre_length", "positive")
+    v += _arm26_per_muscle("tendon_slack_length", "m", "Tendon (slack) length of the rigid tendon ([MN-E])",
+                           "tendon_slack_length", "nonnegative")
+    v += [
+        _real_param("fl_width", 0.66, None,
+                    "Width w of the active force-length parabola f_L = 1 - ((l/l_opt - 1)/w)^2 ([MN-M])", "positive"),
+        _real_param("fl_min", 0.01, None, "Floor of the active force-length factor f_L ([MN-M])", "nonnegative"),
+        _real_param("pe_slack_length", 1.4, None,
+                    "Fibre length (in l_opt) where the passive force f_PE starts ([MN-M])", "positive"),
+        _real_param("pe_unit_force_length", 1.66, None,
+                    "Fibre length (in l_opt) where the quadratic passive force reaches F_max ([MN-M])", "positive"),
+        _real_param("fv_a_rel", 0.41, None,
+                    "Hill constant a_rel of the concentric force-velocity curve (times f_L beyond l_opt) "
+                    "([MN-M], [K10])", "positive"),
+        _real_param("fv_b_rel", 5.2, "1/s",
+                    "Hill constant b_rel of the concentric force-velocity curve at full activation "
+                    "([MN-M], [K10])", "positive"),
+        _real_param("fv_q_crit", 0.3, None,
+                    "Activation below which b_rel falls as (1 - 0.9 (q_crit - a)/(q_crit - 0.005))^2 ([MN-M], [K10])",
+                    "positive"),
+        _real_param("fv_eccentric_asymptote", 1.5, None,
+                    "Lengthening force at fast stretch, in units of the isometric force a f_L ([MN-M], [K10])",
+                    "positive"),
+        _real_param("fv_velocity_scale", 1.0, "1/s",
+                    "Fibre velocities enter the force-velocity curve in units of fv_velocity_scale l_opt: 1 as in "
+                    "[K10] (optimal lengths per second); MotorNet's code divides by 10 l_opt", "positive"),
+        _real_param("tau_activation", 0.015, "s",
+                    "Activation time constant: da/dt = (u - a)/(tau_act (0.5 + 1.5 a)) when u > a ([MN-M], [T03])",
+                    "positive"),
+        _real_param("tau_deactivation", 0.05, "s",
+                    "Deactivation time constant: da/dt = (u - a)(0.5 + 1.5 a)/tau_deact when u <= a ([MN-M], [T03])",
+                    "positive"),
+    ]
+    return v
+
+
+def _arm26_moment_arm_parameters() -> list[Variable]:
+    v = [
+        _real_param("length_q_offset_shoulder", ARM26_LENGTH_Q_OFFSET[0], "rad",
+                    "Shoulder offset a3 of the musculotendon-length polynomials ([MN-E])"),
+        _real_param("length_q_offset_elbow", ARM26_LENGTH_Q_OFFSET[1], "rad",
+                    "Elbow offset a3 of the musculotendon-length polynomials ([MN-E])"),
+    ]
+    v += _arm26_per_muscle("length_a0", "m", "Musculotendon length a0 at the offset angles ([MN-E])", "length_a0")
+    v += _arm26_per_muscle("length_a1_shoulder", "m", "Linear shoulder coefficient a1 (dl/dq1 at the offset, "
+                           "m/rad) ([MN-E])", "length_a1_shoulder")
+    v += _arm26_per_muscle("length_a2_shoulder", "m", "Quadratic shoulder coefficient a2 (m/rad^2) ([MN-E])",
+                           "length_a2_shoulder")
+    v += _arm26_per_muscle("length_a1_elbow", "m", "Linear elbow coefficient a1 (dl/dq2 at the offset, m/rad) "
+                           "([MN-E])", "length_a1_elbow")
+    v += _arm26_per_muscle("length_a2_elbow", "m", "Quadratic elbow coefficient a2 (m/rad^2) ([MN-E])",
+                           "length_a2_elbow")
+    return v
+
+
+def _arm26_afferent_gains() -> tuple[tuple[float, ...], tuple[float, ...], float]:
+    """g_Ia, g_II and T0_Ib of arm26, scaled from arm6's so that the brain sees comparable afferents.
+
+    At rest, eq:Ia and eq:II are g times a linear function of l - c l0 (c = the bag fractions),
+    so each equals g l0 times a function of l/l0: giving muscle i the product g l0 of arm6's
+    muscle i makes both plants' afferents equal at the reference pose and for equal relative
+    stretch. T0_Ib is scaled by the ratio of the muscles' isometric tension per unit excitation at
+    the reference pose (geometric means: arm26 F_max f_L(l0/l_opt), arm6 g K_SE/(K_SE + K_PE)), so
+    that Ib = log(T/T0 + 1) spans a comparable range for the same alpha.
+    """
+    arm6_rest = [math.dist(prox, dist) for prox, dist in _INSERTION_POINTS]
+    arm26_rest = [arm26_musculotendon_length(m, *REFERENCE_POSE) - m.tendon_slack_length for m in ARM26_MUSCLES]
+    g_Ia = tuple(round(g * l6 / l26, 3) for g, l6, l26 in zip(_G_IA, arm6_rest, arm26_rest))
+    g_II = tuple(round(g * l6 / l26, 3) for g, l6, l26 in zip(_G_II, arm6_rest, arm26_rest))
+
+    def geometric_mean(values):
+        return math.exp(sum(math.log(x) for x in values) / len(values))
+
+    def active_fl(fibre_length, muscle):
+        return max(1.0 - ((fibre_length / muscle.optimal_fibre_length - 1.0) / 0.66) ** 2, 0.01)
+
+    arm26_tension = geometric_mean([m.max_isometric_force * active_fl(l, m) for m, l in zip(ARM26_MUSCLES, arm26_rest)])
+    arm6_tension = geometric_mean([g * 20.0 / (20.0 + 20.0) for g in _MUSCLE_GAIN])
+    T0 = round(10.0 * arm26_tension / arm6_tension / 5.0) * 5.0
+    return g_Ia, g_II, T0
+
+
+def _build_table(muscle_model: str = "viscoelastic") -> list[Variable]:
+    """The variables of a plant with the given muscle model (a key of :data:`MUSCLE_MODELS`).
+
+    The ``viscoelastic`` table is arm6's; ``hill_rigid_tendon`` (arm26) keeps every input, output
+    and shared parameter in the same order and replaces arm6's muscle and insertion-point
+    parameters with its own (segment inertia, Hill muscle, moment-arm polynomials).
+    """
+    if muscle_model not in MUSCLE_MODELS:
+        raise ValueError(f"unknown muscle model {muscle_model!r}; known: {', '.join(MUSCLE_MODELS)}")
+    hill = muscle_model == "hill_rigid_tendon"
     v: list[Variable] = []
     # Inputs: the alpha motoneuron activity I of eq:hill1.
-    v += _per_muscle("alpha", "Excitation I (alpha motoneuron activity, dimensionless) in eq:hill1",
-                     type="Real", causality="input", start=0.0)
+    if hill:
+        v += _per_muscle("alpha", "Excitation u in [0, 1] (alpha motoneuron activity; values outside are clipped) "
+                         "driving the first-order activation dynamics", type="Real", causality="input", start=0.0)
+    else:
+        v += _per_muscle("alpha", "Excitation I (alpha motoneuron activity, dimensionless) in eq:hill1",
+                         type="Real", causality="input", start=0.0)
 
     # Outputs: afferents first (the brain's A-population order is Ib, Ia, II).
     v += _outputs("Ib", None, "Golgi tendon organ afferent Ib (eq:gto2 state)")
@@ -129,32 +347,44 @@ def _build_table() -> list[Variable]:
         Variable("elbow_x", "Real", "output", "Elbow x coordinate", "m"),
         Variable("elbow_y", "Real", "output", "Elbow y coordinate", "m"),
     ]
-    v += _outputs("length", "m", "Length l (distance between insertion points)")
-    v += _outputs("velocity", "m/s",
-                  "Velocity v used by eq:hill1/eq:hill2/eq:II: true dl/dt, or the original code's "
-                  "forearm quirk when legacy_forearm_velocity is true")
-    v += _outputs("tension", "N", "Extrafusal tension T (eq:hill1 state)")
+    if hill:
+        v += _outputs("length", "m", "Fibre length l = musculotendon length - tendon slack length (rigid tendon)")
+        v += _outputs("velocity", "m/s", "Fibre velocity dl/dt (rigid tendon: the musculotendon velocity)")
+        v += _outputs("tension", "N", "Muscle force F_max (a f_L f_V + f_PE) of the Hill muscle")
+    else:
+        v += _outputs("length", "m", "Length l (distance between insertion points)")
+        v += _outputs("velocity", "m/s",
+                      "Velocity v used by eq:hill1/eq:hill2/eq:II: true dl/dt, or the original code's "
+                      "forearm quirk when legacy_forearm_velocity is true")
+        v += _outputs("tension", "N", "Extrafusal tension T (eq:hill1 state)")
     v += _outputs("tension_static_bag", "N", "Static bag fibre tension T^s (eq:hill2 state)")
     v += _outputs("tension_dynamic_bag", "N", "Dynamic bag fibre tension T^d (eq:hill2 state)")
     v += _outputs("moment_arm_shoulder", "m", "Shoulder moment arm -dl/dq1 (positive: raises q1)")
     v += _outputs("moment_arm_elbow", "m", "Elbow moment arm -dl/dq2 (positive: raises q2)")
-    v += _outputs("prox_x", "m", "Current x of the proximal insertion point")
-    v += _outputs("prox_y", "m", "Current y of the proximal insertion point")
-    v += _outputs("dist_x", "m", "Current x of the distal insertion point")
-    v += _outputs("dist_y", "m", "Current y of the distal insertion point")
+    point = "drawing point (docs/plant_swap.md: offset from the joints by the moment arms)" if hill else \
+        "insertion point"
+    v += _outputs("prox_x", "m", f"Current x of the proximal {point}")
+    v += _outputs("prox_y", "m", f"Current y of the proximal {point}")
+    v += _outputs("dist_x", "m", f"Current x of the distal {point}")
+    v += _outputs("dist_y", "m", f"Current y of the distal {point}")
 
-    # Arm (notes 1.1).
+    if hill:
+        v += _arm26_arm_parameters()
+    else:
+        # Arm (notes 1.1).
+        v += [
+            _real_param("L_upper", 0.3, "m", "Upper-arm length L1", "positive"),
+            _real_param("L_fore", 0.3, "m", "Forearm length L2", "positive"),
+            _real_param("m_upper", 1.0, "kg", "Upper-arm mass m1 (uniform rod, I = m L^2/12)", "positive", True),
+            _real_param("m_fore", 1.0, "kg", "Forearm mass m2 (uniform rod, I = m L^2/12)", "positive", True),
+            _real_param("friction_shoulder", 3.0, "N.m.s/rad", "Viscous friction mu1 at the shoulder", "nonnegative"),
+            _real_param("friction_elbow", 3.0, "N.m.s/rad", "Viscous friction mu2 at the elbow", "nonnegative"),
+            _real_param("q_shoulder_min", -0.8, "rad", "Shoulder joint limit s_min"),
+            _real_param("q_shoulder_max", math.pi - 0.1, "rad", "Shoulder joint limit s_max"),
+            _real_param("q_elbow_min", -0.1, "rad", "Elbow joint limit e_min"),
+            _real_param("q_elbow_max", 5.0 * math.pi / 6.0, "rad", "Elbow joint limit e_max"),
+        ]
     v += [
-        _real_param("L_upper", 0.3, "m", "Upper-arm length L1", "positive"),
-        _real_param("L_fore", 0.3, "m", "Forearm length L2", "positive"),
-        _real_param("m_upper", 1.0, "kg", "Upper-arm mass m1 (uniform rod, I = m L^2/12)", "positive", True),
-        _real_param("m_fore", 1.0, "kg", "Forearm mass m2 (uniform rod, I = m L^2/12)", "positive", True),
-        _real_param("friction_shoulder", 3.0, "N.m.s/rad", "Viscous friction mu1 at the shoulder", "nonnegative"),
-        _real_param("friction_elbow", 3.0, "N.m.s/rad", "Viscous friction mu2 at the elbow", "nonnegative"),
-        _real_param("q_shoulder_min", -0.8, "rad", "Shoulder joint limit s_min"),
-        _real_param("q_shoulder_max", math.pi - 0.1, "rad", "Shoulder joint limit s_max"),
-        _real_param("q_elbow_min", -0.1, "rad", "Elbow joint limit e_min"),
-        _real_param("q_elbow_max", 5.0 * math.pi / 6.0, "rad", "Elbow joint limit e_max"),
         _real_param("limit_torque_gain", 0.01, None,
                     "l_torque: each joint limit adds the torque (l_torque/|distance to the limit|)^2 [N.m]",
                     "nonnegative"),
@@ -166,14 +396,17 @@ def _build_table() -> list[Variable]:
         _real_param("qd_shoulder_start", 0.0, "rad/s", "Initial shoulder angular velocity"),
         _real_param("qd_elbow_start", 0.0, "rad/s", "Initial elbow angular velocity"),
     ]
-    # Extrafusal Hill muscle (eq:hill1, notes 2.1).
-    v += [
-        _real_param("K_SE", 20.0, "N/m", "Series elasticity K_SE of eq:hill1", "positive"),
-        _real_param("K_PE", 20.0, "N/m", "Parallel elasticity K_PE of eq:hill1", "nonnegative"),
-        _real_param("b_muscle", 1.0, "N.s/m", "Parallel damping b of eq:hill1", "positive"),
-    ]
-    v += _per_muscle("muscle_gain", "Input gain g (eq:hill1, notes 2.1)", type="Real",
-                     causality="parameter", unit="N", starts=_MUSCLE_GAIN, constraint="nonnegative")
+    if hill:
+        v += _arm26_muscle_parameters()
+    else:
+        # Extrafusal Hill muscle (eq:hill1, notes 2.1).
+        v += [
+            _real_param("K_SE", 20.0, "N/m", "Series elasticity K_SE of eq:hill1", "positive"),
+            _real_param("K_PE", 20.0, "N/m", "Parallel elasticity K_PE of eq:hill1", "nonnegative"),
+            _real_param("b_muscle", 1.0, "N.s/m", "Parallel damping b of eq:hill1", "positive"),
+        ]
+        v += _per_muscle("muscle_gain", "Input gain g (eq:hill1, notes 2.1)", type="Real",
+                         causality="parameter", unit="N", starts=_MUSCLE_GAIN, constraint="nonnegative")
     # Bag fibres (eq:hill2, notes 2.2).
     v += [
         _real_param("K_SE_static", 2.0, "N/m", "Static bag series elasticity K_SE^s", "positive"),
@@ -188,27 +421,31 @@ def _build_table() -> list[Variable]:
                     "nonnegative"),
     ]
     # Afferents (eq:Ia, eq:II, eq:gto1, eq:gto2; notes 2.3).
+    g_Ia, g_II, T0_Ib = (_arm26_afferent_gains() if hill else (_G_IA, _G_II, 10.0))
     v += _per_muscle("g_Ia", "Ia gain g_Ia (eq:Ia, notes 2.3)", type="Real", causality="parameter",
-                     unit="1/m", starts=_G_IA)
+                     unit="1/m", starts=g_Ia)
     v += [_real_param("f_s_Ia", 0.1, None, "Static-bag fraction f_s^Ia of eq:Ia")]
     v += _per_muscle("g_II", "II gain g_II (eq:II, notes 2.3)", type="Real", causality="parameter",
-                     unit="1/m", starts=_G_II)
+                     unit="1/m", starts=g_II)
     v += [
         _real_param("f_s_II", 0.5, None, "Serial fraction f_s^II of eq:II"),
         _real_param("g_Ib", 1.0, None, "GTO gain g_Ib of eq:gto1"),
-        _real_param("T0_Ib", 10.0, "N", "GTO tension scale T_0 of eq:gto1", "positive"),
+        _real_param("T0_Ib", T0_Ib, "N", "GTO tension scale T_0 of eq:gto1", "positive"),
         _real_param("tau_Ib", 0.05, "s", "GTO time constant tau_Ib of eq:gto2", "positive"),
     ]
-    # Insertion points in the reference pose q = (0, pi/2) (notes 1.2).
-    for end, index in (("prox", 0), ("dist", 1)):
-        for axis, k in (("x", 0), ("y", 1)):
-            segments = PROXIMAL_SEGMENTS if end == "prox" else DISTAL_SEGMENTS
-            for i in range(N_MUSCLES):
-                v.append(_real_param(
-                    f"insertion_{end}_{axis}_{i}", _INSERTION_POINTS[i][index][k], "m",
-                    f"{'Proximal' if end == 'prox' else 'Distal'} insertion point {axis} of muscle {i} "
-                    f"({MUSCLE_NAMES[i]}) in the reference pose, fixed to the "
-                    f"{segments[i]}"))
+    if hill:
+        v += _arm26_moment_arm_parameters()
+    else:
+        # Insertion points in the reference pose q = (0, pi/2) (notes 1.2).
+        for end, index in (("prox", 0), ("dist", 1)):
+            for axis, k in (("x", 0), ("y", 1)):
+                segments = PROXIMAL_SEGMENTS if end == "prox" else DISTAL_SEGMENTS
+                for i in range(N_MUSCLES):
+                    v.append(_real_param(
+                        f"insertion_{end}_{axis}_{i}", _INSERTION_POINTS[i][index][k], "m",
+                        f"{'Proximal' if end == 'prox' else 'Distal'} insertion point {axis} of muscle {i} "
+                        f"({MUSCLE_NAMES[i]}) in the reference pose, fixed to the "
+                        f"{segments[i]}"))
     # Integrator (adaptive Dormand-Prince 5(4), RMS error norm as in SciPy's RK45).
     v += [
         _real_param("rel_tol", 1e-8, None, "Relative tolerance of the Dormand-Prince 5(4) integrator",
@@ -218,17 +455,21 @@ def _build_table() -> list[Variable]:
         Variable("max_steps", "Integer", "parameter",
                  "Most Dormand-Prince step attempts per doStep before fmi2Error", None, 100000,
                  constraint="positive"),
-        Variable("legacy_forearm_velocity", "Boolean", "parameter",
-                 "Reproduce the original code's forearm-velocity quirk (notes 1.2) instead of true dl/dt",
-                 None, False),
+    ]
+    if not hill:
+        v.append(Variable("legacy_forearm_velocity", "Boolean", "parameter",
+                          "Reproduce the original code's forearm-velocity quirk (notes 1.2) instead of true dl/dt",
+                          None, False))
+    v += [
         Variable("joint_limits", "Boolean", "parameter",
                  "Apply the joint-limit torques and viscosity of notes 1.1", None, True),
         Variable("muscle_torques", "Boolean", "parameter",
                  "Let muscle tensions act on the arm (false: the muscles are computed but exert no torque)",
                  None, True),
     ]
-    v += _per_muscle("rest_length", "Rest length l0 (reference pose q = (0, pi/2))", type="Real",
-                     causality="calculatedParameter", unit="m")
+    rest = "Fibre rest length l0 (reference pose q = (0, pi/2)), the bag fibres' reference" if hill else \
+        "Rest length l0 (reference pose q = (0, pi/2))"
+    v += _per_muscle("rest_length", rest, type="Real", causality="calculatedParameter", unit="m")
     return _assign_value_references(v)
 
 
@@ -246,8 +487,13 @@ def _assign_value_references(variables: list[Variable]) -> list[Variable]:
     return out
 
 
-VARIABLES: tuple[Variable, ...] = tuple(_build_table())
+#: arm6's variable table (muscle model ``viscoelastic``); :func:`table` gives any variant's.
+VARIABLES: tuple[Variable, ...] = tuple(_build_table("viscoelastic"))
 BY_NAME: dict[str, Variable] = {v.name: v for v in VARIABLES}
+_MODEL_TABLES: dict[str, tuple[Variable, ...]] = {
+    "viscoelastic": VARIABLES,
+    "hill_rigid_tendon": tuple(_build_table("hill_rigid_tendon")),
+}
 
 
 ARM6_DESCRIPTION = ("Planar arm (compound double pendulum) with 6 Hill muscles, spindles (Ia, II) and "
@@ -256,15 +502,16 @@ ARM6_DESCRIPTION = ("Planar arm (compound double pendulum) with 6 Hill muscles, 
 
 @dataclass(frozen=True)
 class PlantVariant:
-    """A plant built from the same C sources and variable table with other start values.
+    """A plant built from the C sources of one muscle model (a key of :data:`MUSCLE_MODELS`).
 
-    ``start_values`` overrides the start values of parameters of :data:`VARIABLES`; the FMU file is
-    ``models/<model_identifier>.fmu`` and its binary ``<model_identifier>.so``.
+    ``start_values`` overrides the start values of parameters of that model's table; the FMU file
+    is ``models/<model_identifier>.fmu`` and its binary ``<model_identifier>.so``.
     """
 
     model_identifier: str
     description: str
     start_values: tuple[tuple[str, float], ...] = ()
+    muscle_model: str = "viscoelastic"
 
 
 def _scaled_insertion_points(L1: float, L2: float) -> dict[str, float]:
@@ -305,6 +552,12 @@ VARIANTS: dict[str, PlantVariant] = {
         "Variant of arm6 (same equations and variables): L1 = 0.28 m, L2 = 0.34 m, m1 = 1.4 kg, "
         "m2 = 0.8 kg, muscle gains g x 1.3",
         _alt_start_values()),
+    "arm26": PlantVariant(
+        "arm26",
+        "Two-joint, six-muscle planar arm of MotorNet's RigidTendonArm26 (skeleton after Nijhof & "
+        "Kouwenhoven 2000, Hill muscles after Kistemaker et al. 2010, rigid tendons, polynomial moment arms) "
+        "with arm6's spindles (Ia, II) and Golgi tendon organs (Ib) on each fibre",
+        muscle_model="hill_rigid_tendon"),
 }
 
 
@@ -317,14 +570,22 @@ def plant_variant(name: str) -> PlantVariant:
 
 
 def table(variant: str = MODEL_IDENTIFIER) -> tuple[Variable, ...]:
-    """The variable table of a variant: :data:`VARIABLES` with the variant's start values."""
-    overrides = dict(plant_variant(variant).start_values)
+    """The variable table of a variant: its muscle model's table with the variant's start values."""
+    info = plant_variant(variant)
+    variables = _MODEL_TABLES[info.muscle_model]
+    overrides = dict(info.start_values)
     if not overrides:
-        return VARIABLES
-    bad = [n for n in overrides if n not in BY_NAME or BY_NAME[n].causality != "parameter"]
+        return variables
+    by_name = {v.name: v for v in variables}
+    bad = [n for n in overrides if n not in by_name or by_name[n].causality != "parameter"]
     if bad:
         raise ValueError(f"variant {variant}: {bad} are not parameters of the variable table")
-    return tuple(replace(v, start=overrides[v.name]) if v.name in overrides else v for v in VARIABLES)
+    return tuple(replace(v, start=overrides[v.name]) if v.name in overrides else v for v in variables)
+
+
+def c_source_files(variant: str = MODEL_IDENTIFIER) -> tuple[str, ...]:
+    """The C files a variant's FMU is built from: the common ones, its muscle model's, the generated tables."""
+    return _COMMON_C_SOURCES + MUSCLE_MODELS[plant_variant(variant).muscle_model] + (GENERATED_TABLES,)
 
 
 def variables_of(type_: str, variant: str = MODEL_IDENTIFIER) -> list[Variable]:
@@ -351,6 +612,7 @@ _UNITS = {
     "N.m.s/rad": dict(kg=1, m=2, s=-1, rad=-1),
     "s/rad": dict(s=1, rad=-1),
     "1/m": dict(m=-1),
+    "1/s": dict(s=-1),
 }
 
 
@@ -382,7 +644,7 @@ def model_description_xml(variant: str = MODEL_IDENTIFIER) -> str:
         % quoteattr(info.model_identifier),
         "    <SourceFiles>",
     ]
-    lines += [f'      <File name="{name}"/>' for name in C_SOURCE_FILES]
+    lines += [f'      <File name="{name}"/>' for name in c_source_files(variant)]
     lines += ["    </SourceFiles>", "  </CoSimulation>", "  <UnitDefinitions>"]
     for unit in used_units:
         attrs = " ".join(f'{k}="{e}"' for k, e in _UNITS[unit].items())
@@ -422,8 +684,9 @@ def model_description_xml(variant: str = MODEL_IDENTIFIER) -> str:
 #: C files of the FMU, in plant_fmu/src plus the two generated ones.
 GENERATED_HEADER = "arm6_variables.h"
 GENERATED_TABLES = "arm6_variables.c"
-C_SOURCE_FILES = ("arm_geometry.c", "arm_dynamics.c", "muscles.c", "dopri5.c", "model.c", "fmi2_arm6.c",
-                  GENERATED_TABLES)
+_COMMON_C_SOURCES = ("arm_dynamics.c", "muscles.c", "dopri5.c", "model.c", "fmi2_arm6.c")
+#: arm6's C files (every variant's: :func:`c_source_files`).
+C_SOURCE_FILES = _COMMON_C_SOURCES + MUSCLE_MODELS["viscoelastic"] + (GENERATED_TABLES,)
 
 _KIND_ENUM = {
     ("input", False): "ARM6_KIND_INPUT",
@@ -459,18 +722,21 @@ def c_header(variant: str = MODEL_IDENTIFIER) -> str:
         "ARM6_KIND_CALCULATED } Arm6Kind;",
         "typedef enum { ARM6_CONSTRAINT_NONE, ARM6_CONSTRAINT_POSITIVE, ARM6_CONSTRAINT_NONNEGATIVE } "
         "Arm6Constraint;",
-        "typedef enum { ARM6_SEGMENT_TRUNK, ARM6_SEGMENT_UPPER, ARM6_SEGMENT_FORE } Arm6Segment;",
         "",
     ]
+    insertion_points = plant_variant(variant).muscle_model == "viscoelastic"
+    if insertion_points:
+        out += ["typedef enum { ARM6_SEGMENT_TRUNK, ARM6_SEGMENT_UPPER, ARM6_SEGMENT_FORE } Arm6Segment;", ""]
     for type_ in TYPES:
         group = variables_of(type_, variant)
         out.append(f"#define ARM6_N_{type_.upper()} {len(group)}")
         out += [f"#define {v.c_name} {v.vr}" for v in group]
         out.append("")
     # Per-muscle groups are contiguous: a macro indexes them by muscle.
-    for prefix in sorted({v.name.rsplit("_", 1)[0] for v in VARIABLES if v.name.endswith("_0")}):
-        first = BY_NAME[f"{prefix}_0"]
-        if [BY_NAME[f"{prefix}_{i}"].vr for i in range(N_MUSCLES)] != list(range(first.vr, first.vr + N_MUSCLES)):
+    by_name = {v.name: v for v in table(variant)}
+    for prefix in sorted({v.name.rsplit("_", 1)[0] for v in table(variant) if v.name.endswith("_0")}):
+        first = by_name[f"{prefix}_0"]
+        if [by_name[f"{prefix}_{i}"].vr for i in range(N_MUSCLES)] != list(range(first.vr, first.vr + N_MUSCLES)):
             raise ValueError(f"per-muscle group {prefix} is not contiguous")
         out.append(f"#define ARM6_VR_{prefix.upper()}(i) ({first.vr} + (i))")
     out.append("")
@@ -482,15 +748,14 @@ def c_header(variant: str = MODEL_IDENTIFIER) -> str:
             f"extern const Arm6Kind arm6_{t}_kind[ARM6_N_{type_.upper()}];",
             f"extern const Arm6Constraint arm6_{t}_constraint[ARM6_N_{type_.upper()}];",
         ]
-    out += [
-        "",
-        "/* Segment carrying each muscle's proximal and distal insertion point. */",
-        "extern const Arm6Segment arm6_proximal_segment[ARM6_N_MUSCLES];",
-        "extern const Arm6Segment arm6_distal_segment[ARM6_N_MUSCLES];",
-        "",
-        "#endif",
-        "",
-    ]
+    if insertion_points:
+        out += [
+            "",
+            "/* Segment carrying each muscle's proximal and distal insertion point. */",
+            "extern const Arm6Segment arm6_proximal_segment[ARM6_N_MUSCLES];",
+            "extern const Arm6Segment arm6_distal_segment[ARM6_N_MUSCLES];",
+        ]
+    out += ["", "#endif", ""]
     return "\n".join(out)
 
 
@@ -523,6 +788,8 @@ def c_tables(variant: str = MODEL_IDENTIFIER) -> str:
         out.append("};")
         out.append("")
     for which, segments in (("proximal", PROXIMAL_SEGMENTS), ("distal", DISTAL_SEGMENTS)):
+        if plant_variant(variant).muscle_model != "viscoelastic":
+            break
         out.append(f"const Arm6Segment arm6_{which}_segment[ARM6_N_MUSCLES] = {{")
         out.append("    " + ", ".join(_SEGMENT_ENUM[seg] for seg in segments))
         out.append("};")

@@ -1,8 +1,8 @@
-/* Compound double pendulum of two uniform rods without gravity (model-notes 1.1):
- *   M(q) qdd + C(q, qd) = tau - mu qd,
- *   M11 = m1 L1^2/3 + m2 (L1^2 + L2^2/3 + L1 L2 cos q2),  M12 = m2 (L2^2/3 + L1 L2 cos q2 / 2),
- *   M22 = m2 L2^2/3,  h = m2 L1 L2 sin q2 / 2,  C1 = -h (2 qd1 qd2 + qd2^2),  C2 = h qd1^2,
- * plus the repulsive joint-limit torques and viscosity of the original's "bouncy" arm.
+/* Two-segment planar arm without gravity (model-notes 1.1):
+ *   M(q) qdd + C(q, qd) = tau - mu qd,  C1 = -h (2 qd1 qd2 + qd2^2),  C2 = h qd1^2,
+ * with M(q2) and h(q2) from the plant model (arm6_mass_matrix: uniform rods for arm6, rigid bodies
+ * with centres of mass for arm26), plus the repulsive joint-limit torques and viscosity of the
+ * original's "bouncy" arm.
  */
 #include <math.h>
 
@@ -29,20 +29,13 @@ void arm6_joint_limits(const Arm6Model *m, double q1, double q2, double tau_limi
 
 void arm6_accelerations(const Arm6Model *m, double q1, double q2, double qd1, double qd2,
                         const double tau[2], double qdd[2]) {
-    const double L1 = m->real[ARM6_VR_L_UPPER];
-    const double L2 = m->real[ARM6_VR_L_FORE];
-    const double m1 = m->real[ARM6_VR_M_UPPER];
-    const double m2 = m->real[ARM6_VR_M_FORE];
-    const double c2 = cos(q2);
-    const double M11 = m1 * L1 * L1 / 3.0 + m2 * (L1 * L1 + L2 * L2 / 3.0 + L1 * L2 * c2);
-    const double M12 = m2 * (L2 * L2 / 3.0 + 0.5 * L1 * L2 * c2);
-    const double M22 = m2 * L2 * L2 / 3.0;
-    const double h = 0.5 * m2 * L1 * L2 * sin(q2);
+    double M11, M12, M22, h;
     double mu1 = m->real[ARM6_VR_FRICTION_SHOULDER];
     double mu2 = m->real[ARM6_VR_FRICTION_ELBOW];
     double tau1 = tau[0];
     double tau2 = tau[1];
     double r1, r2, det;
+    arm6_mass_matrix(m, q2, &M11, &M12, &M22, &h);
     if (m->boolean[ARM6_VR_JOINT_LIMITS]) {
         double tau_limit[2], mu_limit[2];
         arm6_joint_limits(m, q1, q2, tau_limit, mu_limit);

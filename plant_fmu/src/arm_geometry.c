@@ -1,5 +1,5 @@
-/* Arm geometry: elbow, hand, muscle insertion points, lengths, dl/dq and muscle velocities
- * (model-notes 1.1 and 1.2).
+/* arm6's geometry (plant model "viscoelastic"): elbow, hand, muscle insertion points, lengths,
+ * dl/dq and muscle velocities (model-notes 1.1 and 1.2).
  *
  * Frames: the upper arm rotates by q1 about the shoulder (origin); the forearm rotates by q1 + q2
  * about the elbow. Insertion points are given in the reference pose q = (0, pi/2), where the upper
@@ -27,7 +27,8 @@ static void to_local(Arm6Segment segment, double L1, const double p[2], double o
     }
 }
 
-void arm6_local_points(Arm6Model *m) {
+/* Insertion points in their segment's frame, from the reference-pose parameters. */
+void arm6_prepare_geometry(Arm6Model *m) {
     const double L1 = m->real[ARM6_VR_L_UPPER];
     int i;
     for (i = 0; i < ARM6_N_MUSCLES; ++i) {
@@ -81,8 +82,8 @@ static void place(const Frames *f, Arm6Segment segment, const double local[2], d
     }
 }
 
-void arm6_kinematics(const Arm6Model *m, double q1, double q2, double qd1, double qd2, int legacy_velocity,
-                     Arm6Kinematics *k) {
+void arm6_kinematics(const Arm6Model *m, double q1, double q2, double qd1, double qd2, Arm6Kinematics *k) {
+    const int legacy_velocity = m->boolean[ARM6_VR_LEGACY_FOREARM_VELOCITY];
     const double L1 = m->real[ARM6_VR_L_UPPER];
     const double L2 = m->real[ARM6_VR_L_FORE];
     Frames f;
