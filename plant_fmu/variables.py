@@ -165,6 +165,8 @@ ARM26_MUSCLES = (
     Arm26Muscle("brachioradialis", 1422.0, 0.092, 0.172, 0.2859, 0.0, -0.014, -4e-3),
     Arm26Muscle("tricepslat", 1549.0, 0.093, 0.187, 0.2355, 0.0, 0.025, -2.2e-3),
 )
+#: Active force-length parabola's width and floor ([MN-M]).
+_ARM26_FL_WIDTH, _ARM26_FL_MIN = 0.66, 0.01
 #: Angle offsets a3 of the moment-arm polynomials ([MN-E]).
 ARM26_LENGTH_Q_OFFSET = (math.pi / 2, 0.0)
 #: Skeleton ([MN-E], from [NK00]): lengths, masses, centre-of-mass distances from the proximal
@@ -236,9 +238,9 @@ def _arm26_muscle_parameters() -> list[Variable]:
     v += _arm26_per_muscle("tendon_slack_length", "m", "Tendon (slack) length of the rigid tendon ([MN-E])",
                            "tendon_slack_length", "nonnegative")
     v += [
-        _real_param("fl_width", 0.66, None,
+        _real_param("fl_width", _ARM26_FL_WIDTH, None,
                     "Width w of the active force-length parabola f_L = 1 - ((l/l_opt - 1)/w)^2 ([MN-M])", "positive"),
-        _real_param("fl_min", 0.01, None, "Floor of the active force-length factor f_L ([MN-M])", "nonnegative"),
+        _real_param("fl_min", _ARM26_FL_MIN, None, "Floor of the active force-length factor f_L ([MN-M])", "nonnegative"),
         _real_param("pe_slack_length", 1.4, None,
                     "Fibre length (in l_opt) where the passive force f_PE starts ([MN-M])", "positive"),
         _real_param("pe_unit_force_length", 1.66, None,
@@ -287,30 +289,71 @@ def _arm26_moment_arm_parameters() -> list[Variable]:
     return v
 
 
+def _arm6_reference_moment_arms() -> list[tuple[float, float]]:
+    """arm6's moment arms (-dl/dq1, -dl/dq2) at the reference pose, from its insertion points.
+
+    A point fixed to the upper arm moves by (-y, x) per radian of q1; one fixed to the forearm also
+    moves by (-(y - y_e), x - x_e) per radian of q2 about the elbow (L1, 0); trunk points stay.
+    """
+    L1 = BY_NAME["L_upper"].start
+    out = []
+    for (prox, dist), on_prox, on_dist in zip(_INSERTION_POINTS, PROXIMAL_SEGMENTS, DISTAL_SEGMENTS):
+        length = math.dist(prox, dist)
+        ux, uy = (dist[0] - prox[0]) / length, (dist[1] - prox[1]) / length
+
+        def motion(point, segment):
+            by_q1 = (0.0, 0.0) if segment == "trunk" else (-point[1], point[0])
+            by_q2 = (-point[1], point[0] - L1) if segment == "forearm" else (0.0, 0.0)
+            return by_q1, by_q2
+
+        (p1, p2), (d1, d2) = motion(prox, on_prox), motion(dist, on_dist)
+        out.append((-(ux * (d1[0] - p1[0]) + uy * (d1[1] - p1[1])),
+                    -(ux * (d2[0] - p2[0]) + uy * (d2[1] - p2[1]))))
+    return out
+
+
+def _arm26_reference_state() -> tuple[list[float], list[tuple[float, float]], list[float]]:
+    """arm26's fibre lengths, moment arms (-dl/dq) and isometric force per unit excitation
+    (F_max f_L) at the reference pose."""
+    d1, d2 = REFERENCE_POSE[0] - ARM26_LENGTH_Q_OFFSET[0], REFERENCE_POSE[1] - ARM26_LENGTH_Q_OFFSET[1]
+    fibre = [arm26_musculotendon_length(m, *REFERENCE_POSE) - m.tendon_slack_length for m in ARM26_MUSCLES]
+    arms = [(-(m.length_a1_shoulder + 2 * m.length_a2_shoulder * d1), -(m.length_a1_elbow + 2 * m.length_a2_elbow * d2))
+            for m in ARM26_MUSCLES]
+    force = [m.max_isometric_force * max(1.0 - ((l / m.optimal_fibre_length - 1.0) / _ARM26_FL_WIDTH) ** 2,
+                                         _ARM26_FL_MIN)
+             for m, l in zip(ARM26_MUSCLES, fibre)]
+    return fibre, arms, force
+
+
+#: arm6's isometric tension per unit alpha at l = l0: g K_SE / (K_SE + K_PE) (eq:hill1 at rest).
+_ARM6_TENSION_PER_ALPHA = tuple(g * 20.0 / (20.0 + 20.0) for g in _MUSCLE_GAIN)
+
+
+def arm26_excitation_scale() -> tuple[float, ...]:
+    """Per muscle, the excitation u = s alpha that gives arm26 arm6's isometric joint torque per
+    unit brain alpha at the reference pose: s = (T6 |r6|) / (F_max f_L |r26|), T6 = g K_SE/(K_SE +
+    K_PE), |r| the norm of the two moment arms. ``models/portmaps/arm26.toml`` applies it."""
+    _, arms26, force26 = _arm26_reference_state()
+    return tuple(round(t6 * math.hypot(*r6) / (f26 * math.hypot(*r26)), 4)
+                 for t6, r6, f26, r26 in zip(_ARM6_TENSION_PER_ALPHA, _arm6_reference_moment_arms(), force26, arms26))
+
+
 def _arm26_afferent_gains() -> tuple[tuple[float, ...], tuple[float, ...], float]:
     """g_Ia, g_II and T0_Ib of arm26, scaled from arm6's so that the brain sees comparable afferents.
 
     At rest, eq:Ia and eq:II are g times a linear function of l - c l0 (c = the bag fractions),
     so each equals g l0 times a function of l/l0: giving muscle i the product g l0 of arm6's
     muscle i makes both plants' afferents equal at the reference pose and for equal relative
-    stretch. T0_Ib is scaled by the ratio of the muscles' isometric tension per unit excitation at
-    the reference pose (geometric means: arm26 F_max f_L(l0/l_opt), arm6 g K_SE/(K_SE + K_PE)), so
-    that Ib = log(T/T0 + 1) spans a comparable range for the same alpha.
+    stretch. With the port map's excitation scale (:func:`arm26_excitation_scale`) a unit of alpha
+    gives arm6's joint torque, so arm26's tension is arm6's times |r6|/|r26|; T0_Ib is arm6's 10 N
+    times the geometric mean of that ratio, so that Ib = log(T/T0 + 1) spans arm6's range.
     """
     arm6_rest = [math.dist(prox, dist) for prox, dist in _INSERTION_POINTS]
-    arm26_rest = [arm26_musculotendon_length(m, *REFERENCE_POSE) - m.tendon_slack_length for m in ARM26_MUSCLES]
+    arm26_rest, arms26, _ = _arm26_reference_state()
     g_Ia = tuple(round(g * l6 / l26, 3) for g, l6, l26 in zip(_G_IA, arm6_rest, arm26_rest))
     g_II = tuple(round(g * l6 / l26, 3) for g, l6, l26 in zip(_G_II, arm6_rest, arm26_rest))
-
-    def geometric_mean(values):
-        return math.exp(sum(math.log(x) for x in values) / len(values))
-
-    def active_fl(fibre_length, muscle):
-        return max(1.0 - ((fibre_length / muscle.optimal_fibre_length - 1.0) / 0.66) ** 2, 0.01)
-
-    arm26_tension = geometric_mean([m.max_isometric_force * active_fl(l, m) for m, l in zip(ARM26_MUSCLES, arm26_rest)])
-    arm6_tension = geometric_mean([g * 20.0 / (20.0 + 20.0) for g in _MUSCLE_GAIN])
-    T0 = round(10.0 * arm26_tension / arm6_tension / 5.0) * 5.0
+    ratios = [math.hypot(*r6) / math.hypot(*r26) for r6, r26 in zip(_arm6_reference_moment_arms(), arms26)]
+    T0 = round(10.0 * math.exp(sum(math.log(x) for x in ratios) / len(ratios)), 1)
     return g_Ia, g_II, T0
 
 
