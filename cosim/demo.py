@@ -62,46 +62,62 @@ def run_open_loop_demo(out_dir: Path, duration: float = 5.0, fmu_path: Path | No
 
 
 def _plot(path: Path, times, records, afferents, snapshots, segments) -> None:
+    """Panels A (hand path and arm snapshots), B (joint angles), C (II), D (Ia and Ib); pattern
+    names sit above B and every legend outside its axes, so no label covers a curve."""
+    from .figures import RATE, outside_legend, panel_letter
+
     names = Plant.RECORDED_OUTPUT_NAMES
     column = {name: i for i, name in enumerate(names)}
-    figure = Figure(figsize=(12, 8), layout="constrained")
+    figure = Figure(figsize=(14, 9), layout="constrained")
     FigureCanvasAgg(figure)
     axes = figure.subplots(2, 2)
+    for ax, letter in zip(axes.ravel(), "ABCD"):
+        panel_letter(ax, letter)   # first: a later set_title(pad=...) moves the letter along
     ax = axes[0, 0]
-    ax.plot(records[:, column["hand_x"]], records[:, column["hand_y"]], color="k", lw=1.5, label="hand path")
+    ax.plot(records[:, column["hand_x"]], records[:, column["hand_y"]], color="k", lw=1.5,
+            label="hand path")
     for n, snapshot in enumerate(snapshots):
         shade = 0.3 + 0.7 * n / max(1, len(snapshots) - 1)
         xs = [snapshot["shoulder"][0], snapshot["elbow"][0], snapshot["hand"][0]]
         ys = [snapshot["shoulder"][1], snapshot["elbow"][1], snapshot["hand"][1]]
-        ax.plot(xs, ys, "-o", color=(0.1, 0.3, shade), lw=3, ms=4, alpha=0.8)
-        for (px, py), (dx, dy) in snapshot["muscles"]:
-            ax.plot([px, dx], [py, dy], color=(0.8, 0.2, 0.2), lw=0.8, alpha=0.6)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title("hand path, arm and muscles at the end of each pattern")
+        ax.plot(xs, ys, "-o", color=(0.1, 0.3, shade), lw=3, ms=4, alpha=0.8,
+                label="arm at the end of each pattern (darker: later)" if n == 0 else None)
+        for k, ((px, py), (dx, dy)) in enumerate(snapshot["muscles"]):
+            ax.plot([px, dx], [py, dy], color=(0.8, 0.2, 0.2), lw=0.8, alpha=0.6,
+                    label="muscles (insertion to insertion)" if n == 0 and k == 0 else None)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title("hand path, arm and muscles")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), fontsize=8)
     ax = axes[0, 1]
     ax.plot(times, records[:, column["q_shoulder"]], label="shoulder q1")
     ax.plot(times, records[:, column["q_elbow"]], label="elbow q2")
-    for start, name in segments:
+    ends = [start for start, _ in segments[1:]] + [times[-1]]
+    for number, ((start, name), end) in enumerate(zip(segments, ends), start=1):
         ax.axvline(start, color="0.8", lw=0.8)
-        ax.text(start + 0.02, ax.get_ylim()[1], name, fontsize=7, va="top", rotation=90)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("angle [rad]")
-    ax.legend(loc="lower right")
-    ax.set_title("joint angles")
+        # a number over each pattern's segment, above the curves; the legend names it
+        ax.text((start + end) / 2, 1.01, str(number), transform=ax.get_xaxis_transform(),
+                ha="center", va="bottom", fontsize=8, fontweight="bold")
+        ax.plot([], [], ls="", label=f"{number}: {name}")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("joint angle (rad)")
+    ax.set_title("joint angles; numbers: excitation pattern", pad=20)
+    outside_legend(ax, title="excitation patterns", title_fontsize=8)
     ax = axes[1, 0]
     for i in range(6):
         ax.plot(times, afferents[:, 12 + i], label=f"II_{i}")
-    ax.set_xlabel("t [s]")
-    ax.set_title("II afferents (length)")
-    ax.legend(ncol=3, fontsize=8)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(f"II rate {RATE}")
+    ax.set_title("II afferents (muscle length)")
+    outside_legend(ax, ncol=1)
     ax = axes[1, 1]
     for i in range(6):
         line, = ax.plot(times, afferents[:, 6 + i], label=f"Ia_{i}")
         ax.plot(times, afferents[:, i], ls="--", color=line.get_color(), label=f"Ib_{i}")
-    ax.set_xlabel("t [s]")
-    ax.set_title("Ia (solid, velocity) and Ib (dashed, tension) afferents")
-    ax.legend(ncol=4, fontsize=7)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(f"Ia, Ib rate {RATE}")
+    ax.set_title("Ia (solid; velocity), Ib (dashed; tension)")
+    outside_legend(ax, ncol=2)
     figure.suptitle("arm6 plant FMU, open loop (no brain)")
     figure.savefig(path, dpi=100)

@@ -1,14 +1,19 @@
 """The paper's figures for one run, as PNG files in the results folder.
 
 * ``fig2_training.png``: paper Fig. 2 A–E (training phase; 5 panels sharing the time axis).
-* ``fig3_center_out.png``: paper Fig. 3 A and B (arm at rest with muscle lines; hand paths of the
-  center-out reaches, one colour per target, individual reaches dotted, per-target mean thick).
-* ``fig4_reach_profiles.png``: paper Fig. 4 (distance to target and hand speed vs time since
-  target onset, mean ± sd over all reaches).
+* ``fig3_center_out.png``: paper Fig. 3 A and B (arm at rest with its muscles as lines between
+  their insertion points, one colour per muscle; hand paths of the center-out reaches, one colour
+  per target, individual reaches dotted, per-target mean thick).
+* ``fig4_reach_profiles.png``: paper Fig. 4 A and B (distance to target and hand speed vs time
+  since target onset, mean ± sd over all reaches).
 
-Figures are drawn on ``matplotlib.figure.Figure`` objects rendered by Agg, without pyplot, so no
-global backend state changes and no display is needed. Long time series are reduced to a min/max
-envelope of at most ``MAX_PLOT_POINTS`` points per line (noise bands stay visible).
+Conventions (what a journal asks for): every axis is labelled with its unit ("dimensionless" for
+firing rates), every panel of a multi-panel figure has its bold letter, and legends sit outside
+the axes so they never cover data. Figures are drawn on ``matplotlib.figure.Figure`` objects
+rendered by Agg, without pyplot, so no global backend state changes and no display is needed.
+Long time series are reduced to a min/max envelope of at most ``MAX_PLOT_POINTS`` points per line
+(noise bands stay visible); the noisy spinal trio of Fig. 2E is drawn raw in a light colour under
+a ``SMOOTH_S`` moving average, so its slow dynamics show through the noise.
 """
 from __future__ import annotations
 
@@ -27,6 +32,13 @@ log = logging.getLogger(__name__)
 
 MAX_PLOT_POINTS = 4000
 DPI = 110
+#: Width (s) of the centred moving average drawn over the raw traces of Fig. 2E.
+SMOOTH_S = 1.0
+RATE = "(dimensionless)"
+#: The brain's muscle order (every port map follows it; models/portmaps/arm6.toml).
+MUSCLE_NAMES = ("biarticular biceps", "anterior deltoid", "posterior deltoid",
+                "biarticular triceps", "brachialis", "monoarticular triceps")
+MUSCLE_COLORS = ("tab:red", "tab:orange", "tab:olive", "tab:blue", "tab:purple", "tab:cyan")
 # Fig 2E: the trio of muscle 0 (configs 1-3, 5), or the first synergy pair (config 4).
 _TRIOS = (("CE0", "CI0", "alpha0"), ("SYNE0", "SYNI0", "alpha0"))
 
@@ -59,13 +71,37 @@ def make_figures(run, out_dir) -> list[Path]:
     return written
 
 
+def panel_letter(ax, letter: str) -> None:
+    """The bold panel letter at the top left of ``ax`` (a centred title may stand beside it)."""
+    ax.set_title(letter, loc="left", fontweight="bold")
+
+
+def outside_legend(ax, **kwargs):
+    """A legend to the right of ``ax``, outside the axes, so it covers no data."""
+    options = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)
+    options.update(kwargs)
+    return ax.legend(**options)
+
+
+def moving_average(y: np.ndarray, width: int) -> np.ndarray:
+    """Centred moving average over ``width`` samples (NaN-aware; the edges average what exists)."""
+    width = max(1, int(width))
+    finite = np.isfinite(y)
+    kernel = np.ones(width)
+    total = np.convolve(np.where(finite, y, 0.0), kernel, mode="same")
+    count = np.convolve(finite.astype(float), kernel, mode="same")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, total / count, np.nan)
+
+
 def training_figure(run) -> Figure:
     """Paper Fig. 2: the training phase (all "train" presentations), panels A–E on one time axis.
 
     A: hand–target distance, 10 cm dotted line, dotted yellow verticals where S_P changes.
     B: desired (green X, red Y) vs actual (orange X, blue Y) hand coordinates.
     C: S_P (dotted) and S_A units 0 and 1. D: M units 1, 2 and their duals (M_i ↔ M_{i+n_M/2}).
-    E: CE, CI, alpha of muscle 0 (SYNE0, SYNI0, alpha0 in the synergistic configuration).
+    E: CE, CI, alpha of muscle 0 (SYNE0, SYNI0, alpha0 in the synergistic configuration): the raw
+    rows light, their ``SMOOTH_S`` moving average on top (the line labelled with the unit name).
     """
     training = [p for p in run.presentations if p["phase"] == "train"]
     if not training:
@@ -76,16 +112,17 @@ def training_figure(run) -> Figure:
         raise FigureSkipped("fewer than 2 recorded rows in the training phase")
     t = run.t[rows]
 
-    fig = Figure(figsize=(11, 13), layout="constrained")
+    fig = Figure(figsize=(12, 13), layout="constrained")
     axes = fig.subplots(5, 1, sharex=True)
     a, b, c, d, e = axes
 
     a.plot(*_envelope(t, hand_target_distance(run)[rows]), lw=0.8, color="tab:blue")
     a.axhline(LEARNED_BELOW_M, ls=":", color="k", lw=1, label="10 cm")
-    for p in training[1:]:
-        a.axvline(p["t_start"], ls=":", color="gold", lw=1.6)
+    for k, p in enumerate(training[1:]):
+        a.axvline(p["t_start"], ls=":", color="gold", lw=1.6,
+                  label="target change (S_P)" if k == 0 else "_target change")
     a.set_ylabel("distance to\ntarget (m)")
-    a.legend(loc="upper right", fontsize=8)
+    outside_legend(a)
 
     hand = run.hand[rows]
     desired = run.target_xy[rows]
@@ -94,14 +131,14 @@ def training_figure(run) -> Figure:
     b.plot(*_envelope(t, hand[:, 0]), color="orange", lw=0.8, label="hand X")
     b.plot(*_envelope(t, hand[:, 1]), color="tab:blue", lw=0.8, label="hand Y")
     b.set_ylabel("hand\ncoordinates (m)")
-    b.legend(loc="upper right", fontsize=8, ncol=4)
+    outside_legend(b)
 
     for i, color in ((0, "tab:blue"), (1, "tab:orange")):
         sp = run.unit(f"S_P{i}")[rows] if run.has_unit(f"S_P{i}") else run.sp[rows, i]
         c.plot(*_envelope(t, sp), ls=":", color=color, lw=1.4, label=f"S_P{i}")
         _plot_unit(c, run, f"S_A{i}", t, rows, color=color, lw=0.8)
-    c.set_ylabel("S_P, S_A")
-    c.legend(loc="upper right", fontsize=8, ncol=4)
+    c.set_ylabel(f"S_P, S_A rate\n{RATE}")
+    outside_legend(c)
 
     n_m = sum(1 for name in run.unit_names if re.fullmatch(r"M\d+", name))
     for i, color in ((1, "tab:blue"), (2, "tab:green")):
@@ -109,25 +146,34 @@ def training_figure(run) -> Figure:
         if n_m >= 2:
             _plot_unit(d, run, f"M{i + n_m // 2}", t, rows, color=color, lw=0.8, ls="--",
                        label=f"M{i + n_m // 2} (dual of M{i})")
-    d.set_ylabel("M")
-    d.legend(loc="upper right", fontsize=8, ncol=4)
+    d.set_ylabel(f"M rate\n{RATE}")
+    outside_legend(d)
 
     trio = next((names for names in _TRIOS if all(run.has_unit(n) for n in names[:2])), _TRIOS[0])
+    width = max(1, round(SMOOTH_S / run.row_dt))
     for name, color in zip(trio, ("tab:blue", "tab:orange", "tab:green")):
-        _plot_unit(e, run, name, t, rows, color=color, lw=0.6)
-    e.set_ylabel("/".join(trio))
-    e.legend(loc="upper right", fontsize=8, ncol=3)
+        if run.has_unit(name):
+            raw = run.unit(name)[rows]
+            e.plot(*_envelope(t, raw), color=color, lw=0.5, alpha=0.22, label=f"_{name} raw")
+            e.plot(*_envelope(t, moving_average(raw, width)), color=color, lw=1.4, label=name)
+        else:
+            e.plot([], [], color=color, label=f"{name} (not recorded)")
+    e.plot([], [], color="0.6", lw=3, alpha=0.4, label=f"light: raw ({1000 * run.row_dt:g} ms rows)")
+    e.plot([], [], color="0.3", lw=1.4, label=f"dark: {SMOOTH_S:g} s moving average")
+    e.set_ylabel(f"{'/'.join(trio)} rate\n{RATE}")
+    outside_legend(e)
     e.set_xlabel("time (s)")
     e.set_xlim(t[0], t[-1])
 
     for ax, letter in zip(axes, "ABCDE"):
-        ax.set_title(letter, loc="left", fontweight="bold")
+        panel_letter(ax, letter)
     fig.suptitle(f"Training phase ({len(training)} presentations): {_run_label(run)}")
     return fig
 
 
 def center_out_figure(run) -> Figure:
-    """Paper Fig. 3: A, the arm at rest (muscle lines red) with the targets; B, the hand paths.
+    """Paper Fig. 3: A, the arm at rest (its muscles as lines between their insertion points, one
+    colour per muscle, named in the legend) with the targets; B, the hand paths.
 
     One colour per target; dotted lines are individual reaches (whole target phases), thick lines
     the per-target mean path (row-by-row average of the reaches to that target).
@@ -139,26 +185,31 @@ def center_out_figure(run) -> Figure:
     targets = {k: profiles["target_xy"][ids == k][0] for k in unique_ids}
     centers = [p["target_xy"] for p in run.presentations if p["phase"] == "center"]
 
-    fig = Figure(figsize=(12, 6), layout="constrained")
+    fig = Figure(figsize=(13, 7), layout="constrained")
     arm_ax, paths_ax = fig.subplots(1, 2)
 
     geometry = arm_geometry(run.meta)
+    panel_letter(arm_ax, "A")
+    panel_letter(paths_ax, "B")
     if geometry is not None:
-        for proximal, distal in geometry["muscles"]:
-            arm_ax.plot([proximal[0], distal[0]], [proximal[1], distal[1]], color="red", lw=1.5)
         joints = np.array([geometry["shoulder"], geometry["elbow"], geometry["hand"]], float)
-        arm_ax.plot(joints[:, 0], joints[:, 1], "-o", color="k", lw=4, ms=6, alpha=0.6)
-        arm_ax.set_title("A  arm at rest (muscle lines red)", loc="left", fontweight="bold")
+        arm_ax.plot(joints[:, 0], joints[:, 1], "-o", color="0.35", lw=5, ms=7, alpha=0.5,
+                    solid_capstyle="round", label="arm segments", zorder=1)
+        for i, (proximal, distal) in enumerate(geometry["muscles"]):
+            name = MUSCLE_NAMES[i] if i < len(MUSCLE_NAMES) else "muscle"
+            arm_ax.plot([proximal[0], distal[0]], [proximal[1], distal[1]], "-o", ms=3, lw=1.8,
+                        color=MUSCLE_COLORS[i % len(MUSCLE_COLORS)], label=f"{i} {name}", zorder=2)
+        arm_ax.set_title("arm at rest, muscles between insertion points")
     else:
         log.warning("fig3: no rest-pose arm geometry in run.meta; panel A shows targets only")
-        arm_ax.set_title("A  targets (no arm geometry recorded)", loc="left", fontweight="bold")
+        arm_ax.set_title("targets (no arm geometry recorded)")
     target_array = np.array(list(targets.values()))
     arm_ax.plot(target_array[:, 0], target_array[:, 1], "o", color="cyan", mec="k", ms=8,
                 label="peripheral targets")
     for ax in (arm_ax, paths_ax):
         if centers:
             ax.plot(*centers[0], "o", color="k", ms=7, label="center")
-    arm_ax.legend(loc="lower right", fontsize=8)
+    arm_ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, fontsize=8)
 
     hand = profiles["hand_xy"]
     for k in unique_ids:
@@ -171,8 +222,8 @@ def center_out_figure(run) -> Figure:
         paths_ax.plot(mean_path[:, 0], mean_path[:, 1], color=colors[k], lw=2.8,
                       label=f"target {k} (n={len(reaches)})")
         paths_ax.plot(*targets[k], "o", color=colors[k], mec="k", ms=9)
-    paths_ax.set_title("B  hand paths", loc="left", fontweight="bold")
-    paths_ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=8)
+    paths_ax.set_title("hand paths (dotted: reaches; thick: mean per target)")
+    paths_ax.legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=8)
     for ax in (arm_ax, paths_ax):
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_xlabel("x (m)")
@@ -182,13 +233,14 @@ def center_out_figure(run) -> Figure:
 
 
 def reach_profiles_figure(run) -> Figure:
-    """Paper Fig. 4: distance to target and hand speed vs time since onset, mean ± sd band."""
+    """Paper Fig. 4: A, distance to target and B, hand speed vs time since onset, mean ± sd band
+    (one legend, outside the axes)."""
     profiles = _center_out_profiles(run)
     t = profiles["t_axis_s"]
-    fig = Figure(figsize=(7, 7), layout="constrained")
+    fig = Figure(figsize=(8.5, 7), layout="constrained")
     axes = fig.subplots(2, 1, sharex=True)
-    for ax, key, label in ((axes[0], "distance_m", "distance to target (cm)"),
-                           (axes[1], "speed_m_s", "hand speed (cm/s)")):
+    for ax, letter, key, label in ((axes[0], "A", "distance_m", "distance to target (cm)"),
+                                   (axes[1], "B", "speed_m_s", "hand speed (cm/s)")):
         values = 100.0 * profiles[key]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # columns where every reach is NaN
@@ -196,7 +248,8 @@ def reach_profiles_figure(run) -> Figure:
         ax.fill_between(t, mean - sd, mean + sd, color="tab:blue", alpha=0.3, lw=0, label="± sd")
         ax.plot(t, mean, color="tab:blue", lw=2, label="mean")
         ax.set_ylabel(label)
-        ax.legend(loc="upper right", fontsize=8)
+        panel_letter(ax, letter)
+    outside_legend(axes[0])
     axes[1].set_xlabel("time since target onset (s)")
     axes[1].set_xlim(0, t[-1])
     fig.suptitle(f"Reach profiles ({len(profiles['target_ids'])} reaches): {_run_label(run)}")

@@ -14,7 +14,9 @@
 * ``fig9_direction_fields_<config>.png``: Fig. 9, the fields of two stimulation sites, both
   overlapped, the pair's field against the sum of the two, and the resting field.
 
-Agg rendering on ``Figure`` objects (no pyplot), like ``cosim.figures``.
+Agg rendering on ``Figure`` objects (no pyplot), like ``cosim.figures``, with its conventions:
+units on every axis (rates are dimensionless; polar radii are stated in the row titles), a bold
+letter on every panel, legends and colour keys in titles or outside the axes.
 """
 from __future__ import annotations
 
@@ -29,7 +31,13 @@ from matplotlib.figure import Figure
 
 log = logging.getLogger(__name__)
 DPI = 100
+_LETTERS = "ABCDEFGHIJKLMNOPQRSTUVWXYZ"
 _GREEN_RED = LinearSegmentedColormap.from_list("green_red", ["tab:green", "gold", "tab:red"])
+
+
+def _letter(ax, index: int) -> None:
+    """Bold panel letter at the top left of ``ax`` (the centred title stays free for text)."""
+    ax.set_title(_LETTERS[index % len(_LETTERS)], loc="left", fontweight="bold")
 
 
 def _save(fig: Figure, path: Path) -> Path:
@@ -54,7 +62,7 @@ def _wedges(ax, values, title: str, arrows=()) -> None:
     longest = max([float(np.hypot(*v)) for v, _ in arrows] + [1e-12])
     for vector, color in arrows:
         _arrow(ax, math.atan2(vector[1], vector[0]), top * float(np.hypot(*vector)) / longest, color)
-    ax.set_title(title, fontsize=9)
+    ax.set_title(f"{title}\nmax {top:.2g}", fontsize=9)   # the scale, as radii carry no labels
     ax.set_xticklabels([])
     ax.set_yticklabels([])
 
@@ -75,18 +83,18 @@ def pd_polar_figure(analysis: dict, label: str) -> Figure:
     for j, ax in enumerate(axes.ravel()):
         tuned = "" if tuning["tuned"][j] else " (not tuned)"
         _wedges(ax, means[:, j], f"M{j}{tuned}", [(pds[j], "red"), (predicted[j], "black")])
-    top.suptitle("A  mean rate per target, PD (red) and predicted PD (black)", x=0.02, ha="left",
-                 fontweight="bold")
+    top.suptitle("A  mean rate per target (radius: rate, dimensionless, linear from 0), PD (red) "
+                 "and predicted PD (black)", x=0.02, ha="left", fontweight="bold")
     for ax, i in zip(middle.subplots(1, 6, subplot_kw={"projection": "polar"}), range(6)):
         _wedges(ax, contraction[i], f"muscle {i}", [(directions[i], "red")])
-    middle.suptitle("B  required contraction (l0 − l)/l0 per target, direction of maximum "
-                    "contraction", x=0.02, ha="left", fontweight="bold")
+    middle.suptitle("B  required contraction (l0 − l)/l0 per target (radius: dimensionless), "
+                    "direction of maximum contraction (red)", x=0.02, ha="left", fontweight="bold")
     t_means = np.asarray(tension["cond_means"], dtype=float)
     t_pds = np.asarray(tension["pds"], dtype=float)
     for ax, i in zip(bottom.subplots(1, 6, subplot_kw={"projection": "polar"}), range(6)):
         _wedges(ax, t_means[:, i], f"A{i} (tension {i})", [(t_pds[i], "black")])
-    bottom.suptitle("C  tension A units per target and their vector sums", x=0.02, ha="left",
-                    fontweight="bold")
+    bottom.suptitle("C  tension A units per target (radius: rate, dimensionless) and their vector "
+                    "sums (black)", x=0.02, ha="left", fontweight="bold")
     fig.suptitle(f"Directional tuning of M: {label}")
     return fig
 
@@ -95,7 +103,8 @@ def pd_distribution_figure(panels) -> Figure:
     """Fig. 6: ``panels`` = [(label, pds (12, 2), main axis in degrees)]."""
     fig = Figure(figsize=(max(4 * len(panels), 7), 4.6), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, len(panels)))
-    for ax, (label, pds, axis_deg) in zip(axes, panels):
+    for index, (ax, (label, pds, axis_deg)) in enumerate(zip(axes, panels)):
+        _letter(ax, index)
         pds = np.asarray(pds, dtype=float)
         scale = max(float(np.max(np.linalg.norm(pds, axis=1))), 1e-12)
         for vector in pds / scale:
@@ -108,6 +117,8 @@ def pd_distribution_figure(panels) -> Figure:
         ax.set_ylim(-1.15, 1.15)
         ax.set_aspect("equal")
         ax.set_title(f"{label}\nmain axis {axis_deg:.0f}°", fontsize=10)
+        ax.set_xlabel("PD x component (normalised to the longest)")
+        ax.set_ylabel("PD y component (normalised)")
     fig.suptitle("PD vectors of the 12 M units (gray: main axis; red: rotated 45°)")
     return fig
 
@@ -116,7 +127,8 @@ def jpca_figure(panels) -> Figure:
     """Fig. 7: ``panels`` = [(label, projections (K, T, 2), window text)]."""
     fig = Figure(figsize=(max(4 * len(panels), 7), 4.6), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, len(panels)))
-    for ax, (label, projections, window) in zip(axes, panels):
+    for index, (ax, (label, projections, window)) in enumerate(zip(axes, panels)):
+        _letter(ax, index)
         proj = np.asarray(projections, dtype=float)
         first = proj[:, 0, 0]
         span = np.ptp(first) or 1.0
@@ -126,10 +138,11 @@ def jpca_figure(panels) -> Figure:
             ax.plot(*trace[0], "o", color=color, ms=3)
             ax.annotate("", xy=tuple(trace[-1]), xytext=tuple(trace[-2]),
                         arrowprops=dict(arrowstyle="->", color=color, lw=1.6))
-        ax.set_xlabel("jPC1")
-        ax.set_ylabel("jPC2")
+        ax.set_xlabel("jPC1 (M rate, dimensionless)")
+        ax.set_ylabel("jPC2 (M rate, dimensionless)")
         ax.set_title(f"{label}\n{window}", fontsize=10)
-    fig.suptitle("M population in the first jPCA plane (one trace per target)")
+    fig.suptitle("M population in the first jPCA plane, one trace per target\n"
+                 "colour: initial jPC1 (green smallest, red largest)")
     return fig
 
 
@@ -140,8 +153,11 @@ def mass_change_figure(panels) -> Figure:
     fig = Figure(figsize=(max(4 * n, 7), 4.2 * len(stages)), layout="constrained")
     axes = np.atleast_2d(fig.subplots(len(stages), n, squeeze=False))
     colors = [f"C{k}" for k in range(10)]
+    index = 0
     for row, stage in zip(axes, stages):
         for ax, (label, paths) in zip(row, panels[stage]):
+            _letter(ax, index)
+            index += 1
             ids = np.asarray(paths["target_ids"], dtype=int)
             hand = np.asarray(paths["hand_xy"], dtype=float)
             targets = np.asarray(paths["target_xy"], dtype=float)
@@ -155,9 +171,12 @@ def mass_change_figure(panels) -> Figure:
             ax.plot(*paths["center"], "o", color="k", ms=6)
             ax.set_aspect("equal", adjustable="datalim")
             ax.set_title(f"{label}: {stage} arm", fontsize=10)
+            ax.set_xlabel("x (m)")
+            ax.set_ylabel("y (m)")
         for ax in row[len(panels[stage]):]:
             ax.set_visible(False)
-    fig.suptitle("Hand paths after the mass change (dotted: reaches; thick: mean per target)")
+    fig.suptitle("Hand paths after the mass change\n(dotted: reaches; thick: mean per target; "
+                 "circles: targets; black: center)")
     return fig
 
 
@@ -181,15 +200,16 @@ def direction_field_figure(fields: dict, label: str, sites=(0, 3)) -> Figure:
     x = fields["start_xy"]
     pair = [tuple(p) for p in fields["pair_sites"].tolist()].index((a, b))
     d_a, d_b, d_ab = fields["singles"][a], fields["singles"][b], fields["pairs"][pair]
-    panels = [(f"A  D({a})", [(d_a, "tab:blue")]), (f"B  D({b})", [(d_b, "tab:red")]),
-              ("C  A and B", [(d_a, "tab:blue"), (d_b, "tab:red")]),
-              (f"D  D({a}+{b}) green, D({a}) + D({b}) purple",
+    panels = [(f"D({a})", [(d_a, "tab:blue")]), (f"D({b})", [(d_b, "tab:red")]),
+              ("A and B overlapped", [(d_a, "tab:blue"), (d_b, "tab:red")]),
+              (f"D({a}+{b}) green, D({a}) + D({b}) purple",
                [(d_ab, "tab:green"), (d_a + d_b, "tab:purple")]),
-              ("E  resting field", [(fields["resting"], "gray")])]
+              ("resting field", [(fields["resting"], "gray")])]
     fig = Figure(figsize=(20, 4.6), layout="constrained")
     axes = fig.subplots(1, len(panels))
     scale = max(float(np.max(np.linalg.norm(d, axis=1))) for _, arrows in panels for d, _ in arrows)
-    for ax, (title, arrows) in zip(axes, panels):
+    for index, (ax, (title, arrows)) in enumerate(zip(axes, panels)):
+        _letter(ax, index)
         for d, color in arrows:
             ax.quiver(x[:, 0], x[:, 1], d[:, 0], d[:, 1], color=color, angles="xy",
                       scale_units="xy", scale=scale / 0.08, width=0.006)
@@ -200,8 +220,9 @@ def direction_field_figure(fields: dict, label: str, sites=(0, 3)) -> Figure:
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_title(title, fontsize=10)
         ax.set_xlabel("x (m)")
-    axes[0].set_ylabel("y (m)")
-    fig.suptitle(f"Direction fields of the isolated cord: {label} (+: hand at rest pose)")
+        ax.set_ylabel("y (m)")
+    fig.suptitle(f"Direction fields of the isolated cord: {label} (arrows: hand displacement, "
+                 f"scaled alike in every panel; dots: fixed points; +: hand at rest pose)")
     return fig
 
 

@@ -3,13 +3,20 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import struct
+import subprocess
+import sys
+import textwrap
 
 import numpy as np
 import pytest
 
-from cosim.figures import (MAX_PLOT_POINTS, _envelope, arm_geometry, center_out_figure,
-                           make_figures, training_figure)
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+from cosim.figures import (MAX_PLOT_POINTS, MUSCLE_NAMES, _envelope, arm_geometry,
+                           center_out_figure, make_figures, moving_average,
+                           reach_profiles_figure, training_figure)
 from cosim.record import RunWriter, load_run
 
 CORE_UNITS = ([f"A{i}" for i in range(18)] + [f"S_A{i}" for i in range(6)]
@@ -97,17 +104,28 @@ def test_make_figures_writes_three_plausible_pngs(config1_run, tmp_path):
         assert path.stat().st_size > 30_000, path.name
 
 
+def labels(ax) -> list[str]:
+    """Labels of the lines of ``ax`` that reach its legend (matplotlib hides names with '_')."""
+    return [ln.get_label() for ln in ax.get_lines() if not ln.get_label().startswith("_")]
+
+
 def test_training_figure_panels(config1_run):
     fig = training_figure(config1_run)
     a, b, c, d, e = fig.axes
-    labels = lambda ax: [ln.get_label() for ln in ax.get_lines()]  # noqa: E731
-    # A: distance trace, the 10 cm line and one yellow line per S_P change (3 of them)
+    # A: distance trace, the 10 cm line and one yellow line per S_P change (3 of them), in the key
     assert [ln.get_ydata()[0] for ln in a.get_lines() if ln.get_label() == "10 cm"] == [0.1]
     assert sum(ln.get_color() == "gold" for ln in a.get_lines()) == 3
+    assert [t.get_text() for t in a.get_legend().get_texts()] == ["10 cm", "target change (S_P)"]
     assert labels(b) == ["desired X", "desired Y", "hand X", "hand Y"]
     assert labels(c) == ["S_P0", "S_A0", "S_P1", "S_A1"]
     assert labels(d) == ["M1", "M7 (dual of M1)", "M2", "M8 (dual of M2)"]
-    assert labels(e) == ["CE0", "CI0", "alpha0"]
+    assert labels(e)[:3] == ["CE0", "CI0", "alpha0"]
+    # E: each unit raw and light under its 1 s moving average, which shows far less noise
+    raw = {ln.get_label()[1:-4]: ln for ln in e.get_lines() if ln.get_label().endswith(" raw")}
+    for name in ("CE0", "CI0", "alpha0"):
+        smooth = next(ln for ln in e.get_lines() if ln.get_label() == name)
+        assert raw[name].get_alpha() < 0.5 and raw[name].get_linewidth() < smooth.get_linewidth()
+        assert np.std(smooth.get_ydata()) < np.std(raw[name].get_ydata()) / 4
     # shared time axis covering exactly the 4 × 4 s of training
     assert a.get_shared_x_axes().joined(a, e)
     assert e.get_xlim() == pytest.approx((0.0, 16.0), abs=0.011)
@@ -116,7 +134,7 @@ def test_training_figure_panels(config1_run):
 def test_config4_units_draw_the_synergy_pair(tmp_path):
     run = synthetic_run(tmp_path / "run.h5", unit_names=CONFIG4_UNITS, n_train=2, reps=1)
     fig = training_figure(run)
-    assert [ln.get_label() for ln in fig.axes[4].get_lines()] == ["SYNE0", "SYNI0", "alpha0"]
+    assert labels(fig.axes[4])[:3] == ["SYNE0", "SYNI0", "alpha0"]
     assert len(make_figures(run, tmp_path / "figs")) == 3
 
 
@@ -140,9 +158,11 @@ def test_run_without_training_skips_figure_2(tmp_path, caplog):
 def test_center_out_figure_draws_arm_muscles_and_one_mean_per_target(config1_run):
     fig = center_out_figure(config1_run)
     arm_ax, paths_ax = fig.axes
-    red = [ln for ln in arm_ax.get_lines() if ln.get_color() == "red"]
-    assert len(red) == 6
-    np.testing.assert_allclose(red[3].get_xydata(), GEOMETRY["muscles"][3])
+    muscles = [ln for ln in arm_ax.get_lines() if ln.get_label()[0].isdigit()]
+    assert [ln.get_label() for ln in muscles] == [f"{i} {n}" for i, n in enumerate(MUSCLE_NAMES)]
+    assert len({ln.get_color() for ln in muscles}) == 6          # colour-keyed, one per muscle
+    np.testing.assert_allclose(muscles[3].get_xydata(), GEOMETRY["muscles"][3])
+    assert {t.get_text() for t in arm_ax.get_legend().get_texts()} >= {ln.get_label() for ln in muscles}
     means = [ln for ln in paths_ax.get_lines() if ln.get_label().startswith("target ")]
     assert sorted(ln.get_label() for ln in means) == [f"target {k} (n=2)" for k in range(8)]
     assert all(ln.get_linestyle() == "-" and ln.get_linewidth() > 2 for ln in means)
@@ -154,7 +174,7 @@ def test_missing_geometry_still_draws_figure_3(tmp_path):
     run = synthetic_run(tmp_path / "run.h5", n_train=1, reps=1, geometry=None)
     assert arm_geometry(run.meta) is None
     fig = center_out_figure(run)
-    assert not [ln for ln in fig.axes[0].get_lines() if ln.get_color() == "red"]
+    assert not [ln for ln in fig.axes[0].get_lines() if ln.get_label()[0].isdigit()]
     assert arm_geometry({"config": "x", "plant": GEOMETRY}) == GEOMETRY
 
 
@@ -171,3 +191,87 @@ def test_envelope_keeps_extremes_and_bounds_the_point_count():
     np.testing.assert_array_equal(ye, y[np.searchsorted(t, te)])
     small_t, small_y = _envelope(t[:100], y[:100])
     assert small_t.size == 100
+
+
+def _overlap_px(a, b) -> float:
+    width = min(a.x1, b.x1) - max(a.x0, b.x0)
+    height = min(a.y1, b.y1) - max(a.y0, b.y0)
+    return max(width, 0.0) * max(height, 0.0)
+
+
+@pytest.mark.parametrize("draw", [training_figure, center_out_figure, reach_profiles_figure])
+def test_figures_have_units_panel_letters_and_legends_off_the_data(config1_run, draw):
+    fig = draw(config1_run)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    axes = fig.axes
+    assert [ax.get_title(loc="left") for ax in axes] == list("ABCDE"[:len(axes)])
+    for ax in axes:
+        assert "(" in ax.get_ylabel() and ")" in ax.get_ylabel(), ax.get_ylabel()
+        # an x label with its unit on the axes or on one sharing its time axis (Fig. 2: E's)
+        xlabels = [a.get_xlabel() for a in ax.get_shared_x_axes().get_siblings(ax)]
+        assert any("(" in x and ")" in x for x in xlabels), xlabels
+    legends = [ax.get_legend() for ax in axes if ax.get_legend() is not None] + fig.legends
+    assert legends
+    for legend in legends:
+        box = legend.get_window_extent(renderer)
+        for ax in axes:
+            assert _overlap_px(box, ax.get_window_extent(renderer)) < 1.0, (legend, ax)
+
+
+def test_moving_average_is_centred_and_nan_aware():
+    y = np.array([0.0, 0, 0, 9, 0, 0, 0, np.nan, 3.0])
+    smooth = moving_average(y, 3)
+    np.testing.assert_allclose(smooth[2:5], [3.0, 3.0, 3.0])
+    assert smooth[7] == pytest.approx(1.5) and smooth[8] == pytest.approx(3.0)
+
+
+def test_figures_and_animation_frames_need_no_display(config1_run, tmp_path):
+    """In a fresh interpreter without DISPLAY: the figures and an animation frame are drawn by Agg
+    and pyplot (which would pick a GUI backend) is never imported."""
+    script = textwrap.dedent(f"""
+        import sys
+        from cosim.record import load_run
+        from cosim.figures import make_figures
+        from cosim.animate import ArmAnimation, arm_track
+        run = load_run({str(config1_run.path)!r})
+        assert len(make_figures(run, {str(tmp_path)!r})) == 3
+        assert ArmAnimation(arm_track(run, 0.0, 1.0), t_from=0.0, n_frames=2).frame(1).shape[2] == 3
+        assert "matplotlib.pyplot" not in sys.modules, "pyplot imported"
+    """)
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "MPLBACKEND")}
+    result = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr[-2000:]
+
+
+def _paper_figures():
+    """Figs. 6-9 of `cosim paper` from small synthetic inputs (two configurations)."""
+    from cosim.paper_figures import (direction_field_figure, jpca_figure, mass_change_figure,
+                                     pd_distribution_figure)
+
+    rng = np.random.default_rng(3)
+    pds = [("configuration 1", rng.normal(size=(12, 2)), 60.0),
+           ("configuration 3", rng.normal(size=(12, 2)), 80.0)]
+    jpca = [(label, rng.normal(size=(8, 20, 2)).cumsum(axis=1), "50 ms + 0.5 s") for label, *_ in pds]
+    paths = {"target_ids": np.arange(8), "hand_xy": 0.3 + 0.01 * rng.normal(size=(8, 30, 2)).cumsum(1),
+             "target_xy": 0.3 + 0.1 * rng.normal(size=(8, 2)), "center": [0.3, 0.3]}
+    grid = np.stack(np.meshgrid(np.linspace(0, 0.6, 3), np.linspace(0, 0.6, 3)), -1).reshape(-1, 2)
+    fields = {"start_xy": grid, "singles": rng.normal(size=(4, 9, 2)), "pairs": rng.normal(size=(6, 9, 2)),
+              "pair_sites": np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]]),
+              "resting": rng.normal(size=(9, 2))}
+    return [pd_distribution_figure(pds), jpca_figure(jpca),
+            mass_change_figure({"light": [("c1", paths), ("c3", paths)],
+                                "heavy": [("c1", paths), ("c3", paths)]}),
+            direction_field_figure(fields, "configuration 1", (0, 3))]
+
+
+def test_paper_figures_have_units_and_panel_letters():
+    for fig in _paper_figures():
+        FigureCanvasAgg(fig).draw()
+        visible = [ax for ax in fig.axes if ax.get_visible()]
+        assert [ax.get_title(loc="left") for ax in visible] == list("ABCDE"[:len(visible)])
+        for ax in visible:
+            for label in (ax.get_xlabel(), ax.get_ylabel()):
+                assert "(" in label and ")" in label, (fig.get_suptitle(), label)
