@@ -68,16 +68,39 @@ def _protocol_from_args(args):
     return load_protocol(args.protocol, **overrides)
 
 
+def _gain_from_args(args, protocol) -> tuple[float, dict | None]:
+    """(slope multiplier, how it was chosen) for ``--gain``: a fixed K as given (with the
+    one-line instability warning when ``--plant`` is another plant), or ``auto``
+    (``cosim.gain.choose_gain``, cached)."""
+    from .gain import choose_gain, fixed_gain_warning, parse_gain, stderr_report
+
+    gain = parse_gain(args.gain)
+    if gain == "auto":
+        choice = choose_gain(args.config, plant_path=args.plant, port_map=args.port_map,
+                             protocol=protocol, margin_deg=args.gain_margin_target,
+                             ablate=tuple(args.ablate or ()),
+                             report=stderr_report(not args.no_progress))
+        return choice.multiplier, choice.as_dict()
+    if args.plant is not None:
+        warning = fixed_gain_warning(args.config, gain, plant_path=args.plant,
+                                     port_map=args.port_map, center=protocol.center)
+        if warning:
+            print(f"cosim {args.command}: warning: {warning}", file=sys.stderr)
+    return gain, None
+
+
 def _cmd_run(args) -> int:
     from .experiment import run_trial
 
     protocol = _protocol_from_args(args)
+    gain, choice = _gain_from_args(args, protocol)
     summary = run_trial(args.config, args.seed, args.out, plant_path=args.plant,
                         port_map=args.port_map, protocol=protocol, progress=not args.no_progress,
-                        ablate=frozenset(args.ablate or ()))
+                        ablate=frozenset(args.ablate or ()), gain=gain, gain_choice=choice)
     keys = ("config", "seed", "learned", "error_last4_m", "failed_reaches",
             "center_out_error_cm", "simulated_s", "wall_s")
-    print(json.dumps({k: summary.get(k) for k in keys}, indent=2))
+    print(json.dumps({**{k: summary.get(k) for k in keys},
+                      "gain": summary["gain"]["multiplier"]}, indent=2))
     return 0
 
 
@@ -90,7 +113,8 @@ def _cmd_sweep(args) -> int:
                           port_map=args.port_map,
                           ablate=tuple(args.ablate or ()), scheduler=args.scheduler,
                           workers=args.workers, keep_run_files=not args.no_run_files,
-                          figures=not args.no_figures, progress=not args.no_progress)
+                          figures=not args.no_figures, progress=not args.no_progress,
+                          gain=args.gain, margin_deg=args.gain_margin_target)
     table = seed_table(summaries)
     Path(args.out, "seeds.md").write_text(table + "\n")
     print(table)
@@ -114,6 +138,12 @@ def _add_protocol_options(cmd) -> None:
                      choices=["act", "noise", "dh", "ic", "ia_ib", "agonist_antagonist"],
                      help="remove an element of the model (repeatable)")
     cmd.add_argument("--no-progress", action="store_true", help="no progress bar")
+    cmd.add_argument("--gain", default="1",
+                     help="slope multiplier K of M and S_A (default 1: the configuration's own "
+                          "slopes), or 'auto': chosen from the loop's margins and calibration "
+                          "trials (cosim.gain; cached per configuration, plant and port map)")
+    cmd.add_argument("--gain-margin-target", type=float, default=None, metavar="DEG",
+                     help="disk phase margin that --gain auto aims for (default 10 deg)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -179,7 +209,8 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     for module, name in (("brain", "ConfigError"), ("cosim.plant", "PlantError"),
                          ("cosim.portmap", "PlantValidationError"), ("plant_fmu.build", "BuildError"),
                          ("cosim.linear.brain_model", "LinearisationError"),
-                         ("cosim.protocols", "ProtocolError"), ("cosim.loop", "CoSimulationError")):
+                         ("cosim.protocols", "ProtocolError"), ("cosim.loop", "CoSimulationError"),
+                         ("cosim.gain", "GainError")):
         try:
             errors.append(getattr(__import__(module, fromlist=[name]), name))
         except (ImportError, AttributeError):

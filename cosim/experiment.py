@@ -101,7 +101,7 @@ def spa_to_m_matrix(net) -> np.ndarray:
 def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, port_map=None,
               protocol: Protocol | None = None, progress: bool = True, figures: bool = True,
               ablate=frozenset(), plant_parameters=None, stages=DEFAULT_STAGES,
-              analyse: bool = False) -> dict:
+              analyse: bool = False, gain: float = 1.0, gain_choice: dict | None = None) -> dict:
     """Run the ``stages`` of the protocol for one configuration and seed; return the summary.
 
     Default: training + center-out (``cosim run``). Later stages (``drift``, ``light``,
@@ -110,6 +110,10 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
     follows each presentation's ``noise`` flag and the mass change sets the plant's parameters
     when its stage begins. With ``analyse`` the per-trial analyses (``cosim.trial_analysis``)
     go to ``analysis.json``.
+
+    ``gain``: the slope multiplier k of M and S_A (``Network.set_gain(k, k)``, the paper's gain
+    knob; S_P's target patterns follow it), 1 = the configuration's own slopes. ``gain_choice``:
+    how k was chosen (``cosim.gain.GainChoice.as_dict``), stored in the metadata and summary.
 
     Everything random (initial weights, heterogeneity, noise, targets) derives from ``seed``.
     Results go to ``out_dir`` (default ``results/<config>_seed<seed>``).
@@ -131,6 +135,8 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
     fmu_path = plant.fmu_path
     link_lengths = plant.require_link_lengths()
     net = Network(cfg, seed=seed, ablate=frozenset(ablate))
+    net.set_gain(gain, gain)
+    gain_record = {"multiplier": float(gain), "mode": "fixed", **(gain_choice or {})}
     rng = np.random.default_rng([seed, 0x7A46E7])  # protocol stream, independent of the brain's
     schedule = build_schedule(protocol, rng, link_lengths=link_lengths, stages=stages)
     patterns = target_patterns(net, schedule, plant, plant_parameters)
@@ -149,6 +155,7 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
         "versions": package_versions(),
         "geometry": plant.geometry(),
         "block_dt": net.block_dt,
+        "gain": gain_record,
     }
     if stages != DEFAULT_STAGES:
         meta["stages"] = list(stages)
@@ -188,7 +195,7 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
     from .record import load_run
     run = load_run(out_dir / "run.h5")
     summary = summarize(run)
-    summary.update(config=cfg.name, seed=seed, ablate=sorted(ablate),
+    summary.update(config=cfg.name, seed=seed, ablate=sorted(ablate), gain=gain_record,
                    wall_s=time.perf_counter() - wall_start, versions=meta["versions"])
     extra = {stage: load_run(out_dir / stage_file(stage)) for stage in stages
              if stage_file(stage) != "run.h5"}

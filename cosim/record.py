@@ -350,8 +350,15 @@ class Run:
         return np.column_stack([self.signal("hand_x"), self.signal("hand_y")])
 
 
-def load_run(path) -> Run:
+RUN_DATASETS = ("activities", "weights", "plant", "target_xy", "sp")
+
+
+def load_run(path, datasets=RUN_DATASETS) -> Run:
     """Load a run file written by :class:`RunWriter`, complete or cut short by a crash.
+
+    ``datasets``: which of :data:`RUN_DATASETS` to read (``t`` and the presentations always);
+    the others come back as (n, 0) arrays without column names, so e.g. ``datasets=("plant",)`` gives ``run.hand``
+    without reading the activities and weights.
 
     Only flushed rows and presentations are returned (``rows_flushed``); ``run.closed`` says
     whether the writer finished normally and ``run.error`` holds the exception that ended it, if any.
@@ -380,9 +387,13 @@ def load_run(path) -> Run:
                                f"{FORMAT_VERSION}")
         n = int(f.attrs["rows_flushed"])
         m = int(f.attrs["presentations_flushed"])
-        arrays = {name: f[name][:n] for name in ("t", "activities", "weights", "plant",
-                                                 "target_xy", "sp")}
-        names = {name: [str(s) for s in f[name].attrs["columns"]]
+        unknown = sorted(set(datasets) - set(RUN_DATASETS))
+        if unknown:
+            raise ValueError(f"unknown run datasets {unknown}; known: {list(RUN_DATASETS)}")
+        arrays = {name: (f[name][:n] if name in datasets else np.zeros((n, 0), f[name].dtype))
+                  for name in RUN_DATASETS}
+        arrays["t"] = f["t"][:n]
+        names = {name: [str(s) for s in f[name].attrs["columns"]] if name in datasets else []
                  for name in ("activities", "weights", "plant")}
         presentations = [
             {"index": int(r["index"]), "phase": r["phase"].decode(), "t_start": float(r["t_start"]),

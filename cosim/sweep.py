@@ -43,8 +43,12 @@ def parse_seeds(text: str) -> list[int]:
     return sorted(set(seeds))
 
 
-def trial_dir(out_dir: Path, config: str, seed: int, ablate=()) -> Path:
+def trial_dir(out_dir: Path, config: str, seed: int, ablate=(), gain="1") -> Path:
+    """``OUT/<config>[_no-<ablation>...][_gain-<K|auto>]_seed<N>``: trials at another gain than
+    the configuration's own slopes get folders of their own, so a resumed sweep never mixes them."""
     suffix = "".join(f"_no-{a}" for a in sorted(ablate))
+    if str(gain) not in ("1", "1.0"):
+        suffix += f"_gain-{gain}"
     return Path(out_dir) / f"{config}{suffix}_seed{seed}"
 
 
@@ -157,13 +161,15 @@ def run_tasks(tasks, *, scheduler: str | None = None, workers: int = 2, progress
 
 
 def _run_task(config: str, seed: int, out: str, protocol_fields: dict, plant_path, port_map,
-              ablate: tuple, keep_run_file: bool, figures: bool) -> dict:
+              ablate: tuple, keep_run_file: bool, figures: bool, gain: float = 1.0,
+              gain_choice: dict | None = None) -> dict:
     """One trial in a worker process; returns its summary (and leaves summary.json behind)."""
     from .experiment import run_trial
 
     protocol = Protocol(**protocol_fields)
     summary = run_trial(config, seed, out, plant_path=plant_path, port_map=port_map, protocol=protocol,
-                        progress=False, figures=figures, ablate=frozenset(ablate))
+                        progress=False, figures=figures, ablate=frozenset(ablate), gain=gain,
+                        gain_choice=gain_choice)
     if not keep_run_file:
         (Path(out) / "run.h5").unlink(missing_ok=True)
     return summary
@@ -179,11 +185,14 @@ def ensure_plant(plant_path) -> str:
 
 def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, port_map=None, ablate=(),
               scheduler: str | None = None, workers: int = 2, keep_run_files: bool = True,
-              figures: bool = True, progress: bool = True) -> list[dict]:
+              figures: bool = True, progress: bool = True, gain="1",
+              margin_deg: float | None = None) -> list[dict]:
     """Run every (configuration, seed) trial not already finished; return all their summaries.
 
     Finished trials (``summary.json`` present) are read back, not rerun. A trial whose folder
-    exists without a summary (killed mid-way) is started again from scratch.
+    exists without a summary (killed mid-way) is started again from scratch. ``gain``: a fixed
+    slope multiplier, or "auto" (``cosim.gain.choose_gain``, once per configuration here, before
+    the trials, and reused for every seed; cached on disk).
     """
     from brain import load_config
 
@@ -193,13 +202,22 @@ def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, p
     fields = asdict(protocol)
     plant = ensure_plant(plant_path)
     port_map = str(port_map) if port_map is not None else None
+    from .gain import choose_gain, parse_gain, stderr_report
+
+    gain = parse_gain(gain)
     tasks = []
-    for name in names:
+    for config, name in zip(configs, names):
+        multiplier, choice = (gain, None) if gain != "auto" else (None, None)
         for seed in seeds:
-            folder = trial_dir(out_dir, name, seed, ablate)
+            folder = trial_dir(out_dir, name, seed, ablate, "auto" if gain == "auto" else f"{gain:g}")
+            if multiplier is None and not (folder / "summary.json").is_file():
+                picked = choose_gain(config, plant_path=plant, port_map=port_map, protocol=protocol,
+                                     margin_deg=margin_deg, ablate=tuple(ablate),
+                                     report=stderr_report(progress))
+                multiplier, choice = picked.multiplier, picked.as_dict()
             tasks.append(Task(f"trial-{folder.name}", _run_task,
                               (name, seed, str(folder), fields, plant, port_map, tuple(ablate),
-                               keep_run_files, figures),
+                               keep_run_files, figures, multiplier or 1.0, choice),
                               folder / "summary.json", folder))
     outcome = run_tasks(tasks, scheduler=scheduler, workers=workers, progress=progress,
                         desc="trials", describe=_describe_trial)

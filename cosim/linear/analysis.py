@@ -55,6 +55,14 @@ class LoopModel:
         upper = upper[np.argsort(-np.abs(upper))][:n]
         return [(float(abs(p)), float(np.angle(p)) / (2.0 * math.pi * self.L.dt)) for p in upper]
 
+    def oscillatory_radius(self, min_hz: float = 0.0) -> float:
+        """Largest modulus of the closed-loop poles whose frequency is at least ``min_hz``
+        (all poles for 0): with ``min_hz`` > 0, the real and very slow poles of a drift are left
+        out (an untrained network creeps instead of holding a pose; that is not an oscillation)."""
+        freq = np.abs(np.angle(self.poles)) / (2.0 * math.pi * self.L.dt)
+        chosen = self.poles[freq >= min_hz]
+        return float(np.max(np.abs(chosen))) if chosen.size else 0.0
+
     @property
     def critical_frequency_hz(self) -> float:
         """Frequency of the least stable closed-loop pole (of the pair with positive angle)."""
@@ -102,10 +110,16 @@ def margins_report(model: LoopModel, omega=None) -> dict:
 
 @dataclass
 class GainSearch:
-    """Closed-loop spectral radius as a function of the slope multiplier, memoised."""
+    """Closed-loop spectral radius as a function of the slope multiplier, memoised.
+
+    ``drift_hz`` > 0 restricts the search to oscillations: poles slower than ``drift_hz`` are
+    left out of the radius (``LoopModel.oscillatory_radius``) and frequencies below it out of
+    the disk margin (used by ``cosim.gain`` for untrained networks, which drift).
+    """
     start: LoopState
     target_xy: tuple = (0.3, 0.3)
     knob: str = "both"
+    drift_hz: float = 0.0
     plant_options: dict = field(default_factory=dict)
     models: dict = field(default_factory=dict)
     failures: dict = field(default_factory=dict)
@@ -118,7 +132,7 @@ class GainSearch:
         return self.models[key]
 
     def radius(self, k: float) -> float:
-        return self.model(k).spectral_radius
+        return self.model(k).oscillatory_radius(self.drift_hz)
 
     def radius_or_none(self, k: float):
         """The spectral radius at k, or None where no operating point is found (the reason is
@@ -162,8 +176,9 @@ class GainSearch:
         channel can take at once, independently, with the closed loop still stable."""
         m = self.model(k)
         omega = frequency_grid(m.L.dt)
+        omega = omega[omega >= 2.0 * math.pi * self.drift_hz]
         return disk_margin(frequency_response(m.L, omega), omega,
-                           m.spectral_radius < 1.0)["disk_phase_margin_deg"]
+                           self.radius(k) < 1.0)["disk_phase_margin_deg"]
 
     def multiplier_for_phase_margin(self, target_deg: float, k_hi: float, *,
                                     k_lo: float | None = None, rtol: float = 2e-3) -> dict:

@@ -221,14 +221,24 @@ class OperatingPoint:
 
 
 def operating_point(start: LoopState, multiplier: float = 1.0, *, target_xy=(0.3, 0.3),
-                    knob: str = "both", max_settle_s: float = 120.0,
-                    tol: float = 1e-6) -> OperatingPoint:
+                    knob: str = "both", max_settle_s: float = 600.0, tol: float = 1e-6,
+                    creep_tol: float = 1e-4, stall_window_s: int = 30,
+                    stall_ratio: float = 0.8) -> OperatingPoint:
     """Bring the loop from ``start`` to rest with S_P = the resting S_A pattern at ``target_xy``
     and the slopes of ``knob`` (default M and S_A) multiplied by ``multiplier``
     (``Network.set_gain``), noise off, plasticity frozen, ACT's outputs cut (:func:`prepare_hold`).
 
     Settled: α changes by less than ``tol`` (peak to peak) over one second. Tries the damping
-    gains of ``DAMPING_STEPS`` in turn from ``start``; raises OperatingPointError if none settles
+    gains of ``DAMPING_STEPS`` in turn from ``start``. An untrained network has a slow creep
+    mode (time constant ~50 s: nothing yet stiffens the arm), so settling may take minutes of
+    simulated time (~0.4 s of wall per 100 s); a damping gain is abandoned early when the
+    residual's peak over the last 10 s did not shrink below ``stall_ratio`` of its peak over the
+    10 s ``stall_window_s`` earlier (a sustained or growing oscillation). A loop that stalls or
+    runs out of time with α moving by less than ``creep_tol`` per second is accepted where it is
+    (``residual`` says by how much it still moves): the untrained networks creep towards a pose
+    of their own over minutes (the cortical one by 10 cm in 10 min), and their fast modes, which
+    decide the oscillation onset, are the same along that slow path to first order (the
+    identification pulses are 10⁻³). Raises OperatingPointError if no damping gain gets there
     within ``max_settle_s``.
     """
     net, plant = start.net, start.plant
@@ -239,15 +249,20 @@ def operating_point(start: LoopState, multiplier: float = 1.0, *, target_xy=(0.3
         plant.damping = damping
         loop = ClosedLoop(plant, net)
         per_second = round(1.0 / net.block_dt)
+        history = []
         for second in range(1, int(max_settle_s) + 1):
             first = len(plant.inputs)
             loop.run(per_second)
             recent = np.array(plant.inputs[first:])
             last = float(np.max(np.ptp(recent, axis=0)))
+            history.append(last)
             if last < tol:
                 break
+            if second >= stall_window_s + 10 and (max(history[-10:]) > stall_ratio
+                                                   * max(history[-10 - stall_window_s:-stall_window_s])):
+                break
         plant.damping = 0.0
-        if last < tol:
+        if last < max(tol, creep_tol):
             return OperatingPoint(
                 net=net, plant=plant, mark=plant.mark(), multiplier=float(multiplier),
                 knob=knob, target_xy=tuple(target_xy), pose=tuple(pose), alpha=recent[-1].copy(),

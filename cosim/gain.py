@@ -1,0 +1,361 @@
+"""The loop gain the co-simulation sets itself: ``--gain auto`` (and the check of a fixed gain).
+
+The paper tuned the slopes of M and S_A by hand, "1-3 tries" per configuration, so that the
+loop was stable but close to the onset of oscillations (Appendix "Gain and oscillations").
+``choose_gain`` automates those tries for a configuration and a plant, in two steps:
+
+1. **Margins** (before training). The loop is linearised at the center of the protocol
+   (``cosim.linear``: operating point, identified plant, lifted brain) and the slope multiplier
+   k of M and S_A is set to min(1, k_target), k_target being the largest multiplier whose
+   multiloop disk phase margin is at least ``margin_deg`` (default
+   :data:`DEFAULT_MARGIN_DEG`). Only oscillations count: closed-loop poles slower than
+   :data:`DRIFT_HZ` and frequencies below it are left out, because an untrained network does not
+   hold a pose but creeps (a real pole at ~1 per 10 ms; the cortical network creeps 10 cm in
+   10 min and its full disk margin is 0 at every k), which learning removes.
+2. **Calibration trials** (the check after training). A learning network's loop gain grows as
+   it learns (configuration 1's onset falls from > 20 before training to 1.40 after it), and
+   after training the loop can oscillate on a large limit cycle born far below the linear onset
+   (on arm6_alt the trained spinal network's linear onset is 1.67, disk phase margin 14.6° at
+   k = 1, but its cycle exists from k = 1.13, docs/linear.md §4): no linearisation at rest sees
+   that. So short trials (the protocol's training, then one center-out round) run at k with
+   the seeds :data:`CALIBRATION_SEEDS`; k passes when every seed learns (``cosim.metrics``) and
+   the hand holds still at the end of the center-out holds (median peak-to-peak over their last
+   2 s below :data:`OSCILLATION_LIMIT_M`); otherwise k is multiplied by :data:`STEP` and tried
+   again, at most :data:`MAX_TRIES` times. k never rises above the margins' choice.
+
+The result (:class:`GainChoice`) is cached on disk (:func:`cache_dir`) under a key of the
+content hashes of the FMU, the configuration, the port map, the plant parameters, the protocol
+and the options, so a sweep pays once per (configuration, plant, port map) and a rerun not at
+all. ``fixed_gain_warning`` is the seconds-long check behind ``cosim run --plant X`` at a fixed
+gain.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_MARGIN_DEG = 10.0
+"""Target multiloop disk phase margin (deg). 10° is the margin at which the static network on
+arm6 comes to rest at the center (k = 0.748; its linear onset 0.873 validated against the
+co-simulation to 0.2 %, docs/linear.md) and reaches the paper's center-out error (2.75 cm at
+k = 0.75 against the paper's 2.9; 3.64 cm at the paper's slopes, 15 % past its onset)."""
+
+DRIFT_HZ = 0.05
+"""Closed-loop poles slower than this (one cycle in 20 s) are drift, not oscillation."""
+
+CALIBRATION_SEEDS = (1, 2)
+"""Seeds of the calibration trials: one seed can learn at a gain where another does not."""
+
+OSCILLATION_LIMIT_M = 0.025
+"""A calibration trial oscillates when the median peak-to-peak hand excursion over the last 2 s
+of its center-out holds exceeds this. Measured with the full protocol: 4–11 mm in every trial
+that learned and reached well (spinal and static on arm6 below their onsets, arm6_alt at
+k = 0.7), 65–350 mm in the ones that circled their targets (static on arm6 at k = 1, every
+configuration on arm6_alt at k = 1)."""
+
+HOLD_TAIL_S = 2.0
+STEP = 0.8
+MAX_TRIES = 4
+ALGORITHM_VERSION = 1
+"""Part of the cache key: bump it when the choice would change for the same inputs."""
+
+
+class GainError(ValueError):
+    """A bad ``--gain`` or ``--gain-margin-target`` value (the message names it)."""
+
+
+@dataclass
+class GainChoice:
+    """The slope multiplier a run uses and how it was chosen (JSON-ready via ``as_dict``).
+
+    ``multiplier``: k of M and S_A; ``mode``: "auto" or "fixed"; ``margin_deg``: the target;
+    ``linear``: the margins step (multiplier, disk phase margin at it, onset where searched,
+    operating point); ``calibration``: one record per try; ``disk_phase_margin_deg``: the
+    pre-training loop's disk phase margin at the chosen k; ``confirmed``: a calibration try
+    passed; ``seconds``: wall time of the choice; ``cache``: the cache file and whether it was
+    read from it.
+    """
+    multiplier: float
+    mode: str = "auto"
+    margin_deg: float = DEFAULT_MARGIN_DEG
+    linear: dict = field(default_factory=dict)
+    calibration: list = field(default_factory=list)
+    disk_phase_margin_deg: float | None = None
+    confirmed: bool = False
+    seconds: float = 0.0
+    cache: dict = field(default_factory=dict)
+    key: str = ""
+
+    def as_dict(self) -> dict:
+        return _json_ready(dataclasses.asdict(self))
+
+
+def cache_dir() -> Path:
+    """Where gain choices are cached: ``$COSIM_CACHE_DIR/gain``, else
+    ``$XDG_CACHE_HOME/cosim/gain``, else ``~/.cache/cosim/gain``."""
+    root = os.environ.get("COSIM_CACHE_DIR")
+    if root:
+        return Path(root) / "gain"
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "cosim" / "gain"
+
+
+def _file_hash(path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def cache_key(cfg, fmu_path, port_map_source: str, plant_parameters: dict, protocol,
+              margin_deg: float, ablate=()) -> str:
+    """SHA-256 of everything the choice depends on: FMU bytes, configuration text, port map text,
+    plant parameters, protocol text and fields, target margin, ablations, algorithm version."""
+    parts = {
+        "fmu": _file_hash(fmu_path), "config": cfg.source_text, "port_map": port_map_source,
+        "plant_parameters": plant_parameters, "protocol": protocol.source,
+        "protocol_fields": {k: v for k, v in dataclasses.asdict(protocol).items() if k != "source"},
+        "margin_deg": float(margin_deg), "ablate": sorted(ablate),
+        "seeds": list(CALIBRATION_SEEDS), "version": ALGORITHM_VERSION,
+    }
+    return hashlib.sha256(json.dumps(_json_ready(parts), sort_keys=True).encode()).hexdigest()
+
+
+def choose_gain(config="spinal", *, plant_path=None, port_map=None, protocol=None,
+                margin_deg: float | None = None, ablate=(), use_cache: bool = True,
+                report=None) -> GainChoice:
+    """The slope multiplier for ``config`` on the plant (see the module docstring), from the
+    cache when it holds this exact case. ``report(text)`` receives one line per stage."""
+    from brain import load_config
+
+    from .experiment import loop_config
+    from .plant import Plant
+    from .protocols import load_protocol
+
+    margin_deg = DEFAULT_MARGIN_DEG if margin_deg is None else float(margin_deg)
+    if not 0.0 < margin_deg < 90.0:
+        raise GainError(f"--gain-margin-target must lie in (0, 90) deg, got {margin_deg:g}")
+    say = report or (lambda text: None)
+    protocol = protocol or load_protocol()
+    cfg = loop_config(load_config(config))
+    parameters = dict(cfg.values.get("plant", {}))
+    probe = Plant(plant_path, port_map, parameters=parameters)
+    fmu_path, port_source = probe.fmu_path, probe.port_map.source
+    probe.close()
+    key = cache_key(cfg, fmu_path, port_source, parameters, protocol, margin_deg, ablate)
+    path = cache_dir() / f"{key}.json"
+    if use_cache and path.is_file():
+        try:
+            cached = json.loads(path.read_text())
+            choice = GainChoice(**{k: v for k, v in cached.items()
+                                   if k in {f.name for f in dataclasses.fields(GainChoice)}})
+            choice.cache = {"file": str(path), "hit": True}
+            say(f"gain auto: k = {choice.multiplier:.3f} from the cache ({path.name[:12]}…)")
+            return choice
+        except (OSError, ValueError, TypeError):
+            pass            # an unreadable entry is recomputed and overwritten
+    wall = time.perf_counter()
+    choice = GainChoice(multiplier=1.0, margin_deg=float(margin_deg), key=key)
+    center = tuple(protocol.center)
+    choice.linear = linear_gain(config, plant_path=plant_path, port_map=port_map,
+                                margin_deg=margin_deg, report=say, center=center)
+    k = choice.linear["multiplier"]
+    for attempt in range(MAX_TRIES):
+        say(f"gain auto: calibration trial {attempt + 1}/{MAX_TRIES} at k = {k:.3f} "
+            f"(seeds {', '.join(map(str, CALIBRATION_SEEDS))})")
+        trial = calibration_trials(config, k, plant_path=plant_path, port_map=port_map,
+                                   protocol=protocol, ablate=ablate)
+        choice.calibration.append(trial)
+        if trial["passed"]:
+            choice.confirmed = True
+            break
+        if attempt + 1 < MAX_TRIES:
+            k *= STEP
+    choice.multiplier = float(k)
+    if math.isclose(k, choice.linear["multiplier"]):
+        choice.disk_phase_margin_deg = choice.linear["disk_phase_margin_deg"]
+    else:
+        say(f"gain auto: margins at k = {k:.3f}")
+        search = _search(config, plant_path, port_map, center)
+        try:
+            choice.disk_phase_margin_deg = search.disk_phase_margin(k)
+        finally:
+            search.start.plant.close()
+    choice.seconds = time.perf_counter() - wall
+    choice.cache = {"file": str(path), "hit": False}
+    if use_cache:
+        _write_atomic(path, json.dumps(choice.as_dict(), indent=2))
+    say(f"gain auto: k = {k:.3f} (disk phase margin {choice.disk_phase_margin_deg:.1f} deg before "
+        f"training; {'confirmed' if choice.confirmed else 'NOT confirmed'} by "
+        f"{len(choice.calibration)} calibration tr{'y' if len(choice.calibration) == 1 else 'ies'}; "
+        f"{choice.seconds:.0f} s)")
+    return choice
+
+
+def _search(config, plant_path, port_map, center=(0.3, 0.3), seed: int = CALIBRATION_SEEDS[0]):
+    """The gain search of the untrained loop at ``center`` (seed: the first calibration seed)."""
+    from .linear.analysis import GainSearch
+    from .linear.operating import new_loop
+
+    start = new_loop(config, seed, plant_path=plant_path, port_map=port_map)
+    return GainSearch(start, target_xy=tuple(center), knob="both", drift_hz=DRIFT_HZ)
+
+
+def linear_gain(config, *, plant_path=None, port_map=None, margin_deg: float = DEFAULT_MARGIN_DEG,
+                report=None, center=(0.3, 0.3)) -> dict:
+    """Step 1: min(1, k_target) from the pre-training loop's disk phase margin at the center.
+
+    At k = 1 first; where its margin is below the target, the oscillation onset is bracketed
+    and the multiplier with the target margin found below it (``GainSearch``).
+    """
+    from .linear.brain_model import LinearisationError
+
+    say = report or (lambda text: None)
+    warnings.simplefilter("ignore", UserWarning)     # python-control's FRD interpolation notes
+    say("gain auto: linearising the loop at the center (operating point, plant, brain)")
+    search = _search(config, plant_path, port_map, center)
+    try:
+        margin = search.disk_phase_margin(1.0)
+        result = {"multiplier": 1.0, "disk_phase_margin_deg": margin, "onset_multiplier": None,
+                  "onset_frequency_hz": None}
+        if margin < margin_deg:
+            say(f"gain auto: disk phase margin {margin:.1f} deg at k = 1 is below "
+                f"{margin_deg:g} deg; searching the onset and the multiplier for {margin_deg:g} deg")
+            onset = search.onset(1.0)
+            proposal = search.multiplier_for_phase_margin(margin_deg, onset["onset_multiplier"])
+            result.update(multiplier=min(1.0, proposal["multiplier"]),
+                          disk_phase_margin_deg=proposal["disk_phase_margin_deg"],
+                          onset_multiplier=onset["onset_multiplier"],
+                          onset_frequency_hz=onset["onset_frequency_hz"])
+        op = search.model(result["multiplier"]).op
+    finally:
+        search.start.plant.close()
+    result.update(operating_point={"target_xy": list(op.target_xy), "hand": op.hand.tolist(),
+                                   "alpha": op.alpha.tolist(), "settle_s": op.settle_s,
+                                   "residual": op.residual, "damping": op.damping},
+                  evaluations=len(search.models), drift_hz=DRIFT_HZ)
+    if not result["multiplier"] > 0:
+        raise LinearisationError("the margins step found no positive multiplier")
+    return result
+
+
+def calibration_trials(config, k: float, *, plant_path=None, port_map=None, protocol=None,
+                       ablate=(), seeds=CALIBRATION_SEEDS) -> dict:
+    """Step 2: short trials at multiplier ``k`` (training, then one center-out round) for each
+    seed; whether each learned and how much the hand still moves at the end of its holds."""
+    from .experiment import run_trial
+    from .metrics import CENTER_OUT_PHASES
+    from .protocols import load_protocol
+    from .record import load_run
+
+    protocol = dataclasses.replace(protocol or load_protocol(), center_out_repetitions=1)
+    per_seed = []
+    with tempfile.TemporaryDirectory(prefix="cosim-gain-") as tmp:
+        for seed in seeds:
+            out = Path(tmp) / f"seed{seed}"
+            summary = run_trial(config, seed, out, plant_path=plant_path, port_map=port_map,
+                                protocol=protocol, progress=False, figures=False,
+                                ablate=frozenset(ablate), gain=k)
+            run = load_run(out / "run.h5", datasets=("plant",))
+            motion = hold_motion(run, CENTER_OUT_PHASES)
+            per_seed.append({"seed": seed, "learned": bool(summary["learned"]),
+                             "hold_motion_m": motion,
+                             "center_out_error_cm": summary["center_out_error_cm"]})
+    passed = all(s["learned"] and s["hold_motion_m"] <= OSCILLATION_LIMIT_M for s in per_seed)
+    return {"multiplier": float(k), "passed": passed, "seeds": per_seed}
+
+
+def hold_motion(run, phases, tail_s: float = HOLD_TAIL_S) -> float:
+    """Median over the presentations of ``phases`` of the hand's peak-to-peak excursion (the
+    larger of x and y, m) over their last ``tail_s``: ~0 when the hand holds still."""
+    t, hand = run.t, run.hand
+    values = []
+    for p in run.presentations:
+        if p["phase"] in phases:
+            rows = (t >= p["t_end"] - tail_s) & (t < p["t_end"])
+            if rows.any():
+                values.append(float(np.max(np.ptp(hand[rows], axis=0))))
+    if not values:
+        raise ValueError("the calibration run has no center-out holds to measure")
+    return float(np.median(values))
+
+
+def fixed_gain_warning(config, k: float, *, plant_path=None, port_map=None,
+                       center=(0.3, 0.3)) -> str | None:
+    """One line when the loop at slope multiplier ``k`` is predicted to oscillate at the center
+    before training (oscillatory closed-loop poles outside the unit circle), with the predicted
+    onset; None when it is predicted stable. Costs a few linearisations (seconds)."""
+    from .linear.brain_model import LinearisationError
+
+    warnings.simplefilter("ignore", UserWarning)
+    search = _search(config, plant_path, port_map, center)
+    try:
+        if search.radius(k) < 1.0:
+            return None
+        try:
+            onset = search.onset(k)
+            where = (f"onset at k = {onset['onset_multiplier']:.3f}, "
+                     f"{onset['onset_frequency_hz']:.2f} Hz")
+        except LinearisationError as error:
+            where = f"onset not bracketed: {error}"
+    finally:
+        search.start.plant.close()
+    return (f"at slope multiplier {k:g} the loop is predicted to oscillate on "
+            f"{Path(str(plant_path)).name if plant_path else 'the default plant'} "
+            f"(closed-loop pole radius {search.radius(k):.4f} per 10 ms; {where}); "
+            f"try --gain auto")
+
+
+def stderr_report(enabled: bool = True):
+    """A ``report`` callback printing each stage line to stderr (None when disabled)."""
+    if not enabled:
+        return None
+    return lambda text: print(text, file=sys.stderr, flush=True)
+
+
+def parse_gain(text: str):
+    """``--gain`` value: "auto" or a positive finite multiplier."""
+    if str(text).strip().lower() == "auto":
+        return "auto"
+    try:
+        value = float(text)
+    except ValueError:
+        raise GainError(f"--gain must be 'auto' or a positive number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise GainError(f"--gain must be 'auto' or a positive number, got {text!r}")
+    return value
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(f".{path.name}.{os.getpid()}.partial")
+    partial.write_text(text)
+    os.replace(partial, path)
+
+
+def _json_ready(obj):
+    if isinstance(obj, dict):
+        return {str(k): _json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_ready(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _json_ready(obj.tolist())
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return str(obj)
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
