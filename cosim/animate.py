@@ -11,8 +11,9 @@ Where the muscles come from. ``run.h5`` records the joint angles but not the ins
 ``meta["geometry"]`` holds the rest pose (shoulder, elbow, hand, the 6 insertion-point pairs).
 Each insertion point is fixed to the trunk, the upper arm or the forearm; :func:`muscle_attachments`
 finds which by matching the distances the three choices predict to the recorded ``length_i``
-(the plant's muscle length is the distance between insertion points), or, without recorded
-lengths, by which segment is nearest. Every row's points then follow from q by rigid motion.
+(arm6's muscle length is the distance between insertion points), or, where no choice matches
+(arm26's lengths come from moment-arm polynomials) or nothing is recorded, by which segment is
+nearest. Every row's points then follow from q by rigid motion.
 A plant that records its insertion points as plant signals (``prox_x_i``, ..., ``dist_y_i``) is
 drawn from those; a plant that gives none (NaN or absent) is drawn schematically, each muscle
 alongside the segments it spans (:data:`SCHEMATIC_POINTS`).
@@ -160,37 +161,49 @@ def _distance_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(p - (a + u * ab)))
 
 
+#: A length fit is trusted when its RMS error is below this fraction of the mean recorded length
+#: (arm6: ~1e-7); a plant whose "length" is not the insertion-point distance (arm26's Hill lengths
+#: from polynomial moment arms) falls back to the nearest-segment rule.
+LENGTH_FIT_TOLERANCE = 0.02
+
+
+def _nearest_segments(rest: RestPose, prox, dist) -> tuple[str, str]:
+    """A proximal point within a third of the upper arm from the shoulder is on the trunk, else on
+    the upper arm; a distal point is on the forearm unless the upper arm is strictly nearer (and
+    the proximal point is on the trunk: a muscle spans a joint)."""
+    upper_length = rest.lengths[0]
+    along = float(np.dot(prox - rest.shoulder, rest.elbow - rest.shoulder)) / upper_length
+    prox_seg = "trunk" if along < upper_length / 3 else "upper arm"
+    on_upper = _distance_to_segment(dist, rest.shoulder, rest.elbow)
+    on_fore = _distance_to_segment(dist, rest.elbow, rest.hand)
+    dist_seg = "upper arm" if on_upper < on_fore and prox_seg == "trunk" else "forearm"
+    return prox_seg, dist_seg
+
+
 def muscle_attachments(rest: RestPose, rest_muscles, q1=None, q2=None, lengths=None):
     """(proximal segment, distal segment) of each muscle's insertion points.
 
-    With joint angles and recorded muscle lengths (n, 6), each muscle gets the candidate of
-    :data:`ATTACHMENTS` whose predicted point distances match the lengths best (RMS); otherwise
-    a proximal point near the shoulder end (within a third of the upper arm) is on the trunk, a
-    distal point is on the forearm unless the upper arm is strictly nearer.
+    With joint angles and recorded muscle lengths (n, 6), a muscle gets the candidate of
+    :data:`ATTACHMENTS` whose predicted point distances match its lengths best (RMS), if that
+    match is within :data:`LENGTH_FIT_TOLERANCE`; otherwise (or without lengths) the nearest
+    segments (:func:`_nearest_segments`).
     """
     rest_muscles = np.asarray(rest_muscles, dtype=float)
-    if q1 is not None and lengths is not None and np.isfinite(lengths).any():
-        q12 = q1 + q2
-        elbow = rest.shoulder + rest.lengths[0] * np.column_stack([np.cos(q1), np.sin(q1)])
-        chosen = []
-        for i, (prox, dist) in enumerate(rest_muscles):
-            errors = []
-            for prox_seg, dist_seg in ATTACHMENTS:
-                a = rest.place(prox_seg, rest.to_local(prox_seg, prox), q1, q12, elbow)
-                b = rest.place(dist_seg, rest.to_local(dist_seg, dist), q1, q12, elbow)
-                predicted = np.linalg.norm(b - a, axis=1)
-                errors.append(np.sqrt(np.nanmean((predicted - lengths[:, i]) ** 2)))
-            chosen.append(ATTACHMENTS[int(np.nanargmin(errors))])
+    chosen = [_nearest_segments(rest, prox, dist) for prox, dist in rest_muscles]
+    if q1 is None or q2 is None or lengths is None or not np.isfinite(lengths).any():
         return chosen
-    upper_length = rest.lengths[0]
-    chosen = []
-    for prox, dist in rest_muscles:
-        along = float(np.dot(prox - rest.shoulder, rest.elbow - rest.shoulder)) / upper_length
-        prox_seg = "trunk" if along < upper_length / 3 else "upper arm"
-        on_upper = _distance_to_segment(dist, rest.shoulder, rest.elbow)
-        on_fore = _distance_to_segment(dist, rest.elbow, rest.hand)
-        dist_seg = "upper arm" if on_upper < on_fore and prox_seg == "trunk" else "forearm"
-        chosen.append((prox_seg, dist_seg))
+    q12 = q1 + q2
+    elbow = rest.shoulder + rest.lengths[0] * np.column_stack([np.cos(q1), np.sin(q1)])
+    for i, (prox, dist) in enumerate(rest_muscles):
+        errors = []
+        for prox_seg, dist_seg in ATTACHMENTS:
+            a = rest.place(prox_seg, rest.to_local(prox_seg, prox), q1, q12, elbow)
+            b = rest.place(dist_seg, rest.to_local(dist_seg, dist), q1, q12, elbow)
+            predicted = np.linalg.norm(b - a, axis=1)
+            errors.append(np.sqrt(np.nanmean((predicted - lengths[:, i]) ** 2)))
+        best = int(np.nanargmin(errors))
+        if errors[best] <= LENGTH_FIT_TOLERANCE * np.nanmean(np.abs(lengths[:, i])):
+            chosen[i] = ATTACHMENTS[best]
     return chosen
 
 

@@ -117,6 +117,28 @@ def test_muscles_follow_the_joint_angles_from_the_rest_pose(run):
     assert later.phase_label[-1] == "center-out 3/3: reach to target 2"
 
 
+def test_attachments_fit_the_lengths_or_fall_back_to_the_nearest_segment():
+    rest = RestPose.from_geometry(GEOMETRY)
+    q1 = np.linspace(-0.1, 0.8, 50)
+    q2 = np.linspace(0.5, 2.4, 50)[::-1]
+    elbow = L1 * np.column_stack([np.cos(q1), np.sin(q1)])
+    # a point just beside the elbow, carried by the upper arm: nearest would say forearm
+    tricky = np.array([[[0.0, 0.05], [0.29, 0.02]]])
+    a = rest.place("trunk", rest.to_local("trunk", tricky[0, 0]), q1, q1 + q2, elbow)
+    b = rest.place("upper arm", rest.to_local("upper arm", tricky[0, 1]), q1, q1 + q2, elbow)
+    length = np.linalg.norm(b - a, axis=1)[:, None]
+    assert muscle_attachments(rest, tricky) == [("trunk", "forearm")]
+    assert muscle_attachments(rest, tricky, q1=q1, q2=q2, lengths=length) == [("trunk", "upper arm")]
+    # lengths that are not point distances (arm26's Hill lengths): the nearest-segment rule
+    assert muscle_attachments(rest, tricky, q1=q1, q2=q2, lengths=0.5 * length) == [("trunk", "forearm")]
+    # arm26's rest-pose drawing points (L1 = 0.309 m, L2 = 0.333 m, q = (0, pi/2))
+    arm26 = RestPose.from_geometry({"shoulder": [0, 0], "elbow": [0.309, 0], "hand": [0.309, 0.333]})
+    points = [[[0, 0.03], [0.275, 0.083]], [[0, 0.03], [0.1545, 0.03]], [[0, -0.03], [0.1545, -0.03]],
+              [[0, -0.03], [0.329, 0.083]], [[0.1545, 0.027], [0.282, 0.083]],
+              [[0.1545, -0.018], [0.327, 0.083]]]
+    assert muscle_attachments(arm26, points) == ATTACHED
+
+
 def test_frame_shows_the_hand_where_the_file_says(run):
     track = arm_track(run, 0.0, 3.0)
     animation = ArmAnimation(track, t_from=0.0, speed=1.0, fps=30)
