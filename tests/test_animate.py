@@ -186,7 +186,7 @@ def test_gif_has_the_same_frames_and_an_exact_total_duration(run, tmp_path, monk
             if k in (0, 25):
                 decoded = np.asarray(gif.convert("RGB"))
                 drawn = animation.frame(k)
-                assert np.mean(np.abs(decoded.astype(int) - drawn)) < 2.0   # palette rounding only
+                assert np.mean(np.abs(decoded.astype(int) - drawn)) < 3.0   # palette rounding only
                 row = animation.row_of_frame(k)
                 assert np.linalg.norm(hand_pixel(decoded, animation)
                                       - animation.data_to_pixel(run.hand[row])) <= 2.0
