@@ -1,6 +1,8 @@
-"""Run the arm6 FMU under valgrind memcheck: ``python -m plant_fmu.memcheck``.
+"""Run our plant FMUs under valgrind memcheck: ``python -m plant_fmu.memcheck``.
 
-Builds the FMU if needed, compiles ``plant_fmu/driver/fmu_driver.c`` against the FMU's own
+By default it checks one variant of each muscle model (``MEMCHECK_VARIANTS``: arm6 and arm26;
+arm6_alt is arm6's code with other start values); ``--fmu`` checks one FMU file instead. For each
+it builds the FMU if needed, compiles ``plant_fmu/driver/fmu_driver.c`` against the FMU's own
 ``sources/`` (so the driver's value references match the binary), and runs it under
 ``valgrind --leak-check=full --error-exitcode=1``: 1,000 steps of one instance, then 2,000
 instantiate/free cycles. Exits non-zero with a message on any memcheck error or definite leak.
@@ -17,9 +19,14 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from plant_fmu.build import BUILD_DIR, CFLAGS, DRIVER_DIR, BuildError, ensure_fmu, fmi_header_dir
+from plant_fmu import variables
+from plant_fmu.build import BUILD_DIR, CFLAGS, DRIVER_DIR, BuildError, ensure_fmu, fmi_header_dir, variant_fmu_path
 
 DRIVER_SOURCE = DRIVER_DIR / "fmu_driver.c"
+#: The first variant of each muscle model: together they run every line of C.
+MEMCHECK_VARIANTS = tuple(dict.fromkeys(
+    next(name for name, v in variables.VARIANTS.items() if v.muscle_model == model)
+    for model in variables.MUSCLE_MODELS))
 
 
 class MemcheckError(RuntimeError):
@@ -79,21 +86,25 @@ def run(fmu_path: Path | None = None, steps: int = 1000, cycles: int = 2000, use
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m plant_fmu.memcheck", description=__doc__.splitlines()[0])
-    parser.add_argument("--fmu", type=Path, default=None, help="FMU to check (default models/arm6.fmu)")
+    parser.add_argument("--fmu", type=Path, default=None,
+                        help=f"FMU to check (default: models/<variant>.fmu for {', '.join(MEMCHECK_VARIANTS)})")
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--cycles", type=int, default=2000)
     parser.add_argument("--no-valgrind", action="store_true", help="run the driver natively")
     args = parser.parse_args(argv)
-    try:
-        report = run(args.fmu, args.steps, args.cycles, use_valgrind=not args.no_valgrind)
-    except (MemcheckError, BuildError) as error:
-        print(f"memcheck FAILED: {error}", file=sys.stderr)
-        return 1
-    lines = [line for line in report.splitlines()
-             if "fmu_driver:" in line or "ERROR SUMMARY" in line or "definitely lost" in line
-             or "All heap blocks were freed" in line]
-    print("\n".join(lines))
-    print("memcheck passed" + ("" if args.no_valgrind else ": 0 errors, 0 definite leaks"))
+    paths = [args.fmu] if args.fmu is not None else [variant_fmu_path(name) for name in MEMCHECK_VARIANTS]
+    for path in paths:
+        try:
+            report = run(path, args.steps, args.cycles, use_valgrind=not args.no_valgrind)
+        except (MemcheckError, BuildError) as error:
+            print(f"memcheck FAILED for {path}: {error}", file=sys.stderr)
+            return 1
+        lines = [line for line in report.splitlines()
+                 if "fmu_driver:" in line or "ERROR SUMMARY" in line or "definitely lost" in line
+                 or "All heap blocks were freed" in line]
+        print(f"{path}:")
+        print("\n".join(lines))
+        print("memcheck passed" + ("" if args.no_valgrind else ": 0 errors, 0 definite leaks"))
     return 0
 
 

@@ -1,6 +1,6 @@
-/* Stand-alone driver of the arm6 FMU for valgrind memcheck (python -m plant_fmu.memcheck).
+/* Stand-alone driver of our plant FMUs (arm6, arm26, ...) for valgrind memcheck (python -m plant_fmu.memcheck).
  *
- * usage: fmu_driver <path/to/arm6.so> [steps] [cycles]
+ * usage: fmu_driver <path/to/binary.so> [steps] [cycles]
  * Loads the library with dlopen, then
  *   1. steps one instance `steps` times (default 1000) by 10 ms with changing inputs, reading every
  *      output, capturing, serialising and restoring FMU states, changing a tunable mass, and
