@@ -605,7 +605,8 @@ def animate_run(run, out, *, t_from: float | None = None, t_to: float | None = N
                 title: str | None = None) -> ClipReport:
     """Write the animation of ``run`` between ``t_from`` and ``t_to`` (s) to ``out``.
 
-    Defaults: from the first recorded row, for :data:`DEFAULT_WINDOW_S` simulated seconds.
+    Defaults: from the start of the first presentation (else the first row), for
+    :data:`DEFAULT_WINDOW_S` simulated seconds or to the end of the run.
     """
     if not (speed > 0 and math.isfinite(speed)):
         raise AnimationError(f"--speed must be a positive number, got {speed!r}")
@@ -613,8 +614,13 @@ def animate_run(run, out, *, t_from: float | None = None, t_to: float | None = N
         raise AnimationError(f"--fps must be a positive number, got {fps!r}")
     if run.t.size == 0:
         raise AnimationError(f"{run.path or 'the run'} has no recorded rows: nothing to animate")
-    start = float(run.t[0]) if t_from is None else float(t_from)
-    stop = min(start + DEFAULT_WINDOW_S, float(run.t[-1])) if t_to is None else float(t_to)
+    first = min([float(run.t[0])] + [p["t_start"] for p in run.presentations[:1]])
+    start = first if t_from is None else float(t_from)
+    last = float(run.t[-1])
+    if t_to is None:   # a window past the end stays empty, so arm_track names the run's span
+        stop = min(start + DEFAULT_WINDOW_S, last) if start <= last else start
+    else:
+        stop = float(t_to)
     if start > stop:
         raise AnimationError(f"--from {start:g} s is after --to {stop:g} s")
     wall = time.perf_counter()

@@ -249,5 +249,17 @@ def test_bad_input_fails_with_one_clear_error(run, tmp_path):
         _cli(str(tmp_path / "junk.h5"))
     with pytest.raises(AnimationError, match=".mp4 or .gif"):
         _cli(str(run.path), "--out", str(tmp_path / "clip.avi"))
+    with pytest.raises(AnimationError, match="no recorded rows between 60 s and 60 s"):
+        _cli(str(run.path), "--from", "60", "--out", str(tmp_path / "z.gif"))
     with pytest.raises(SystemExit):
         _cli(str(run.path), "--speed", "0")
+
+
+def test_command_line_defaults_write_the_start_of_the_run(run, tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(animate, "DEFAULT_WINDOW_S", 1.0)
+    monkeypatch.setattr(animate, "ffmpeg_executable", lambda: None)
+    assert _cli(str(run.path), "--fps", "10") == 0   # RESULTS/animation.mp4 -> .gif without ffmpeg
+    written = run.path.parent / "animation.gif"
+    assert "10 frames, 1.0 s of video for 0–1 s simulated" in capsys.readouterr().out
+    with Image.open(written) as gif:
+        assert gif.n_frames == 10
