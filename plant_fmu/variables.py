@@ -1,12 +1,14 @@
-"""The one table of FMU variables of the arm6 plant.
+"""The one table of FMU variables of our plants.
 
 Both ``modelDescription.xml`` and the C value-reference header (``arm6_variables.h`` with its tables
-in ``arm6_variables.c``) are generated from :data:`VARIABLES` at build time, so they cannot drift.
-:data:`VARIANTS` are other plants built from the same C sources and the same variables with other
-start values (``arm6_alt``: other segment lengths, masses and muscle gains); every generator takes
-the variant's name.
-Parameter values follow ``model-notes.md`` sections 1 and 2 where they differ from the paper's
-appendix table (the muscle gains g, g_Ia and g_II).
+in ``arm6_variables.c``) are generated from the variant's table at build time, so they cannot
+drift. :data:`VARIABLES` is arm6's table. :data:`VARIANTS` are the plants built from these C
+sources: ``arm6_alt`` is arm6's muscle model and variables with other start values (segment
+lengths, masses, muscle gains); ``arm26`` is another muscle model (:data:`MUSCLE_MODELS`: MotorNet's
+RigidTendonArm26, its numbers and sources below) with arm6's inputs and outputs under the same
+names. Every generator takes the variant's name.
+arm6's parameter values follow ``model-notes.md`` sections 1 and 2 where they differ from the
+paper's appendix table (the muscle gains g, g_Ia and g_II).
 """
 from __future__ import annotations
 
@@ -240,7 +242,8 @@ def _arm26_muscle_parameters() -> list[Variable]:
     v += [
         _real_param("fl_width", _ARM26_FL_WIDTH, None,
                     "Width w of the active force-length parabola f_L = 1 - ((l/l_opt - 1)/w)^2 ([MN-M])", "positive"),
-        _real_param("fl_min", _ARM26_FL_MIN, None, "Floor of the active force-length factor f_L ([MN-M])", "nonnegative"),
+        _real_param("fl_min", _ARM26_FL_MIN, None, "Floor of the active force-length factor f_L ([MN-M])",
+                    "nonnegative"),
         _real_param("pe_slack_length", 1.4, None,
                     "Fibre length (in l_opt) where the passive force f_PE starts ([MN-M])", "positive"),
         _real_param("pe_unit_force_length", 1.66, None,

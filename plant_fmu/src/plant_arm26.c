@@ -16,7 +16,8 @@ int arm6_check_model_parameters(const Arm6Model *m, char *message, size_t size) 
     const double *r = m->real;
     const double poses[2][2] = {{ARM6_REFERENCE_Q_SHOULDER, ARM6_REFERENCE_Q_ELBOW},
                                 {r[ARM6_VR_Q_SHOULDER_START], r[ARM6_VR_Q_ELBOW_START]}};
-    const char *const pose_names[2] = {"the reference pose (0, pi/2)", "the start pose (q_shoulder_start, q_elbow_start)"};
+    const char *const pose_names[2] = {"the reference pose (0, pi/2)",
+                                       "the start pose (q_shoulder_start, q_elbow_start)"};
     Arm6Kinematics k;
     int p, i;
     if (!(r[ARM6_VR_PE_UNIT_FORCE_LENGTH] > r[ARM6_VR_PE_SLACK_LENGTH])) {
