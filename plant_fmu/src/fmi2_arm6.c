@@ -1,4 +1,4 @@
-/* FMI 2.0 Co-Simulation layer of the arm6 plant: a thin shell around model.c and dopri5.c.
+/* FMI 2.0 Co-Simulation layer of our plants (arm6, arm26, ...): a thin shell around model.c and dopri5.c.
  *
  * No global state: every instance owns its Arm6Model. Only the fmi2* functions are exported
  * (the build uses -fvisibility=hidden; fmi2Functions.h marks the API with default visibility).
@@ -131,13 +131,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (!functions || !functions->allocateMemory || !functions->freeMemory) return NULL;
     memset(&probe, 0, sizeof(probe));
     probe.callbacks = *functions;
-    probe.instance_name = (char *)(instanceName ? instanceName : "arm6");
+    probe.instance_name = (char *)(instanceName ? instanceName : ARM6_MODEL_IDENTIFIER);
     if (!instanceName || instanceName[0] == '\0') {
         LOG_ERROR(&probe, "fmi2Instantiate: instanceName must be a non-empty string");
         return NULL;
     }
     if (fmuType != fmi2CoSimulation) {
-        LOG_ERROR(&probe, "fmi2Instantiate: arm6 supports Co-Simulation only");
+        LOG_ERROR(&probe, "fmi2Instantiate: " ARM6_MODEL_IDENTIFIER " supports Co-Simulation only");
         return NULL;
     }
     if (!fmuGUID || strcmp(fmuGUID, ARM6_GUID) != 0) {
@@ -273,7 +273,7 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     (void)value;
     if (!inst) return fmi2Error;
     if (nvr == 0) return fmi2OK;
-    LOG_ERROR(inst, "fmi2GetString: arm6 has no String variables");
+    LOG_ERROR(inst, "fmi2GetString: " ARM6_MODEL_IDENTIFIER " has no String variables");
     return fmi2Error;
 }
 
@@ -376,7 +376,7 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     (void)value;
     if (!inst) return fmi2Error;
     if (nvr == 0) return fmi2OK;
-    LOG_ERROR(inst, "fmi2SetString: arm6 has no String variables");
+    LOG_ERROR(inst, "fmi2SetString: " ARM6_MODEL_IDENTIFIER " has no String variables");
     return fmi2Error;
 }
 
@@ -397,7 +397,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
         }
         stored->magic = STATE_MAGIC;
     } else if (stored->magic != STATE_MAGIC) {
-        LOG_ERROR(inst, "fmi2GetFMUstate: the state to overwrite was not made by arm6");
+        LOG_ERROR(inst, "fmi2GetFMUstate: the state to overwrite was not made by " ARM6_MODEL_IDENTIFIER);
         return fmi2Error;
     }
     stored->model = inst->model;
@@ -411,7 +411,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     if (!inst || !allowed(inst, "fmi2SetFMUstate", IN_INITIALIZATION | IN_STEP | IN_TERMINATED | IN_ERROR))
         return fmi2Error;
     if (!stored || stored->magic != STATE_MAGIC) {
-        LOG_ERROR(inst, "fmi2SetFMUstate: not an arm6 state");
+        LOG_ERROR(inst, "fmi2SetFMUstate: not an " ARM6_MODEL_IDENTIFIER " state");
         return fmi2Error;
     }
     inst->model = stored->model;
@@ -447,7 +447,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
     char *p = serializedState;
     if (!inst) return fmi2Error;
     if (!stored || stored->magic != STATE_MAGIC) {
-        LOG_ERROR(inst, "fmi2SerializeFMUstate: not an arm6 state");
+        LOG_ERROR(inst, "fmi2SerializeFMUstate: not an " ARM6_MODEL_IDENTIFIER " state");
         return fmi2Error;
     }
     if (!serializedState || size < SERIAL_SIZE) {
@@ -473,12 +473,13 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     StoredState *stored;
     if (!inst || !FMUstate) return fmi2Error;
     if (!serializedState || size != SERIAL_SIZE || memcmp(p, SERIAL_MAGIC, SERIAL_MAGIC_LENGTH) != 0) {
-        LOG_ERROR(inst, "fmi2DeSerializeFMUstate: not a serialised arm6 state (%lu bytes)", (unsigned long)size);
+        LOG_ERROR(inst, "fmi2DeSerializeFMUstate: not a serialised " ARM6_MODEL_IDENTIFIER " state (%lu bytes)", (unsigned long)size);
         return fmi2Error;
     }
     p += SERIAL_MAGIC_LENGTH;
     if (memcmp(p, ARM6_GUID, sizeof(ARM6_GUID)) != 0) {
-        LOG_ERROR(inst, "fmi2DeSerializeFMUstate: the state was serialised by an arm6 build with another GUID");
+        LOG_ERROR(inst, "fmi2DeSerializeFMUstate: the state was serialised by an " ARM6_MODEL_IDENTIFIER
+                  " build with another GUID");
         return fmi2Error;
     }
     p += sizeof(ARM6_GUID);
