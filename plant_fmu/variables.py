@@ -48,6 +48,7 @@ _SEGMENT_ENUM = {"trunk": "ARM6_SEGMENT_TRUNK", "upper arm": "ARM6_SEGMENT_UPPER
 _MUSCLE_GAIN = (67.11, 75.0, 75.0, 67.11, 75.0, 75.0)  # notes 2.1 (paper's 0.75 N is a misprint)
 _G_IA = (7.5, 25.0, 25.0, 7.5, 27.5, 27.5)  # notes 2.3
 _G_II = (14.92, 16.0, 16.0, 14.92, 16.0, 16.0)  # notes 2.3
+_ARM6_K_SE, _ARM6_K_PE = 20.0, 20.0  # eq:hill1's elasticities, notes 2.1
 
 CAUSALITIES = ("input", "output", "parameter", "calculatedParameter")
 TYPES = ("Real", "Integer", "Boolean")
@@ -329,7 +330,7 @@ def _arm26_reference_state() -> tuple[list[float], list[tuple[float, float]], li
 
 
 #: arm6's isometric tension per unit alpha at l = l0: g K_SE / (K_SE + K_PE) (eq:hill1 at rest).
-_ARM6_TENSION_PER_ALPHA = tuple(g * 20.0 / (20.0 + 20.0) for g in _MUSCLE_GAIN)
+_ARM6_TENSION_PER_ALPHA = tuple(g * _ARM6_K_SE / (_ARM6_K_SE + _ARM6_K_PE) for g in _MUSCLE_GAIN)
 
 
 def arm26_excitation_scale() -> tuple[float, ...]:
@@ -447,8 +448,8 @@ def _build_table(muscle_model: str = "viscoelastic") -> list[Variable]:
     else:
         # Extrafusal Hill muscle (eq:hill1, notes 2.1).
         v += [
-            _real_param("K_SE", 20.0, "N/m", "Series elasticity K_SE of eq:hill1", "positive"),
-            _real_param("K_PE", 20.0, "N/m", "Parallel elasticity K_PE of eq:hill1", "nonnegative"),
+            _real_param("K_SE", _ARM6_K_SE, "N/m", "Series elasticity K_SE of eq:hill1", "positive"),
+            _real_param("K_PE", _ARM6_K_PE, "N/m", "Parallel elasticity K_PE of eq:hill1", "nonnegative"),
             _real_param("b_muscle", 1.0, "N.s/m", "Parallel damping b of eq:hill1", "positive"),
         ]
         v += _per_muscle("muscle_gain", "Input gain g (eq:hill1, notes 2.1)", type="Real",
