@@ -5,6 +5,7 @@
     cosim paper [--configs 1,2,3,4,5] [--seeds 20] [--scheduler ADDR] [--out DIR]  the study
     cosim validate-plant FMU [--port-map TOML]                            check a plant
     cosim linear [--config NAME] [--pose Q1 Q2] [--target-phase-margin DEG] loop gain, margins
+    cosim animate RESULTS [--from S] [--to S] [--speed X] [--fps N] [--out FILE.mp4|.gif]  arm animation
     cosim info --config NAME [--json]                                     network summary
     cosim build-fmu [--force] [--out FMU]                                 build the plant FMU
     cosim demo [--out DIR]                                                open-loop plant demo
@@ -101,6 +102,14 @@ def _cmd_run(args) -> int:
             "center_out_error_cm", "simulated_s", "wall_s")
     print(json.dumps({**{k: summary.get(k) for k in keys},
                       "gain": summary["gain"]["multiplier"]}, indent=2))
+    if args.animate:
+        from .animate import write_run_clips
+        from .experiment import default_out_dir
+        from .record import load_run
+
+        out_dir = Path(args.out) if args.out else default_out_dir(summary["config"], args.seed)
+        for clip in write_run_clips(load_run(out_dir / "run.h5"), out_dir):
+            print(clip.line(), file=sys.stderr)     # stderr keeps the JSON on stdout clean
     return 0
 
 
@@ -157,6 +166,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="spinal|cortical|static|synergistic|mixed, 1-5, or a TOML path")
     run.add_argument("--seed", type=_positive_int, default=1)
     run.add_argument("--out", default=None, help="results folder (default results/CONFIG_seedN)")
+    run.add_argument("--animate", action="store_true",
+                     help="also write two clips: the first training presentations and the last "
+                          "center-out round")
     _add_protocol_options(run)
     run.set_defaults(func=_cmd_run)
 
@@ -178,6 +190,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_paper_parser(sub)
     add_linear_parser(sub)
+    from .animate import add_animate_parser
+
+    add_animate_parser(sub)
 
     validate = sub.add_parser("validate-plant", help="check a plant FMU against its port map")
     add_validate_arguments(validate)
@@ -210,7 +225,7 @@ def _user_errors() -> tuple[type[BaseException], ...]:
                          ("cosim.portmap", "PlantValidationError"), ("plant_fmu.build", "BuildError"),
                          ("cosim.linear.brain_model", "LinearisationError"),
                          ("cosim.protocols", "ProtocolError"), ("cosim.loop", "CoSimulationError"),
-                         ("cosim.gain", "GainError")):
+                         ("cosim.gain", "GainError"), ("cosim.animate", "AnimationError")):
         try:
             errors.append(getattr(__import__(module, fromlist=[name]), name))
         except (ImportError, AttributeError):

@@ -17,11 +17,13 @@ loop was stable but close to the onset of oscillations (Appendix "Gain and oscil
    after training the loop can oscillate on a large limit cycle born far below the linear onset
    (on arm6_alt the trained spinal network's linear onset is 1.67, disk phase margin 14.6° at
    k = 1, but its cycle exists from k = 1.13, docs/linear.md §4): no linearisation at rest sees
-   that. So short trials (the protocol's training, then one center-out round) run at k with
-   the seeds :data:`CALIBRATION_SEEDS`; k passes when every seed learns (``cosim.metrics``) and
-   the hand holds still at the end of the center-out holds (median peak-to-peak over their last
-   2 s below :data:`OSCILLATION_LIMIT_M`); otherwise k is multiplied by :data:`STEP` and tried
-   again, at most :data:`MAX_TRIES` times. k never rises above the margins' choice.
+   that. So trials of the protocol (training and center-out) run at k with the seeds
+   :data:`CALIBRATION_SEEDS`; k passes when every seed learns (``cosim.metrics``) and the hand
+   holds still at the end of the holds of the second half of center-out (median peak-to-peak
+   over their last 2 s below :data:`OSCILLATION_LIMIT_M`); otherwise k is multiplied by :data:`STEP` and tried
+   again, at most :data:`MAX_TRIES` times. k never rises above the margins' choice. When no
+   try passes, the one whose trials had the lowest mean center-out error is kept
+   (``confirmed`` false).
 
 The result (:class:`GainChoice`) is cached on disk (:func:`cache_dir`) under a key of the
 content hashes of the FMU, the configuration, the port map, the plant parameters, the protocol
@@ -67,7 +69,7 @@ configuration on arm6_alt at k = 1)."""
 HOLD_TAIL_S = 2.0
 STEP = 0.8
 MAX_TRIES = 4
-ALGORITHM_VERSION = 1
+ALGORITHM_VERSION = 2
 """Part of the cache key: bump it when the choice would change for the same inputs."""
 
 
@@ -183,6 +185,12 @@ def choose_gain(config="spinal", *, plant_path=None, port_map=None, protocol=Non
             break
         if attempt + 1 < MAX_TRIES:
             k *= STEP
+    if not choice.confirmed:        # none passed: the try whose seeds reached best
+        best = min(choice.calibration, key=lambda t: np.mean(
+            [s["center_out_error_cm"] for s in t["seeds"]]))
+        k = best["multiplier"]
+        say(f"gain auto: no calibration try passed; keeping k = {k:.3f}, whose trials had the "
+            f"lowest center-out error")
     choice.multiplier = float(k)
     if math.isclose(k, choice.linear["multiplier"]):
         choice.disk_phase_margin_deg = choice.linear["disk_phase_margin_deg"]
@@ -217,25 +225,37 @@ def linear_gain(config, *, plant_path=None, port_map=None, margin_deg: float = D
                 report=None, center=(0.3, 0.3)) -> dict:
     """Step 1: min(1, k_target) from the pre-training loop's disk phase margin at the center.
 
-    At k = 1 first; where its margin is below the target, the oscillation onset is bracketed
-    and the multiplier with the target margin found below it (``GainSearch``).
+    At k = 1 first (or the largest of 1, 0.8, 0.64, ... at which the loop comes to rest); where
+    its margin is below the target, the oscillation onset is bracketed and the multiplier with
+    the target margin found below it (``GainSearch``).
     """
     from .linear.brain_model import LinearisationError
+    from .linear.operating import OperatingPointError
 
     say = report or (lambda text: None)
     warnings.simplefilter("ignore", UserWarning)     # python-control's FRD interpolation notes
     say("gain auto: linearising the loop at the center (operating point, plant, brain)")
     search = _search(config, plant_path, port_map, center)
     try:
-        margin = search.disk_phase_margin(1.0)
-        result = {"multiplier": 1.0, "disk_phase_margin_deg": margin, "onset_multiplier": None,
-                  "onset_frequency_hz": None}
+        k0, notes = 1.0, []
+        while True:        # the largest multiplier 1, 0.8, 0.64, ... at which the loop rests
+            try:
+                margin = search.disk_phase_margin(k0)
+                break
+            except OperatingPointError as error:
+                notes.append(str(error))
+                k0 *= STEP
+                if k0 < 0.05:
+                    raise
+                say(f"gain auto: no rest at the center at k = {k0 / STEP:.3f}; trying {k0:.3f}")
+        result = {"multiplier": k0, "disk_phase_margin_deg": margin, "onset_multiplier": None,
+                  "onset_frequency_hz": None, "notes": notes}
         if margin < margin_deg:
-            say(f"gain auto: disk phase margin {margin:.1f} deg at k = 1 is below "
+            say(f"gain auto: disk phase margin {margin:.1f} deg at k = {k0:.3f} is below "
                 f"{margin_deg:g} deg; searching the onset and the multiplier for {margin_deg:g} deg")
-            onset = search.onset(1.0)
+            onset = search.onset(k0)
             proposal = search.multiplier_for_phase_margin(margin_deg, onset["onset_multiplier"])
-            result.update(multiplier=min(1.0, proposal["multiplier"]),
+            result.update(multiplier=min(k0, proposal["multiplier"]),
                           disk_phase_margin_deg=proposal["disk_phase_margin_deg"],
                           onset_multiplier=onset["onset_multiplier"],
                           onset_frequency_hz=onset["onset_frequency_hz"])
@@ -253,14 +273,17 @@ def linear_gain(config, *, plant_path=None, port_map=None, margin_deg: float = D
 
 def calibration_trials(config, k: float, *, plant_path=None, port_map=None, protocol=None,
                        ablate=(), seeds=CALIBRATION_SEEDS) -> dict:
-    """Step 2: short trials at multiplier ``k`` (training, then one center-out round) for each
-    seed; whether each learned and how much the hand still moves at the end of its holds."""
+    """Step 2: trials of the protocol (training and center-out) at multiplier ``k`` for each
+    seed; whether each learned and how much the hand still moves at the end of the holds of the
+    second half of center-out. The whole center-out matters: plasticity stays on during it and
+    the loop gain keeps growing (the cortical network on arm6_alt holds still through its first
+    round at k = 1 and circles its targets by the sixth)."""
     from .experiment import run_trial
     from .metrics import CENTER_OUT_PHASES
     from .protocols import load_protocol
     from .record import load_run
 
-    protocol = dataclasses.replace(protocol or load_protocol(), center_out_repetitions=1)
+    protocol = protocol or load_protocol()
     per_seed = []
     with tempfile.TemporaryDirectory(prefix="cosim-gain-") as tmp:
         for seed in seeds:
@@ -269,7 +292,7 @@ def calibration_trials(config, k: float, *, plant_path=None, port_map=None, prot
                                 protocol=protocol, progress=False, figures=False,
                                 ablate=frozenset(ablate), gain=k)
             run = load_run(out / "run.h5", datasets=("plant",))
-            motion = hold_motion(run, CENTER_OUT_PHASES)
+            motion = hold_motion(run, CENTER_OUT_PHASES, last_fraction=0.5)
             per_seed.append({"seed": seed, "learned": bool(summary["learned"]),
                              "hold_motion_m": motion,
                              "center_out_error_cm": summary["center_out_error_cm"]})
@@ -277,16 +300,17 @@ def calibration_trials(config, k: float, *, plant_path=None, port_map=None, prot
     return {"multiplier": float(k), "passed": passed, "seeds": per_seed}
 
 
-def hold_motion(run, phases, tail_s: float = HOLD_TAIL_S) -> float:
-    """Median over the presentations of ``phases`` of the hand's peak-to-peak excursion (the
-    larger of x and y, m) over their last ``tail_s``: ~0 when the hand holds still."""
+def hold_motion(run, phases, tail_s: float = HOLD_TAIL_S, last_fraction: float = 1.0) -> float:
+    """Median over the presentations of ``phases`` (the last ``last_fraction`` of them) of the
+    hand's peak-to-peak excursion (the larger of x and y, m) over their last ``tail_s``: ~0
+    when the hand holds still."""
     t, hand = run.t, run.hand
     values = []
-    for p in run.presentations:
-        if p["phase"] in phases:
-            rows = (t >= p["t_end"] - tail_s) & (t < p["t_end"])
-            if rows.any():
-                values.append(float(np.max(np.ptp(hand[rows], axis=0))))
+    chosen = [p for p in run.presentations if p["phase"] in phases]
+    for p in chosen[len(chosen) - math.ceil(last_fraction * len(chosen)):]:
+        rows = (t >= p["t_end"] - tail_s) & (t < p["t_end"])
+        if rows.any():
+            values.append(float(np.max(np.ptp(hand[rows], axis=0))))
     if not values:
         raise ValueError("the calibration run has no center-out holds to measure")
     return float(np.median(values))
@@ -302,8 +326,12 @@ def fixed_gain_warning(config, k: float, *, plant_path=None, port_map=None,
     warnings.simplefilter("ignore", UserWarning)
     search = _search(config, plant_path, port_map, center)
     try:
-        if search.radius(k) < 1.0:
-            return None
+        try:
+            if search.radius(k) < 1.0:
+                return None
+        except LinearisationError as error:       # no equilibrium: a warning, not a failure
+            return (f"at slope multiplier {k:g} the loop found no rest at the center before "
+                    f"training ({error}); try --gain auto")
         try:
             onset = search.onset(k)
             where = (f"onset at k = {onset['onset_multiplier']:.3f}, "

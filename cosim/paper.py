@@ -168,6 +168,8 @@ class PaperPlan:
     port_map: str | None = None
     keep_run_files: bool = False
     short: bool = False
+    gain: str = "1"                  # "1" (the configurations' own slopes), a multiplier, or "auto"
+    margin_deg: float | None = None  # --gain-margin-target for "auto"
 
     @property
     def mass_seed(self) -> int:
@@ -195,6 +197,30 @@ def applicable_ablations(config) -> tuple[str, ...]:
     return tuple(a for a in ABLATIONS if a in found or a in ("ia_ib", "agonist_antagonist"))
 
 
+def _gain_label(plan: PaperPlan) -> str:
+    """The trial folders' gain suffix (``cosim.sweep.trial_dir``): "1", "auto" or the multiplier."""
+    from .gain import parse_gain
+
+    gain = parse_gain(plan.gain)
+    return gain if gain == "auto" else f"{gain:g}"
+
+
+def _plan_gains(plan: PaperPlan, plant, port_map, progress: bool = True) -> dict:
+    """(multiplier, how it was chosen) per configuration: once per configuration, reused by
+    its trials, mass-change trials and ablations (so an ablation changes only what it removes)."""
+    from .gain import choose_gain, parse_gain, stderr_report
+
+    gain = parse_gain(plan.gain)
+    if gain != "auto":
+        return {config: (gain, None) for config in plan.configs}
+    gains = {}
+    for config in plan.configs:
+        choice = choose_gain(config, plant_path=plant, port_map=port_map, protocol=plan.protocol,
+                             margin_deg=plan.margin_deg, report=stderr_report(progress))
+        gains[config] = (choice.multiplier, choice.as_dict())
+    return gains
+
+
 def _folders(plan: PaperPlan) -> dict:
     out = Path(plan.out_dir)
     return {"trials": out / "trials", "mass": out / "mass", "fields": out / "fields",
@@ -203,14 +229,15 @@ def _folders(plan: PaperPlan) -> dict:
 
 def trial_task(config: str, seed: int, folder: str, protocol_fields: dict, plant_path, port_map,
                stages: tuple, ablate: tuple, figures: bool, analyse: bool,
-               keep_run_files: bool) -> dict:
+               keep_run_files: bool, gain: float = 1.0, gain_choice: dict | None = None) -> dict:
     """One trial in a worker: ``run_trial`` (analysed when ``analyse``), the ``*.h5`` files
     deleted unless kept, then ``task.json`` (the done file) with the summary's main numbers."""
     from .experiment import run_trial
 
     summary = run_trial(config, seed, folder, plant_path=plant_path, port_map=port_map,
                         protocol=Protocol(**protocol_fields), progress=False, figures=figures,
-                        ablate=frozenset(ablate), stages=stages, analyse=analyse)
+                        ablate=frozenset(ablate), stages=stages, analyse=analyse, gain=gain,
+                        gain_choice=gain_choice)
     if not keep_run_files:
         for name in RUN_FILES:
             (Path(folder) / name).unlink(missing_ok=True)
@@ -219,6 +246,7 @@ def trial_task(config: str, seed: int, folder: str, protocol_fields: dict, plant
             "simulated_s", "wall_s")
     done = {k: summary.get(k) for k in keys}
     done["stages"] = list(stages)
+    done["gain"] = summary["gain"]["multiplier"]
     done["stage_errors_cm"] = {s: v.get("center_out_error_cm")
                                for s, v in summary.get("stages", {}).items()}
     from .trial_analysis import write_analysis
@@ -227,7 +255,7 @@ def trial_task(config: str, seed: int, folder: str, protocol_fields: dict, plant
     return done
 
 
-def plan_tasks(plan: PaperPlan) -> list[Task]:
+def plan_tasks(plan: PaperPlan, progress: bool = True) -> list[Task]:
     """Every task of the plan, the long ones first (Dask starts them in this order)."""
     from brain import load_config
     from brain.spec import spinal_sites
@@ -238,30 +266,33 @@ def plan_tasks(plan: PaperPlan) -> list[Task]:
     fields = asdict(plan.protocol)
     plant = ensure_plant(plan.plant_path)
     port_map = str(plan.port_map) if plan.port_map is not None else None
+    gains = _plan_gains(plan, plant, port_map, progress)
+    label = _gain_label(plan)
     tasks: list[Task] = []
     if plan.mass:
         for config in plan.configs:
-            folder = trial_dir(dirs["mass"], config, plan.mass_seed)
+            folder = trial_dir(dirs["mass"], config, plan.mass_seed, gain=label)
             tasks.append(Task(f"mass-{folder.name}", trial_task,
                               (config, plan.mass_seed, str(folder), fields, plant, port_map,
-                               MASS_STAGES, (), False, True, plan.keep_run_files),
+                               MASS_STAGES, (), False, True, plan.keep_run_files, *gains[config]),
                               folder / "task.json", folder))
     intact = sorted(set(plan.seeds) | (set(plan.ablation_seeds) if plan.ablations else set()))
     for config in plan.configs:
         for seed in intact:
-            folder = trial_dir(dirs["trials"], config, seed)
+            folder = trial_dir(dirs["trials"], config, seed, gain=label)
             tasks.append(Task(f"trial-{folder.name}", trial_task,
                               (config, seed, str(folder), fields, plant, port_map, PAPER_STAGES,
-                               (), seed == plan.seeds[0], True, plan.keep_run_files),
+                               (), seed == plan.seeds[0], True, plan.keep_run_files,
+                               *gains[config]),
                               folder / "task.json", folder))
     for config in plan.configs:
         for ablation in (a for a in applicable_ablations(config) if a in plan.ablations):
             for seed in plan.ablation_seeds:
-                folder = trial_dir(dirs["ablations"], config, seed, (ablation,))
+                folder = trial_dir(dirs["ablations"], config, seed, (ablation,), gain=label)
                 tasks.append(Task(f"ablation-{folder.name}", trial_task,
                                   (config, seed, str(folder), fields, plant, port_map,
                                    DEFAULT_STAGES, (ablation,), False, False,
-                                   plan.keep_run_files),
+                                   plan.keep_run_files, *gains[config]),
                                   folder / "task.json", folder))
     if plan.fields:
         for config in plan.configs:
@@ -298,7 +329,7 @@ def run_paper(plan: PaperPlan, *, scheduler: str | None = None, workers: int = 2
     start = time.perf_counter()
     out = Path(plan.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    tasks = plan_tasks(plan)
+    tasks = plan_tasks(plan, progress)
     if run:
         outcome = run_tasks(tasks, scheduler=scheduler, workers=workers, progress=progress,
                             desc="paper", describe=_describe)
@@ -373,6 +404,7 @@ def collect(plan: PaperPlan) -> dict:
     'fields': {config: analysis}, 'ablations': {(config, ablation): [task...]}}; a trial is
     {'seed', 'task', 'analysis', 'folder'}."""
     dirs = _folders(plan)
+    label = _gain_label(plan)
 
     def trial(folder: Path, seed: int):
         task = _read_json(folder / "task.json")
@@ -383,16 +415,17 @@ def collect(plan: PaperPlan) -> dict:
 
     data = {"trials": {}, "intact": {}, "mass": {}, "fields": {}, "ablations": {}}
     for config in plan.configs:
-        found = [trial(trial_dir(dirs["trials"], config, s), s) for s in plan.seeds]
+        found = [trial(trial_dir(dirs["trials"], config, s, gain=label), s) for s in plan.seeds]
         data["trials"][config] = [t for t in found if t is not None]
-        found = [trial(trial_dir(dirs["trials"], config, s), s) for s in plan.ablation_seeds]
+        found = [trial(trial_dir(dirs["trials"], config, s, gain=label), s) for s in plan.ablation_seeds]
         data["intact"][config] = [t for t in found if t is not None]
-        data["mass"][config] = trial(trial_dir(dirs["mass"], config, plan.mass_seed), plan.mass_seed)
+        data["mass"][config] = trial(trial_dir(dirs["mass"], config, plan.mass_seed, gain=label),
+                                     plan.mass_seed)
         data["fields"][config] = _read_json(dirs["fields"] / config / "analysis.json")
         for ablation in applicable_ablations(config):
             if ablation not in plan.ablations:
                 continue
-            found = [trial(trial_dir(dirs["ablations"], config, s, (ablation,)), s)
+            found = [trial(trial_dir(dirs["ablations"], config, s, (ablation,), gain=label), s)
                      for s in plan.ablation_seeds]
             data["ablations"][(config, ablation)] = [t for t in found if t is not None]
     return data
@@ -494,6 +527,8 @@ def write_report(plan: PaperPlan, outcome: TaskRun, *, wall_s: float, field_erro
         f"This call, up to this report: {wall_s:.0f} s wall; tasks run now {len(outcome.ran)}, "
         f"skipped as finished {len(outcome.skipped)}, failed {len(outcome.failed)}; the tasks run now took "
         f"{ran_wall:.0f} s of worker time (all finished tasks: {task_wall:.0f} s).", "",
+        "Slope multiplier k of M and S_A (`--gain " + str(plan.gain) + "`): " + _gain_text(outcome)
+        + ".", "",
         "Like-with-like: the paper's numbers came from the original code, so the rows compare "
         "them with our `original` variants (docs/analysis.md); the paper's own definitions are "
         "in the second table. σ: population sd over trials (ddof 0).", "",
@@ -545,7 +580,7 @@ def write_report(plan: PaperPlan, outcome: TaskRun, *, wall_s: float, field_erro
 
     lines += ["", "## 7. Figures", ""]
     for config in plan.configs:
-        first = trial_dir(_folders(plan)["trials"], config, plan.seeds[0])
+        first = trial_dir(_folders(plan)["trials"], config, plan.seeds[0], gain=_gain_label(plan))
         for name, what in (("fig2_training.png", "Fig. 2 training"),
                            ("fig3_center_out.png", "Fig. 3 center-out"),
                            ("fig4_reach_profiles.png", "Fig. 4 reach profiles")):
@@ -566,6 +601,17 @@ def write_report(plan: PaperPlan, outcome: TaskRun, *, wall_s: float, field_erro
     report = out / "report.md"
     report.write_text("\n".join(lines) + "\n")
     return report, outside
+
+
+def _gain_text(outcome: TaskRun) -> str:
+    """The slope multipliers the finished trials ran at, per configuration."""
+    found: dict = {}
+    for result in outcome.results.values():
+        if isinstance(result, dict) and result.get("config") and "gain" in result:
+            found.setdefault(result["config"], set()).add(round(float(result["gain"]), 4))
+    if not found:
+        return "1 (the configurations' own slopes)"
+    return "; ".join(f"{c} {', '.join(f'{k:g}' for k in sorted(v))}" for c, v in found.items())
 
 
 def _seed_text(seeds) -> str:
@@ -703,6 +749,9 @@ def plan_from_args(args) -> PaperPlan:
     if "center_out_hold_s" in overrides and "drift_hold_s" not in overrides:
         overrides["drift_hold_s"] = overrides["center_out_hold_s"]
     protocol = load_protocol(args.protocol, **overrides)
+    from .gain import parse_gain
+
+    parse_gain(args.gain)                 # a bad --gain fails here, in one line
     if args.ablations.strip().lower() in ("none", ""):
         ablations = ()
     elif args.ablations.strip().lower() == "all":
@@ -717,7 +766,8 @@ def plan_from_args(args) -> PaperPlan:
                      ablation_seeds=tuple(parse_seeds(args.ablation_seeds)) if ablations else (),
                      ablations=ablations, mass=not args.no_mass, fields=not args.no_fields,
                      plant_path=args.plant, port_map=args.port_map,
-                     keep_run_files=args.keep_run_files, short=bool(args.short or overrides))
+                     keep_run_files=args.keep_run_files, short=bool(args.short or overrides),
+                     gain=args.gain, margin_deg=args.gain_margin_target)
 
 
 def main_paper(args) -> int:
@@ -770,6 +820,11 @@ def add_paper_parser(subparsers) -> argparse.ArgumentParser:
     paper.add_argument("--protocol", default=None, help="protocol TOML (default paper.toml)")
     paper.add_argument("--plant", default=None, help="plant FMU (default models/arm6.fmu)")
     paper.add_argument("--port-map", default=None, help="port map TOML")
+    paper.add_argument("--gain", default="1",
+                       help="slope multiplier of M and S_A for every trial, or 'auto' (chosen once "
+                            "per configuration, cosim.gain; default 1)")
+    paper.add_argument("--gain-margin-target", type=float, default=None, metavar="DEG",
+                       help="disk phase margin that --gain auto aims for (default 10 deg)")
     paper.add_argument("--no-mass", action="store_true", help="skip the mass-change trials")
     paper.add_argument("--no-fields", action="store_true", help="skip the direction fields")
     paper.add_argument("--keep-run-files", action="store_true",

@@ -1,0 +1,139 @@
+"""``--gain auto`` (cosim.gain) on a case whose answer is known: the static network on arm6, whose
+oscillation onset k* = 0.873 (0.64 Hz) was validated against the co-simulation to 0.2 % and
+whose 10° disk phase margin lies at k = 0.748 (docs/linear.md §4-5).
+
+One ``choose_gain`` call with a short protocol (2 training presentations, 1 center-out round)
+is shared by the module; the cache lives in a temporary folder.
+"""
+import json
+import shutil
+import warnings
+import zipfile
+
+import numpy as np
+import pytest
+
+from cosim import gain
+from cosim.linear.operating import new_loop
+from cosim.linear.validation import hold
+from cosim.protocols import load_protocol
+
+SHORT = dict(training_targets=2, training_presentation_s=10.0)
+KNOWN_10DEG = 0.748          # static on arm6, docs/linear.md §5
+KNOWN_ONSET = 0.873
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("gain-cache")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("COSIM_CACHE_DIR", str(folder))
+        yield folder
+
+
+@pytest.fixture(scope="module")
+def protocol():
+    return load_protocol(**SHORT)
+
+
+@pytest.fixture(scope="module")
+def lines():
+    return []
+
+
+@pytest.fixture(scope="module")
+def choice(cache, protocol, lines):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        return gain.choose_gain("static", protocol=protocol, report=lines.append)
+
+
+def test_auto_meets_the_margin_below_the_known_onset(choice):
+    # onset and the 10° multiplier as validated (Brent to rtol 2e-3 in the search)
+    assert choice.linear["onset_multiplier"] == pytest.approx(KNOWN_ONSET, rel=5e-3)
+    assert choice.multiplier == pytest.approx(KNOWN_10DEG, rel=5e-3)
+    assert choice.disk_phase_margin_deg >= gain.DEFAULT_MARGIN_DEG - 0.05
+    assert choice.confirmed and choice.calibration[0]["passed"]
+
+
+def test_the_chosen_loop_holds_still(choice):
+    """Noise off, plasticity frozen: after settling, the hand moves < 0.1 mm over 20 s (at the
+    paper's slopes, past the onset, the same hold circles by tens of millimetres)."""
+    start = new_loop("static", 1)
+    try:
+        hands = hold(start, choice.multiplier, seconds=50.0)
+    finally:
+        start.plant.close()
+    last = hands[-2000:]                        # the last 20 s at 10 ms
+    assert float(np.max(np.ptp(last, axis=0))) < 1e-4
+
+
+def test_progress_lines_say_what_it_does(choice, lines):
+    assert any("linearising" in line for line in lines)
+    assert any("calibration trial" in line for line in lines)
+
+
+def test_second_call_reads_the_cache(choice, cache, protocol):
+    again = gain.choose_gain("static", protocol=protocol)
+    assert again.cache["hit"] is True and choice.cache["hit"] is False
+    assert again.multiplier == choice.multiplier
+    assert again.seconds == pytest.approx(choice.seconds)
+    stored = json.loads((cache / "gain" / f"{choice.key}.json").read_text())
+    assert stored["multiplier"] == choice.multiplier
+
+
+def test_the_key_changes_with_the_fmu_configuration_and_margin(tmp_path, protocol):
+    from brain import load_config
+    from plant_fmu.build import ensure_fmu
+
+    cfg = load_config("static")
+    fmu = ensure_fmu()
+    base = gain.cache_key(cfg, fmu, "map", {}, protocol, 10.0)
+    other = tmp_path / "arm6.fmu"
+    shutil.copy(fmu, other)
+    assert gain.cache_key(cfg, other, "map", {}, protocol, 10.0) == base   # same bytes, same key
+    with zipfile.ZipFile(other, "a") as zf:
+        zf.writestr("documentation/note.txt", "changed")
+    assert gain.cache_key(cfg, other, "map", {}, protocol, 10.0) != base
+    assert gain.cache_key(load_config("spinal"), fmu, "map", {}, protocol, 10.0) != base
+    assert gain.cache_key(cfg, fmu, "map", {}, protocol, 20.0) != base
+    assert gain.cache_key(cfg, fmu, "other map", {}, protocol, 10.0) != base
+
+
+def test_a_fixed_gain_past_the_onset_warns_once_with_the_onset():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        text = gain.fixed_gain_warning("static", 1.0)
+        quiet = gain.fixed_gain_warning("static", 0.6)
+    assert quiet is None
+    assert text is not None and "\n" not in text and "--gain auto" in text
+    onset = float(text.split("onset at k = ")[1].split(",")[0])
+    assert onset == pytest.approx(KNOWN_ONSET, rel=5e-3)
+
+
+def test_hold_motion_measures_the_end_of_each_hold():
+    class Run:
+        t = np.arange(0.0, 10.0, 0.01)
+        hand = np.zeros((t.size, 2))
+        presentations = [{"phase": "center", "t_start": 0.0, "t_end": 5.0},
+                         {"phase": "target", "t_start": 5.0, "t_end": 10.0},
+                         {"phase": "train", "t_start": 0.0, "t_end": 10.0}]
+    run = Run()
+    run.hand[(run.t >= 3.5) & (run.t < 5.0), 0] = 0.02    # moves by 2 cm late in the first hold
+    run.hand[(run.t >= 6.0) & (run.t < 7.5), 1] = 0.05    # the second hold is still at its end
+    assert gain.hold_motion(run, ("center",)) == pytest.approx(0.02)
+    assert gain.hold_motion(run, ("center", "target")) == pytest.approx(0.01)   # median of 0.02, 0
+    assert gain.hold_motion(run, ("center", "target"), last_fraction=0.5) == 0.0  # the 2nd only
+    with pytest.raises(ValueError):
+        gain.hold_motion(run, ("drift",))
+
+
+@pytest.mark.parametrize("text", ["abc", "0", "-1", "nan", "inf"])
+def test_bad_gain_values_are_refused_with_their_name(text):
+    with pytest.raises(gain.GainError, match="--gain"):
+        gain.parse_gain(text)
+
+
+def test_gain_values_parse():
+    assert gain.parse_gain("auto") == "auto" and gain.parse_gain("AUTO") == "auto"
+    assert gain.parse_gain("0.7") == 0.7
