@@ -17,12 +17,16 @@ loop was stable but close to the onset of oscillations (Appendix "Gain and oscil
    after training the loop can oscillate on a large limit cycle born far below the linear onset
    (on arm6_alt the trained spinal network's linear onset is 1.67, disk phase margin 14.6° at
    k = 1, but its cycle exists from k = 1.13, docs/linear.md §4): no linearisation at rest sees
-   that. So trials of the protocol (training and center-out) run at k with the seeds
-   :data:`CALIBRATION_SEEDS`; k passes when every seed learns (``cosim.metrics``) and the hand
-   holds still at the end of the holds of the second half of center-out (median peak-to-peak
-   over their last 2 s below :data:`OSCILLATION_LIMIT_M`); otherwise k is multiplied by :data:`STEP` and tried
-   again, at most :data:`MAX_TRIES` times. k never rises above the margins' choice. When no
-   try passes, the one whose trials had the lowest mean center-out error is kept
+   that. So trials of the protocol (training and center-out) run with the seeds
+   :data:`CALIBRATION_SEEDS`, first at the margins' k, then at :data:`STEP` times it, and so
+   on: a try passes when every seed learns (``cosim.metrics``) and the hand holds still at the
+   end of the holds of the second half of center-out (median peak-to-peak over their last 2 s
+   below :data:`OSCILLATION_LIMIT_M`). The gain goes down while the tries fail, and past the
+   first passing try while each one passes and reaches better (lower mean center-out error)
+   than the one before, at most
+   :data:`MAX_TRIES` times, and the passing try that reached best is kept — the paper's "stable
+   but close to the onset", found by its own criterion. k never rises above the margins'
+   choice. When no try passes, the one with the lowest center-out error is kept
    (``confirmed`` false).
 
 The result (:class:`GainChoice`) is cached on disk (:func:`cache_dir`) under a key of the
@@ -56,8 +60,10 @@ k = 0.75 against the paper's 2.9; 3.64 cm at the paper's slopes, 15 % past its o
 DRIFT_HZ = 0.05
 """Closed-loop poles slower than this (one cycle in 20 s) are drift, not oscillation."""
 
-CALIBRATION_SEEDS = (1, 2)
-"""Seeds of the calibration trials: one seed can learn at a gain where another does not."""
+CALIBRATION_SEEDS = (1001, 1002)
+"""Seeds of the calibration trials: two, because one seed can learn at a gain where another
+does not; far from the seeds users sweep (1, 2, ...), so a choice is never judged on the trials
+it was tuned with."""
 
 OSCILLATION_LIMIT_M = 0.025
 """A calibration trial oscillates when the median peak-to-peak hand excursion over the last 2 s
@@ -69,7 +75,8 @@ configuration on arm6_alt at k = 1)."""
 HOLD_TAIL_S = 2.0
 STEP = 0.8
 MAX_TRIES = 4
-ALGORITHM_VERSION = 2
+"""Calibration tries at most: k, 0.8 k, 0.64 k, 0.51 k (k the margins' choice)."""
+ALGORITHM_VERSION = 3
 """Part of the cache key: bump it when the choice would change for the same inputs."""
 
 
@@ -175,20 +182,20 @@ def choose_gain(config="spinal", *, plant_path=None, port_map=None, protocol=Non
                                 margin_deg=margin_deg, report=say, center=center)
     k = choice.linear["multiplier"]
     for attempt in range(MAX_TRIES):
-        say(f"gain auto: calibration trial {attempt + 1}/{MAX_TRIES} at k = {k:.3f} "
+        say(f"gain auto: calibration trials {attempt + 1}/{MAX_TRIES} at k = {k:.3f} "
             f"(seeds {', '.join(map(str, CALIBRATION_SEEDS))})")
         trial = calibration_trials(config, k, plant_path=plant_path, port_map=port_map,
                                    protocol=protocol, ablate=ablate)
         choice.calibration.append(trial)
-        if trial["passed"]:
-            choice.confirmed = True
-            break
-        if attempt + 1 < MAX_TRIES:
-            k *= STEP
-    if not choice.confirmed:        # none passed: the try whose seeds reached best
-        best = min(choice.calibration, key=lambda t: np.mean(
-            [s["center_out_error_cm"] for s in t["seeds"]]))
-        k = best["multiplier"]
+        earlier = [t for t in choice.calibration[:-1] if t["passed"]]
+        if earlier and not (trial["passed"] and trial["error_cm"] < earlier[-1]["error_cm"]):
+            break           # a lower gain no longer reaches better
+        k *= STEP
+    passed = [t for t in choice.calibration if t["passed"]]
+    choice.confirmed = bool(passed)
+    best = min(passed or choice.calibration, key=lambda t: t["error_cm"])
+    k = best["multiplier"]
+    if not passed:
         say(f"gain auto: no calibration try passed; keeping k = {k:.3f}, whose trials had the "
             f"lowest center-out error")
     choice.multiplier = float(k)
@@ -297,7 +304,8 @@ def calibration_trials(config, k: float, *, plant_path=None, port_map=None, prot
                              "hold_motion_m": motion,
                              "center_out_error_cm": summary["center_out_error_cm"]})
     passed = all(s["learned"] and s["hold_motion_m"] <= OSCILLATION_LIMIT_M for s in per_seed)
-    return {"multiplier": float(k), "passed": passed, "seeds": per_seed}
+    error = float(np.mean([s["center_out_error_cm"] for s in per_seed]))
+    return {"multiplier": float(k), "passed": passed, "error_cm": error, "seeds": per_seed}
 
 
 def hold_motion(run, phases, tail_s: float = HOLD_TAIL_S, last_fraction: float = 1.0) -> float:

@@ -2,8 +2,8 @@
 oscillation onset k* = 0.873 (0.64 Hz) was validated against the co-simulation to 0.2 % and
 whose 10° disk phase margin lies at k = 0.748 (docs/linear.md §4-5).
 
-One ``choose_gain`` call with a short protocol (2 training presentations, 1 center-out round)
-is shared by the module; the cache lives in a temporary folder.
+One ``choose_gain`` call with a short protocol (2 training presentations of 10 s, 1 center-out
+round) is shared by the module; the cache lives in a temporary folder.
 """
 import json
 import shutil
@@ -18,7 +18,7 @@ from cosim.linear.operating import new_loop
 from cosim.linear.validation import hold
 from cosim.protocols import load_protocol
 
-SHORT = dict(training_targets=2, training_presentation_s=10.0)
+SHORT = dict(training_targets=2, training_presentation_s=10.0, center_out_repetitions=1)
 KNOWN_10DEG = 0.748          # static on arm6, docs/linear.md §5
 KNOWN_ONSET = 0.873
 
@@ -51,9 +51,23 @@ def choice(cache, protocol, lines):
 def test_auto_meets_the_margin_below_the_known_onset(choice):
     # onset and the 10° multiplier as validated (Brent to rtol 2e-3 in the search)
     assert choice.linear["onset_multiplier"] == pytest.approx(KNOWN_ONSET, rel=5e-3)
-    assert choice.multiplier == pytest.approx(KNOWN_10DEG, rel=5e-3)
+    assert choice.linear["multiplier"] == pytest.approx(KNOWN_10DEG, rel=5e-3)
+    # the calibration never raises the gain; the margin only grows as k falls
+    assert choice.multiplier <= choice.linear["multiplier"]
     assert choice.disk_phase_margin_deg >= gain.DEFAULT_MARGIN_DEG - 0.05
-    assert choice.confirmed and choice.calibration[0]["passed"]
+    assert choice.calibration[0]["multiplier"] == choice.linear["multiplier"]
+    assert choice.confirmed
+
+
+def test_calibration_descends_by_the_step_and_keeps_the_best_passing_try(choice):
+    tries = choice.calibration
+    for before, after in zip(tries, tries[1:]):
+        assert after["multiplier"] == pytest.approx(gain.STEP * before["multiplier"])
+    passing = [t for t in tries if t["passed"]]
+    assert choice.multiplier == min(passing, key=lambda t: t["error_cm"])["multiplier"]
+    for t in tries:
+        assert t["passed"] == all(s["learned"] and s["hold_motion_m"] <= gain.OSCILLATION_LIMIT_M
+                                  for s in t["seeds"])
 
 
 def test_the_chosen_loop_holds_still(choice):

@@ -15,6 +15,7 @@ with k) and re-identifies plant and brain there.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -123,12 +124,18 @@ class GainSearch:
     plant_options: dict = field(default_factory=dict)
     models: dict = field(default_factory=dict)
     failures: dict = field(default_factory=dict)
+    report: object = None          # callable(text) told about every new evaluation, or None
 
     def model(self, k: float) -> LoopModel:
         key = round(float(k), 10)
         if key not in self.models:
+            wall = time.perf_counter()
             op = operating_point(self.start, key, target_xy=self.target_xy, knob=self.knob)
             self.models[key] = loop_model(op, **self.plant_options)
+            if self.report is not None:
+                self.report(f"k = {key:.4f}: at rest after {op.settle_s:.0f} s simulated, "
+                            f"closed-loop radius {self.models[key].spectral_radius:.5f} per 10 ms "
+                            f"({time.perf_counter() - wall:.1f} s)")
         return self.models[key]
 
     def radius(self, k: float) -> float:
@@ -187,9 +194,9 @@ class GainSearch:
         does not serve here: most muscle channels have no gain crossover at all."""
         if not 0.0 < target_deg < 90.0:
             raise LinearisationError(f"a disk phase margin must lie in (0, 90) deg, got {target_deg:g}")
-        lo = k_hi / 2.0 if k_lo is None else k_lo
+        lo = 0.8 * k_hi if k_lo is None else k_lo      # 10 deg lies near 0.85 k* (static, arm6)
         while self.disk_phase_margin(lo) < target_deg:
-            lo /= 2.0
+            lo *= 0.8
             if lo < 1e-2:
                 raise LinearisationError(f"no multiplier gives a phase margin of {target_deg:g} deg")
         k = brentq(lambda x: self.disk_phase_margin(x) - target_deg, lo, k_hi, rtol=rtol, xtol=1e-6)

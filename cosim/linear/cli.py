@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import warnings
 from pathlib import Path
 
@@ -47,6 +48,8 @@ def add_linear_parser(subparsers):
                      help="propose the multiplier whose multiloop disk phase margin is DEG")
     cmd.add_argument("--out", default="results/linear", help="folder for linear.json and plots")
     cmd.add_argument("--json", action="store_true", help="print the JSON summary")
+    cmd.add_argument("--no-plots", action="store_true", help="write linear.json only")
+    cmd.add_argument("--quiet", action="store_true", help="no per-stage lines on stderr")
     cmd.set_defaults(func=main_linear)
     return cmd
 
@@ -79,9 +82,13 @@ def main_linear(args) -> int:
                 overrides["training_presentation_s"] = args.presentation_s
             start.net.set_gain(*slope_scales(args.multiplier, args.knob))
             start = train(start, args.seed, **overrides)
-        search = GainSearch(start, target_xy=tuple(target), knob=args.knob)
+        report = None if args.quiet else (lambda text: print(f"cosim linear: {text}",
+                                                             file=sys.stderr, flush=True))
+        search = GainSearch(start, target_xy=tuple(target), knob=args.knob, report=report)
         model = search.model(args.multiplier)
-        report = margins_report(model)
+        margins = margins_report(model)
+        if report:
+            report("searching the oscillation onset")
         try:
             onset = search.onset(args.multiplier)
         except LinearisationError as error:      # the margins at k still stand
@@ -90,14 +97,18 @@ def main_linear(args) -> int:
         if args.target_phase_margin is not None and onset["onset_multiplier"] is None:
             proposal_note = "the onset is unknown"
         elif args.target_phase_margin is not None:
+            if report:
+                report(f"searching the multiplier for a {args.target_phase_margin:g} deg disk "
+                       f"phase margin")
             try:
                 proposal = search.multiplier_for_phase_margin(args.target_phase_margin,
                                                               onset["onset_multiplier"])
             except LinearisationError as error:
                 proposal_note = str(error)
         label = f"({start.net.config.name}, k = {args.multiplier:g}, {args.knob})"
-        plots = loop_plots(model, args.out, gain_search=search, label=label)
-        worst, disk = report["worst_channel"], report["multiloop_disk"]
+        plots = [] if args.no_plots else loop_plots(model, args.out, gain_search=search,
+                                                    label=label)
+        worst, disk = margins["worst_channel"], margins["multiloop_disk"]
         summary = {
             "config": start.net.config.name, "seed": args.seed, "target_xy": list(target),
             "plant": str(plant.fmu_path), "multiplier": args.multiplier, "knob": args.knob,
@@ -106,8 +117,8 @@ def main_linear(args) -> int:
             "delay_margin_s": worst["delay_margin_s"], "disk_margin": disk["disk_margin"],
             "disk_gain_margin_db": disk["disk_gain_margin_db"],
             "disk_phase_margin_deg": disk["disk_phase_margin_deg"],
-            "closed_loop_stable": report["closed_loop_stable"],
-            "spectral_radius": report["spectral_radius"],
+            "closed_loop_stable": margins["closed_loop_stable"],
+            "spectral_radius": margins["spectral_radius"],
             "onset_multiplier": onset["onset_multiplier"],
             "onset_frequency_hz": onset["onset_frequency_hz"],
             "onset_note": onset.get("note"),
@@ -127,7 +138,7 @@ def main_linear(args) -> int:
                        "brain_order": model.brain.reduced.nstates,
                        "brain_reduction_error": model.brain.reduction_error,
                        "brain_steady_residual": model.brain.steady_residual},
-            "loop_at_a_time": report["loop_at_a_time"],
+            "loop_at_a_time": margins["loop_at_a_time"],
             "plots": [str(p) for p in plots],
         }
     finally:
