@@ -22,10 +22,11 @@ loop was stable but close to the onset of oscillations (Appendix "Gain and oscil
    on: a try passes when every seed learns (``cosim.metrics``) and the hand holds still at the
    end of the holds of the second half of center-out (median peak-to-peak over their last 2 s
    below :data:`OSCILLATION_LIMIT_M`). The gain goes down while the tries fail, and past the
-   first passing try while each one passes and reaches better (lower mean center-out error)
-   than the one before, at most
-   :data:`MAX_TRIES` times, and the passing try that reached best is kept — the paper's "stable
-   but close to the onset", found by its own criterion. k never rises above the margins'
+   first passing try while each one passes and reaches clearly better (mean center-out error
+   lower by more than :data:`IMPROVEMENT_CM`) than the passing ones before, at most
+   :data:`MAX_TRIES` times; the highest passing gain within :data:`IMPROVEMENT_CM` of the best
+   passing try is kept — the paper's "stable but close to the onset", found by its own
+   criterion. k never rises above the margins'
    choice. When no try passes, the one with the lowest center-out error is kept
    (``confirmed`` false).
 
@@ -76,7 +77,13 @@ HOLD_TAIL_S = 2.0
 STEP = 0.8
 MAX_TRIES = 4
 """Calibration tries at most: k, 0.8 k, 0.64 k, 0.51 k (k the margins' choice)."""
-ALGORITHM_VERSION = 3
+IMPROVEMENT_CM = 0.25
+"""A lower gain must reach better by more than this (mean center-out error of the calibration
+seeds) to be preferred: the paper kept the gain "close to the onset", and two seeds' mean moves
+by a few tenths of a centimetre from one multiplier to the next without a trend (spinal on arm6:
+3.56, 3.49, 3.48 cm at k = 1, 0.8, 0.64)."""
+
+ALGORITHM_VERSION = 4
 """Part of the cache key: bump it when the choice would change for the same inputs."""
 
 
@@ -150,6 +157,7 @@ def choose_gain(config="spinal", *, plant_path=None, port_map=None, protocol=Non
     from brain import load_config
 
     from .experiment import loop_config
+    from .linear.operating import OperatingPointError
     from .plant import Plant
     from .protocols import load_protocol
 
@@ -187,33 +195,40 @@ def choose_gain(config="spinal", *, plant_path=None, port_map=None, protocol=Non
         trial = calibration_trials(config, k, plant_path=plant_path, port_map=port_map,
                                    protocol=protocol, ablate=ablate)
         choice.calibration.append(trial)
-        earlier = [t for t in choice.calibration[:-1] if t["passed"]]
-        if earlier and not (trial["passed"] and trial["error_cm"] < earlier[-1]["error_cm"]):
-            break           # a lower gain no longer reaches better
+        earlier = [t["error_cm"] for t in choice.calibration[:-1] if t["passed"]]
+        if earlier and not (trial["passed"]
+                            and trial["error_cm"] < min(earlier) - IMPROVEMENT_CM):
+            break           # a lower gain no longer reaches clearly better
         k *= STEP
     passed = [t for t in choice.calibration if t["passed"]]
     choice.confirmed = bool(passed)
-    best = min(passed or choice.calibration, key=lambda t: t["error_cm"])
-    k = best["multiplier"]
+    if passed:              # the highest gain within IMPROVEMENT_CM of the best passing try
+        best = min(t["error_cm"] for t in passed)
+        k = max(t["multiplier"] for t in passed if t["error_cm"] <= best + IMPROVEMENT_CM)
+    else:
+        k = min(choice.calibration, key=lambda t: t["error_cm"])["multiplier"]
     if not passed:
         say(f"gain auto: no calibration try passed; keeping k = {k:.3f}, whose trials had the "
             f"lowest center-out error")
     choice.multiplier = float(k)
-    if math.isclose(k, choice.linear["multiplier"]):
+    if math.isclose(k, choice.linear["multiplier"]) or choice.linear["operating_point"] is None:
         choice.disk_phase_margin_deg = choice.linear["disk_phase_margin_deg"]
     else:
         say(f"gain auto: margins at k = {k:.3f}")
         search = _search(config, plant_path, port_map, center)
         try:
             choice.disk_phase_margin_deg = search.disk_phase_margin(k)
+        except OperatingPointError:
+            choice.disk_phase_margin_deg = None
         finally:
             search.start.plant.close()
     choice.seconds = time.perf_counter() - wall
     choice.cache = {"file": str(path), "hit": False}
     if use_cache:
         _write_atomic(path, json.dumps(choice.as_dict(), indent=2))
-    say(f"gain auto: k = {k:.3f} (disk phase margin {choice.disk_phase_margin_deg:.1f} deg before "
-        f"training; {'confirmed' if choice.confirmed else 'NOT confirmed'} by "
+    margin_text = ("no rest at the center" if choice.disk_phase_margin_deg is None
+                   else f"disk phase margin {choice.disk_phase_margin_deg:.1f} deg")
+    say(f"gain auto: k = {k:.3f} ({margin_text} before training; {'confirmed' if choice.confirmed else 'NOT confirmed'} by "
         f"{len(choice.calibration)} calibration tr{'y' if len(choice.calibration) == 1 else 'ies'}; "
         f"{choice.seconds:.0f} s)")
     return choice
@@ -232,9 +247,10 @@ def linear_gain(config, *, plant_path=None, port_map=None, margin_deg: float = D
                 report=None, center=(0.3, 0.3)) -> dict:
     """Step 1: min(1, k_target) from the pre-training loop's disk phase margin at the center.
 
-    At k = 1 first (or the largest of 1, 0.8, 0.64, ... at which the loop comes to rest); where
-    its margin is below the target, the oscillation onset is bracketed and the multiplier with
-    the target margin found below it (``GainSearch``).
+    At k = 1 first (or the largest of 1, 0.8, 0.64, 0.51 at which the loop comes to rest; at
+    none of them, the step is skipped: multiplier 1, margin None); where its margin is below
+    the target, the oscillation onset is bracketed and the multiplier with the target margin
+    found below it (``GainSearch``).
     """
     from .linear.brain_model import LinearisationError
     from .linear.operating import OperatingPointError
@@ -244,17 +260,21 @@ def linear_gain(config, *, plant_path=None, port_map=None, margin_deg: float = D
     say("gain auto: linearising the loop at the center (operating point, plant, brain)")
     search = _search(config, plant_path, port_map, center)
     try:
-        k0, notes = 1.0, []
-        while True:        # the largest multiplier 1, 0.8, 0.64, ... at which the loop rests
+        k0, notes, margin = 1.0, [], None
+        for _ in range(MAX_TRIES):  # the largest of 1, 0.8, 0.64, 0.51 at which the loop rests
             try:
                 margin = search.disk_phase_margin(k0)
                 break
             except OperatingPointError as error:
                 notes.append(str(error))
+                say(f"gain auto: no rest at the center at k = {k0:.3f}")
                 k0 *= STEP
-                if k0 < 0.05:
-                    raise
-                say(f"gain auto: no rest at the center at k = {k0 / STEP:.3f}; trying {k0:.3f}")
+        if margin is None:          # the margins cannot say anything: calibration from k = 1
+            say("gain auto: the loop rests at the center at none of these multipliers; the "
+                "margins step is skipped")
+            return {"multiplier": 1.0, "disk_phase_margin_deg": None, "onset_multiplier": None,
+                    "onset_frequency_hz": None, "operating_point": None, "notes": notes,
+                    "evaluations": len(search.failures), "drift_hz": DRIFT_HZ}
         result = {"multiplier": k0, "disk_phase_margin_deg": margin, "onset_multiplier": None,
                   "onset_frequency_hz": None, "notes": notes}
         if margin < margin_deg:

@@ -59,12 +59,14 @@ def test_auto_meets_the_margin_below_the_known_onset(choice):
     assert choice.confirmed
 
 
-def test_calibration_descends_by_the_step_and_keeps_the_best_passing_try(choice):
+def test_calibration_descends_by_the_step_and_keeps_the_highest_good_gain(choice):
     tries = choice.calibration
     for before, after in zip(tries, tries[1:]):
         assert after["multiplier"] == pytest.approx(gain.STEP * before["multiplier"])
     passing = [t for t in tries if t["passed"]]
-    assert choice.multiplier == min(passing, key=lambda t: t["error_cm"])["multiplier"]
+    best = min(t["error_cm"] for t in passing)
+    assert choice.multiplier == max(t["multiplier"] for t in passing
+                                    if t["error_cm"] <= best + gain.IMPROVEMENT_CM)
     for t in tries:
         assert t["passed"] == all(s["learned"] and s["hold_motion_m"] <= gain.OSCILLATION_LIMIT_M
                                   for s in t["seeds"])
