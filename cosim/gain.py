@@ -52,6 +52,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .jsonsafe import json_ready
+
 DEFAULT_MARGIN_DEG = 10.0
 """Target multiloop disk phase margin (deg). 10° is the margin at which the static network on
 arm6 comes to rest at the center (k = 0.748; its linear onset 0.873 validated against the
@@ -114,7 +116,7 @@ class GainChoice:
     key: str = ""
 
     def as_dict(self) -> dict:
-        return _json_ready(dataclasses.asdict(self))
+        return json_ready(dataclasses.asdict(self))
 
 
 def cache_dir() -> Path:
@@ -146,7 +148,7 @@ def cache_key(cfg, fmu_path, port_map_source: str, plant_parameters: dict, proto
         "margin_deg": float(margin_deg), "ablate": sorted(ablate),
         "seeds": list(CALIBRATION_SEEDS), "version": ALGORITHM_VERSION,
     }
-    return hashlib.sha256(json.dumps(_json_ready(parts), sort_keys=True).encode()).hexdigest()
+    return hashlib.sha256(json.dumps(json_ready(parts), sort_keys=True).encode()).hexdigest()
 
 
 def choose_gain(config="spinal", *, plant_path=None, port_map=None, protocol=None,
@@ -399,19 +401,3 @@ def _write_atomic(path: Path, text: str) -> None:
     partial = path.with_name(f".{path.name}.{os.getpid()}.partial")
     partial.write_text(text)
     os.replace(partial, path)
-
-
-def _json_ready(obj):
-    if isinstance(obj, dict):
-        return {str(k): _json_ready(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_ready(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _json_ready(obj.tolist())
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return str(obj)
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj

@@ -16,6 +16,7 @@ import sys
 import warnings
 from pathlib import Path
 
+from ..jsonsafe import json_ready
 from .analysis import MUSCLES, GainSearch, margins_report
 from .brain_model import LinearisationError
 from .operating import KNOBS, new_loop, slope_scales, train
@@ -52,20 +53,6 @@ def add_linear_parser(subparsers):
     cmd.add_argument("--quiet", action="store_true", help="no per-stage lines on stderr")
     cmd.set_defaults(func=main_linear)
     return cmd
-
-
-def _finite(x):
-    return x if isinstance(x, (int, str, bool)) or x is None or math.isfinite(x) else str(x)
-
-
-def _clean(obj):
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if hasattr(obj, "item"):
-        obj = obj.item()
-    return _finite(obj) if isinstance(obj, (int, float)) else obj
 
 
 def main_linear(args) -> int:
@@ -143,7 +130,7 @@ def main_linear(args) -> int:
         }
     finally:
         start.plant.close()
-    summary = _clean(summary)
+    summary = json_ready(summary)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "linear.json").write_text(json.dumps(summary, indent=2))
