@@ -282,12 +282,18 @@ def linear_gain(config, *, plant_path=None, port_map=None, margin_deg: float = D
         if margin < margin_deg:
             say(f"gain auto: disk phase margin {margin:.1f} deg at k = {k0:.3f} is below "
                 f"{margin_deg:g} deg; searching the onset and the multiplier for {margin_deg:g} deg")
-            onset = search.onset(k0)
-            proposal = search.multiplier_for_phase_margin(margin_deg, onset["onset_multiplier"])
-            result.update(multiplier=min(k0, proposal["multiplier"]),
-                          disk_phase_margin_deg=proposal["disk_phase_margin_deg"],
-                          onset_multiplier=onset["onset_multiplier"],
-                          onset_frequency_hz=onset["onset_frequency_hz"])
+            try:
+                onset = search.onset(k0)
+                proposal = search.multiplier_for_phase_margin(margin_deg,
+                                                              onset["onset_multiplier"])
+                result.update(multiplier=min(k0, proposal["multiplier"]),
+                              disk_phase_margin_deg=proposal["disk_phase_margin_deg"],
+                              onset_multiplier=onset["onset_multiplier"],
+                              onset_frequency_hz=onset["onset_frequency_hz"])
+            except LinearisationError as error:    # e.g. no rest below the onset: calibrate
+                result["notes"].append(str(error))
+                say(f"gain auto: the margins step is inconclusive ({error}); calibration "
+                    f"from k = {k0:.3f}")
         op = search.model(result["multiplier"]).op
     finally:
         search.start.plant.close()
