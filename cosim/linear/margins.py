@@ -28,6 +28,7 @@ import math
 
 import control
 import numpy as np
+import scipy.linalg
 from scipy.optimize import minimize
 
 
@@ -148,9 +149,26 @@ def frequency_grid(dt, n: int = 1500, low: float = 1e-3, high: float | None = No
 
 
 def frequency_response(L, omega) -> np.ndarray:
-    """(len(omega), p, m) complex response L(e^{jω dt}) (discrete) or L(jω) (continuous)."""
-    resp = L.frequency_response(np.asarray(omega), squeeze=False)
-    return np.transpose(np.asarray(resp.complex), (2, 0, 1))
+    """(len(omega), p, m) complex response L(e^{jω dt}) (discrete) or L(jω) (continuous).
+
+    Through the complex Schur form A = Z T Zᴴ (unitary Z, so as accurate as a dense solve even
+    where A is defective, as the loop's delay chains make it): L(z) = C Z (z − T)⁻¹ Zᴴ B + D,
+    a triangular solve per frequency, O(n²) instead of python-control's O(n³) dense solve
+    (1.7 s for the ~120-state loop on 1,500 frequencies).
+    """
+    omega = np.asarray(omega, dtype=float)
+    A, B, C, D = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (L.A, L.B, L.C, L.D))
+    z = np.exp(1j * omega * L.dt) if L.dt else 1j * omega
+    out = np.empty((omega.size, C.shape[0], B.shape[1]), dtype=complex)
+    if A.size == 0:
+        out[:] = D
+        return out
+    T, Z = scipy.linalg.schur(A, output="complex")
+    CZ, ZB = C @ Z, Z.conj().T @ B
+    eye = np.eye(A.shape[0])
+    for k, zk in enumerate(z):
+        out[k] = CZ @ scipy.linalg.solve_triangular(zk * eye - T, ZB, check_finite=False) + D
+    return out
 
 
 def loop_at_a_time(Lw) -> np.ndarray:
