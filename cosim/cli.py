@@ -97,7 +97,8 @@ def _cmd_run(args) -> int:
     gain, choice = _gain_from_args(args, protocol)
     summary = run_trial(args.config, args.seed, args.out, plant_path=args.plant,
                         port_map=args.port_map, protocol=protocol, progress=not args.no_progress,
-                        ablate=frozenset(args.ablate or ()), gain=gain, gain_choice=choice)
+                        ablate=frozenset(args.ablate or ()), gain=gain, gain_choice=choice,
+                        resume=args.resume, overwrite=args.overwrite)
     keys = ("config", "seed", "learned", "error_last4_m", "failed_reaches",
             "center_out_error_cm", "simulated_s", "wall_s")
     print(json.dumps({**{k: summary.get(k) for k in keys},
@@ -166,6 +167,13 @@ def build_parser() -> argparse.ArgumentParser:
                      help="spinal|cortical|static|synergistic|mixed, 1-5, or a TOML path")
     run.add_argument("--seed", type=_positive_int, default=1)
     run.add_argument("--out", default=None, help="results folder (default results/CONFIG_seedN)")
+    resume = run.add_mutually_exclusive_group()
+    resume.add_argument("--resume", action="store_true",
+                        help="continue the run in --out from its last checkpoint (same arguments "
+                             "as the run that was stopped); the result equals an uninterrupted run")
+    resume.add_argument("--overwrite", action="store_true",
+                        help="empty --out first if it already holds a run (without --resume or "
+                             "--overwrite such a folder is refused)")
     run.add_argument("--animate", action="store_true",
                      help="also write two clips: the first training presentations and the last "
                           "center-out round")
@@ -225,7 +233,8 @@ def _user_errors() -> tuple[type[BaseException], ...]:
                          ("cosim.portmap", "PlantValidationError"), ("plant_fmu.build", "BuildError"),
                          ("cosim.linear.brain_model", "LinearisationError"),
                          ("cosim.protocols", "ProtocolError"), ("cosim.loop", "CoSimulationError"),
-                         ("cosim.gain", "GainError"), ("cosim.animate", "AnimationError")):
+                         ("cosim.gain", "GainError"), ("cosim.animate", "AnimationError"),
+                         ("cosim.checkpoint", "ResultsFolderError"), ("cosim.record", "RunFileError")):
         try:
             errors.append(getattr(__import__(module, fromlist=[name]), name))
         except (ImportError, AttributeError):

@@ -14,6 +14,7 @@ import json
 import math
 import platform
 import time
+from functools import partial
 from importlib import metadata
 from pathlib import Path
 
@@ -22,6 +23,8 @@ import numpy as np
 from brain import Network, load_config
 from brain.config import with_overrides
 
+from .checkpoint import (CHECKPOINT_FILE, ResultsFolderError, holds_run, json_ready,
+                         prepare_results_folder, read_checkpoint, write_checkpoint)
 from .loop import ClosedLoop, exchange_hold_compensation
 from .plant import Plant, rest_afferents
 from .protocols import DEFAULT_STAGES, Protocol, build_schedule, check_stages, load_protocol
@@ -101,7 +104,8 @@ def spa_to_m_matrix(net) -> np.ndarray:
 def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, port_map=None,
               protocol: Protocol | None = None, progress: bool = True, figures: bool = True,
               ablate=frozenset(), plant_parameters=None, stages=DEFAULT_STAGES,
-              analyse: bool = False, gain: float = 1.0, gain_choice: dict | None = None) -> dict:
+              analyse: bool = False, gain: float = 1.0, gain_choice: dict | None = None,
+              resume: bool = False, overwrite: bool = False) -> dict:
     """Run the ``stages`` of the protocol for one configuration and seed; return the summary.
 
     Default: training + center-out (``cosim run``). Later stages (``drift``, ``light``,
@@ -116,12 +120,13 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
     how k was chosen (``cosim.gain.GainChoice.as_dict``), stored in the metadata and summary.
 
     Everything random (initial weights, heterogeneity, noise, targets) derives from ``seed``.
-    Results go to ``out_dir`` (default ``results/<config>_seed<seed>``).
+    Results go to ``out_dir`` (default ``results/<config>_seed<seed>``). A folder that already
+    holds a run is refused (``cosim.checkpoint.ResultsFolderError``) unless ``overwrite`` (it is
+    emptied first) or ``resume``: the run then continues from its last checkpoint
+    (``checkpoint.npz``, written at every flush when the plant can serialise its state) and
+    ends bit-identical to an uninterrupted run; the arguments must be those of the checkpointed
+    run. The checkpoint is removed once summary, figures and analyses are written.
     """
-    from .figures import make_figures
-    from .metrics import summarize
-    from .record import RunWriter
-
     wall_start = time.perf_counter()
     stages = check_stages(stages)
     cfg = loop_config(load_config(config))
@@ -129,74 +134,156 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
     plant_parameters = {**cfg.values.get("plant", {}), **(plant_parameters or {})}
     protocol = protocol or load_protocol()
     out_dir = Path(out_dir) if out_dir is not None else default_out_dir(cfg.name, seed)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = prepare_results_folder(out_dir, resume=resume, overwrite=overwrite)
+    created = not out_dir.exists()
+    try:
+        return _run_trial(cfg, seed, out_dir, plant_path=plant_path, port_map=port_map,
+                          protocol=protocol, progress=progress, figures=figures,
+                          ablate=frozenset(ablate), plant_parameters=plant_parameters,
+                          stages=stages, analyse=analyse, gain=gain, gain_choice=gain_choice,
+                          resume=resume, wall_start=wall_start)
+    except BaseException:
+        if created and out_dir.is_dir() and not any(out_dir.iterdir()):
+            out_dir.rmdir()     # a run that failed before writing anything leaves no folder
+        raise
+
+
+def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, progress, figures,
+               ablate, plant_parameters, stages, analyse, gain, gain_choice, resume,
+               wall_start) -> dict:
+    from .figures import make_figures
+    from .metrics import summarize
+    from .record import RunWriter, load_run
 
     plant = Plant(plant_path, port_map, start_pose=START_POSE, parameters=plant_parameters)
-    fmu_path = plant.fmu_path
-    link_lengths = plant.require_link_lengths()
-    net = Network(cfg, seed=seed, ablate=frozenset(ablate))
-    net.set_gain(gain, gain)
-    gain_record = {"multiplier": float(gain), "mode": "fixed", **(gain_choice or {})}
-    rng = np.random.default_rng([seed, 0x7A46E7])  # protocol stream, independent of the brain's
-    schedule = build_schedule(protocol, rng, link_lengths=link_lengths, stages=stages)
-    patterns = target_patterns(net, schedule, plant, plant_parameters)
-
-    meta = {
-        "config": cfg.name,
-        "config_toml": cfg.source_text,
-        "seed": seed,
-        "ablate": sorted(ablate),
-        "protocol_toml": protocol.source,
-        "protocol": {k: v for k, v in protocol.__dict__.items() if k != "source"},
-        "fmu": str(fmu_path),
-        "port_map": plant.port_map.source,
-        "link_lengths": plant.link_lengths,
-        "plant_parameters": plant_parameters or {},
-        "versions": package_versions(),
-        "geometry": plant.geometry(),
-        "block_dt": net.block_dt,
-        "gain": gain_record,
-    }
-    if stages != DEFAULT_STAGES:
-        meta["stages"] = list(stages)
-    n_total = sum(round(p.duration_s / net.block_dt) for p in schedule)
-    flush_blocks = max(1, round(protocol.flush_every_s / net.block_dt))
-    files = list(dict.fromkeys(stage_file(stage) for stage in stages))
-    spa_to_m: dict[str, np.ndarray] = {}     # the realised S_PA -> M weights at each stage's end
-
-    loop = ClosedLoop(plant, net)
-    bar = _progress_bar(n_total, net.block_dt, enabled=progress)
-    noise_on = True  # a new network's noise is on (the "noise" ablation is kept by set_noise)
     try:
-        for file in files:
-            file_stages = [stage for stage in stages if stage_file(stage) == file]
-            file_meta = meta if file == "run.h5" else {**meta, "stage": file_stages[0]}
-            with RunWriter(out_dir / file, meta=file_meta, unit_names=list(net.unit_names),
-                           weight_names=[f"{pre}->{post}" for pre, post, *_ in net.plastic_synapses],
-                           plant_signal_names=list(plant.RECORDED_OUTPUT_NAMES),
-                           sample_every=protocol.sample_every, block_dt=net.block_dt) as writer:
-                loop.writer = writer
-                for stage in file_stages:
-                    for pres in (p for p in schedule if p.stage == stage):
-                        if pres.noise != noise_on:
-                            net.set_noise(pres.noise)
-                            noise_on = pres.noise
-                        if pres.plant_parameters:
-                            plant.set_parameters(**dict(pres.plant_parameters))
-                        _present(loop, writer, pres, patterns[pres.target_xy], flush_blocks, bar,
-                                 len(schedule))
-                    spa_to_m[stage] = spa_to_m_matrix(net)
-            loop.writer = None
+        fmu_path = plant.fmu_path
+        link_lengths = plant.require_link_lengths()
+        net = Network(cfg, seed=seed, ablate=ablate)
+        net.set_gain(gain, gain)
+        gain_record = {"multiplier": float(gain), "mode": "fixed", **(gain_choice or {})}
+        rng = np.random.default_rng([seed, 0x7A46E7])  # protocol stream, independent of the brain's
+        schedule = build_schedule(protocol, rng, link_lengths=link_lengths, stages=stages)
+        patterns = target_patterns(net, schedule, plant, plant_parameters)
+
+        meta = {
+            "config": cfg.name,
+            "config_toml": cfg.source_text,
+            "seed": seed,
+            "ablate": sorted(ablate),
+            "protocol_toml": protocol.source,
+            "protocol": {k: v for k, v in protocol.__dict__.items() if k != "source"},
+            "fmu": str(fmu_path),
+            "port_map": plant.port_map.source,
+            "link_lengths": plant.link_lengths,
+            "plant_parameters": plant_parameters or {},
+            "versions": package_versions(),
+            "geometry": plant.geometry(),
+            "block_dt": net.block_dt,
+            "gain": gain_record,
+        }
+        if stages != DEFAULT_STAGES:
+            meta["stages"] = list(stages)
+        identity = json_ready({
+            "config": cfg.name, "config_toml": cfg.source_text, "seed": seed,
+            "ablate": sorted(ablate), "protocol": meta["protocol"],
+            "plant": str(Path(fmu_path).resolve()), "plant_guid": plant.model_description.guid,
+            "port_map": str(plant.port_map.source), "plant_parameters": plant_parameters,
+            "gain": gain_record, "stages": list(stages)})
+        checkpoint = _checkpoint_to_resume(out_dir, plant, identity) if resume else None
+        loop = ClosedLoop(plant, net)
+        files = list(dict.fromkeys(stage_file(stage) for stage in stages))
+        position = {"file_index": 0, "presentation": 0, "blocks_done": 0, "t_start": 0.0,
+                    "noise_on": True,   # a new network's noise is on (the "noise" ablation is
+                    "stage_plant_parameters": {}, "wall_s": 0.0}   # kept by set_noise)
+        spa_to_m: dict[str, np.ndarray] = {}     # the realised S_PA -> M weights at each stage's end
+        if checkpoint is not None:
+            position = dict(checkpoint.position)
+            net.set_state(checkpoint.brain_state)
+            plant.deserialize_state(checkpoint.plant_state)
+            if position["stage_plant_parameters"]:
+                plant.set_parameters(**position["stage_plant_parameters"])
+            loop.restore(checkpoint.loop_alpha, checkpoint.loop_afferents, position["loop_blocks"])
+            spa_to_m.update(checkpoint.spa_to_m)
+        can_checkpoint = plant.capabilities.can_serialize_state
+        wall_before = position["wall_s"]     # wall time of the runs this one continues
+
+        def save_checkpoint(file_index: int, presentation: int, blocks_done: int,
+                            t_start: float, *, writer) -> None:
+            """Checkpoint after a flush: ``blocks_done`` of presentation ``presentation`` are
+            simulated (-1: all of them, so a resume starts with the next presentation)."""
+            if not can_checkpoint:
+                return
+            if blocks_done < 0:
+                presentation, blocks_done = presentation + 1, 0
+            counts = writer.counts() if writer is not None else None
+            position.update(file_index=file_index, presentation=presentation,
+                            blocks_done=blocks_done, t_start=t_start, loop_blocks=loop.blocks,
+                            writer=counts, wall_s=wall_before + time.perf_counter() - wall_start)
+            write_checkpoint(out_dir, identity=identity, position=position,
+                             brain_state=net.get_state(), plant_state=plant.serialize_state(),
+                             loop_signals=loop.signals(), spa_to_m=spa_to_m)
+
+        n_total = sum(round(p.duration_s / net.block_dt) for p in schedule)
+        flush_blocks = max(1, round(protocol.flush_every_s / net.block_dt))
+        labels = progress_labels(schedule)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        bar = _progress_bar(n_total, net.block_dt, enabled=progress, done=loop.blocks)
+        resume_file, resume_presentation = position["file_index"], position["presentation"]
+        resume_blocks, resume_t_start = position["blocks_done"], position["t_start"]
+        try:
+            for file_index, file in enumerate(files):
+                if file_index < resume_file:
+                    continue
+                file_stages = [stage for stage in stages if stage_file(stage) == file]
+                file_meta = meta if file == "run.h5" else {**meta, "stage": file_stages[0]}
+                if checkpoint is not None and file_index == resume_file:
+                    counts = position["writer"]
+                    writer = RunWriter.reopen(out_dir / file, rows=counts["rows"],
+                                              blocks=counts["blocks"],
+                                              presentations=counts["presentations"])
+                else:
+                    writer = RunWriter(out_dir / file, meta=file_meta,
+                                       unit_names=list(net.unit_names),
+                                       weight_names=[f"{pre}->{post}"
+                                                     for pre, post, *_ in net.plastic_synapses],
+                                       plant_signal_names=list(plant.RECORDED_OUTPUT_NAMES),
+                                       sample_every=protocol.sample_every, block_dt=net.block_dt)
+                with writer:
+                    loop.writer = writer
+                    for stage in file_stages:
+                        for number, pres in enumerate(schedule):
+                            if pres.stage != stage or number < resume_presentation:
+                                continue
+                            resumed = number == resume_presentation and resume_blocks > 0
+                            if not resumed:
+                                if pres.noise != position["noise_on"]:
+                                    net.set_noise(pres.noise)
+                                    position["noise_on"] = pres.noise
+                                if pres.plant_parameters:
+                                    plant.set_parameters(**dict(pres.plant_parameters))
+                                    position["stage_plant_parameters"].update(pres.plant_parameters)
+                            _present(loop, writer, pres, patterns[pres.target_xy], flush_blocks,
+                                     bar, labels[number],
+                                     blocks_done=resume_blocks if resumed else 0,
+                                     t_start=resume_t_start if resumed else loop.t,
+                                     on_flush=partial(save_checkpoint, file_index, number,
+                                                      writer=writer))
+                        if stage not in spa_to_m:     # restored ones were taken at their stage's end
+                            spa_to_m[stage] = spa_to_m_matrix(net)
+                loop.writer = None
+            # the simulation is over: a resume from here only redoes summary, figures, analyses
+            save_checkpoint(len(files), len(schedule), 0, loop.t, writer=None)
+        finally:
+            if bar is not None:
+                bar.close()
     finally:
-        if bar is not None:
-            bar.close()
         plant.close()
 
-    from .record import load_run
     run = load_run(out_dir / "run.h5")
     summary = summarize(run)
     summary.update(config=cfg.name, seed=seed, ablate=sorted(ablate), gain=gain_record,
-                   wall_s=time.perf_counter() - wall_start, versions=meta["versions"])
+                   wall_s=wall_before + time.perf_counter() - wall_start, versions=meta["versions"])
     extra = {stage: load_run(out_dir / stage_file(stage)) for stage in stages
              if stage_file(stage) != "run.h5"}
     if extra:
@@ -215,39 +302,91 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
                                  summary=summary)
         analysis.update(config=cfg.name, seed=seed, ablate=sorted(ablate), stages=list(stages))
         write_analysis(analysis, out_dir / "analysis.json")
-        summary["wall_s"] = time.perf_counter() - wall_start
+        summary["wall_s"] = wall_before + time.perf_counter() - wall_start
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    (out_dir / CHECKPOINT_FILE).unlink(missing_ok=True)    # last: the run is complete
     return summary
 
 
-def _present(loop, writer, pres, sp, flush_blocks: int, bar, n_presentations: int) -> None:
-    """Hold one presentation's S_P target for its duration, flushing every ``flush_blocks``."""
+def _checkpoint_to_resume(out_dir: Path, plant, identity: dict):
+    """The checkpoint ``--resume`` continues from, or None to start afresh; one-line errors for
+    a complete run, a plant that cannot serialise its state and a run with other arguments."""
+    checkpoint = read_checkpoint(out_dir)
+    existing = holds_run(out_dir)
+    if checkpoint is None and "summary.json" in existing:
+        raise ResultsFolderError(f"the run in {out_dir} is complete (summary.json, no checkpoint); "
+                                 "nothing to resume - use --overwrite to run it again")
+    if existing and not plant.capabilities.can_serialize_state:
+        raise ResultsFolderError(f"cannot resume this plant: {plant.fmu_path} cannot serialise "
+                                 "its state (canSerializeFMUstate=false), so its runs write no "
+                                 "checkpoints; use --overwrite to run again from the start")
+    if checkpoint is None:
+        # killed before its first checkpoint: nothing was saved, starting again gives the same run
+        for name in existing:
+            (out_dir / name).unlink()
+        return None
+    checkpoint.check_identity(identity, out_dir)
+    return checkpoint
+
+
+def progress_labels(schedule) -> list[str]:
+    """The progress bar's label of each presentation, counted within its phase:
+    ``training 4/16``, ``center-out 12/48`` (a hold at the center counts with the reach after
+    it), and ``drift center-out 3/40`` etc. for later stages."""
+    labels = []
+    totals = {}
+    for pres in schedule:
+        key = (pres.stage, pres.phase == "train")
+        totals[key] = totals.get(key, 0) + (pres.phase in ("train", "target"))
+    seen: dict = {}
+    for pres in schedule:
+        key = (pres.stage, pres.phase == "train")
+        total = totals[key]
+        if pres.phase in ("train", "target"):
+            seen[key] = seen.get(key, 0) + 1
+            count = seen[key]
+        else:
+            count = min(seen.get(key, 0) + 1, max(total, 1))
+        name = "training" if pres.phase == "train" else "center-out"
+        prefix = "" if pres.stage in DEFAULT_STAGES else f"{pres.stage} "
+        labels.append(f"{prefix}{name} {count}/{total}")
+    return labels
+
+
+def _present(loop, writer, pres, sp, flush_blocks: int, bar, label: str, *, blocks_done: int,
+             t_start: float, on_flush) -> None:
+    """Hold one presentation's S_P target for its duration, flushing every ``flush_blocks``.
+
+    ``blocks_done``: blocks of it already simulated (a resumed run), which started at
+    ``t_start``. ``on_flush(blocks_done, t_start)`` runs after each flush (the checkpoint); at
+    the presentation's end it gets ``blocks_done = -1``, meaning "the next presentation"."""
     net, plant = loop.brain, loop.plant
     net.set_sp_target(sp)
-    t_start = loop.t
     n_blocks = round(pres.duration_s / net.block_dt)
-    done = 0
+    done = blocks_done
     while done < n_blocks:
         chunk = min(n_blocks - done, flush_blocks)
         loop.run(chunk, target_xy=pres.target_xy, sp=sp)
         done += chunk
         writer.flush()
+        if done < n_blocks:
+            on_flush(done, t_start)
         if bar is not None:
             hand = plant.record()[0:2]
             err = math.dist(hand, pres.target_xy)
-            label = pres.phase if pres.stage in DEFAULT_STAGES else f"{pres.stage} {pres.phase}"
-            bar.set_postfix_str(f"{label} {pres.index + 1}/{n_presentations} "
-                                f"error {100 * err:5.1f} cm", refresh=False)
+            bar.set_description_str(f"{label}, error {100 * err:5.1f} cm", refresh=False)
             bar.update(chunk * net.block_dt)
     writer.add_presentation(index=pres.index, phase=pres.phase, t_start=t_start, t_end=loop.t,
                             target_xy=pres.target_xy, target_id=pres.target_id)
     writer.flush()
+    on_flush(-1, loop.t)
 
 
-def _progress_bar(n_blocks: int, block_dt: float, enabled: bool):
+def _progress_bar(n_blocks: int, block_dt: float, enabled: bool, done: int = 0):
     if not enabled:
         return None
     from tqdm import tqdm
 
-    return tqdm(total=n_blocks * block_dt, dynamic_ncols=True, desc="simulated",
-                bar_format="{desc} {n:.0f}/{total:.0f} s |{bar}| [{elapsed}<{remaining}] {postfix}")
+    return tqdm(total=n_blocks * block_dt, initial=done * block_dt, dynamic_ncols=True, desc="starting",
+                bar_format="{desc} | {n:.0f}/{total:.0f} s simulated |{bar}| "
+                           "[{elapsed}<{remaining}]")

@@ -84,3 +84,17 @@ class ClosedLoop:
                 on_block(self)
         self._alpha = alpha
         self._afferents = np.array(afferents, dtype=float)
+
+    def signals(self) -> dict:
+        """The signals the loop holds between two exchanges (for a checkpoint): the α the plant
+        gets next and the afferents the brain gets next."""
+        return {"alpha": self._alpha.copy(), "afferents": self._afferents.copy()}
+
+    def restore(self, alpha, afferents, blocks: int) -> None:
+        """Continue from a checkpoint: the held ``signals`` and the exchanges done so far (the
+        brain's and the plant's own states are restored by their ``set_state`` and
+        ``deserialize_state``)."""
+        self._alpha = np.array(alpha, dtype=float)
+        self._afferents = np.array(afferents, dtype=float)
+        self.blocks = int(blocks)
+        self.t = self.blocks * self.h

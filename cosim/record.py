@@ -110,18 +110,8 @@ class RunWriter:
         self.chunk_rows = int(chunk_rows)
         dtype = np.dtype(dtype)
 
-        widths = {"activities": len(self.unit_names), "weights": len(self.weight_names),
-                  "plant": len(self.plant_signal_names), "target_xy": 2, "sp": 6}
-        # One preallocated chunk per data set: append_block only copies into these.
-        self._buffers = {"t": np.empty(self.chunk_rows, dtype=np.float64)}
-        for name, width in widths.items():
-            self._buffers[name] = np.empty((self.chunk_rows, width), dtype=dtype)
-        self._pending_rows = 0
-        self._pending_presentations: list[tuple] = []
-        self._blocks = 0
-        self._rows_written = 0
-        self._presentations_written = 0
-        self._closed = False
+        widths = self._widths()
+        self._allocate(dtype, blocks=0, rows=0, presentations=0)
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = h5py.File(self.path, "w", libver=_LIBVER)
@@ -131,6 +121,69 @@ class RunWriter:
         except BaseException:
             self._file.close()
             raise
+
+    def _widths(self) -> dict[str, int]:
+        return {"activities": len(self.unit_names), "weights": len(self.weight_names),
+                "plant": len(self.plant_signal_names), "target_xy": 2, "sp": 6}
+
+    def _allocate(self, dtype, *, blocks: int, rows: int, presentations: int) -> None:
+        """The in-memory chunks and counters of a writer that has ``rows`` rows on disk."""
+        # One preallocated chunk per data set: append_block only copies into these.
+        self._buffers = {"t": np.empty(self.chunk_rows, dtype=np.float64)}
+        for name, width in self._widths().items():
+            self._buffers[name] = np.empty((self.chunk_rows, width), dtype=dtype)
+        self._pending_rows = 0
+        self._pending_presentations: list[tuple] = []
+        self._blocks = blocks
+        self._rows_written = rows
+        self._presentations_written = presentations
+        self._closed = False
+
+    @classmethod
+    def reopen(cls, path, *, rows: int, blocks: int, presentations: int,
+               chunk_rows: int = 500) -> "RunWriter":
+        """Continue writing an existing run file as it stood after ``rows`` rows, ``blocks``
+        blocks and ``presentations`` presentations (a checkpoint's counts): anything the file
+        holds beyond them (written after that checkpoint, before a kill) is cut off, so the
+        continued file equals one written without interruption. Layout, names, sampling and
+        storage type come from the file."""
+        path = Path(path)
+        self = cls.__new__(cls)
+        self.path = path
+        self.chunk_rows = int(chunk_rows)
+        try:
+            f = h5py.File(path, "r+", libver=_LIBVER)
+        except OSError as exc:
+            raise RunFileError(f"cannot reopen {path} to continue it: {exc}") from None
+        try:
+            if f.attrs.get("format") != FORMAT_NAME:
+                raise RunFileError(f"{path} is not a {FORMAT_NAME} file")
+            have = (int(f.attrs["rows_flushed"]), int(f.attrs["blocks_flushed"]),
+                    int(f.attrs["presentations_flushed"]))
+            if have[0] < rows or have[1] < blocks or have[2] < presentations:
+                raise RunFileError(f"{path} holds {have[0]} rows, {have[1]} blocks and {have[2]} "
+                                   f"presentations, fewer than the {rows}, {blocks} and "
+                                   f"{presentations} to continue from")
+            self.sample_every = int(f.attrs["sample_every"])
+            self.block_dt = float(f.attrs["block_dt"])
+            self.unit_names = [str(s) for s in f["activities"].attrs["columns"]]
+            self.weight_names = [str(s) for s in f["weights"].attrs["columns"]]
+            self.plant_signal_names = [str(s) for s in f["plant"].attrs["columns"]]
+            dtype = f["activities"].dtype
+            for name in ("t", *self._widths()):
+                f[name].resize(rows, axis=0)
+            f["presentations"].resize(presentations, axis=0)
+            f.attrs.update(rows_flushed=rows, blocks_flushed=blocks,
+                           presentations_flushed=presentations, closed=False)
+            if "error" in f.attrs:
+                del f.attrs["error"]
+            f.flush()
+        except BaseException:
+            f.close()
+            raise
+        self._file = f
+        self._allocate(dtype, blocks=blocks, rows=rows, presentations=presentations)
+        return self
 
     def _create_layout(self, meta_json, widths, dtype, compression):
         f = self._file
@@ -282,6 +335,12 @@ class RunWriter:
         finally:
             self.close()
         return False
+
+    def counts(self) -> dict[str, int]:
+        """Rows, blocks and presentations on disk (all of them right after :meth:`flush`): what
+        :meth:`reopen` continues from."""
+        return {"rows": self._rows_written, "blocks": self._blocks,
+                "presentations": self._presentations_written}
 
     @property
     def rows(self) -> int:
