@@ -21,10 +21,22 @@ import sys
 from pathlib import Path
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
+def count(text: str) -> int:
+    """An integer >= 0 (argparse type; the message names the option through argparse)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def at_least_one(text: str) -> int:
+    """An integer >= 1 (``--workers``)."""
+    value = count(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
     return value
 
 
@@ -136,11 +148,11 @@ def _add_protocol_options(cmd) -> None:
     cmd.add_argument("--port-map", default=None,
                      help="port map TOML (default: models/portmaps/<FMU name>.toml, else arm6.toml)")
     cmd.add_argument("--protocol", default=None, help="protocol TOML (default models/protocols/paper.toml)")
-    cmd.add_argument("--train-targets", type=_positive_int, default=None,
+    cmd.add_argument("--train-targets", type=count, default=None,
                      help="override the number of training presentations")
     cmd.add_argument("--presentation-s", type=float, default=None,
                      help="override the training presentation length (s)")
-    cmd.add_argument("--center-out-reps", type=_positive_int, default=None,
+    cmd.add_argument("--center-out-reps", type=count, default=None,
                      help="override the repetitions of each center-out target")
     cmd.add_argument("--hold-s", type=float, default=None,
                      help="override the center-out hold time (s)")
@@ -156,8 +168,16 @@ def _add_protocol_options(cmd) -> None:
                      help="disk phase margin that --gain auto aims for (default 10 deg)")
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line on stderr (exit status 2), pointing at
+    ``--help`` instead of printing the whole usage text."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="cosim", description=(
+    parser = OneLineParser(prog="cosim", description=(
         "Co-simulation of a planar arm FMU and the self-configuring neural feedback loop of "
         "Verduzco-Flores & De Schutter (2022)."))
     sub = parser.add_subparsers(dest="command", required=True)
@@ -165,7 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="train the arm to reach, then center-out (the main job)")
     run.add_argument("--config", default="spinal",
                      help="spinal|cortical|static|synergistic|mixed, 1-5, or a TOML path")
-    run.add_argument("--seed", type=_positive_int, default=1)
+    run.add_argument("--seed", type=count, default=1)
     run.add_argument("--out", default=None, help="results folder (default results/CONFIG_seedN)")
     resume = run.add_mutually_exclusive_group()
     resume.add_argument("--resume", action="store_true",
@@ -184,7 +204,8 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--configs", default="spinal", help="comma-separated configuration names")
     sweep.add_argument("--seeds", default="1-10", help="'1-10', '1,3,5', or N for seeds 1..N")
     sweep.add_argument("--out", default="results/sweep")
-    sweep.add_argument("--workers", type=int, default=2, help="local worker processes")
+    sweep.add_argument("--workers", type=at_least_one, default=2,
+                       help="local worker processes (>= 1; default 2)")
     sweep.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
     sweep.add_argument("--no-run-files", action="store_true",
                        help="delete each trial's run.h5 after its summary and figures")
@@ -234,7 +255,8 @@ def _user_errors() -> tuple[type[BaseException], ...]:
                          ("cosim.linear.brain_model", "LinearisationError"),
                          ("cosim.protocols", "ProtocolError"), ("cosim.loop", "CoSimulationError"),
                          ("cosim.gain", "GainError"), ("cosim.animate", "AnimationError"),
-                         ("cosim.checkpoint", "ResultsFolderError"), ("cosim.record", "RunFileError")):
+                         ("cosim.checkpoint", "ResultsFolderError"), ("cosim.record", "RunFileError"),
+                         ("cosim.sweep", "SeedListError")):
         try:
             errors.append(getattr(__import__(module, fromlist=[name]), name))
         except (ImportError, AttributeError):

@@ -763,7 +763,8 @@ def plan_from_args(args) -> PaperPlan:
             raise ValueError(f"unknown ablation(s) {unknown}; allowed: {', '.join(ABLATIONS)}")
     return PaperPlan(configs=configs, seeds=tuple(parse_seeds(args.seeds)),
                      out_dir=Path(args.out), protocol=protocol,
-                     ablation_seeds=tuple(parse_seeds(args.ablation_seeds)) if ablations else (),
+                     ablation_seeds=(tuple(parse_seeds(args.ablation_seeds, "--ablation-seeds"))
+                                     if ablations else ()),
                      ablations=ablations, mass=not args.no_mass, fields=not args.no_fields,
                      plant_path=args.plant, port_map=args.port_map,
                      keep_run_files=args.keep_run_files, short=bool(args.short or overrides),
@@ -791,10 +792,15 @@ def main_paper(args) -> int:
 
 
 def _count(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
+    from .cli import count
+
+    return count(text)
+
+
+def _at_least_one(text: str) -> int:
+    from .cli import at_least_one
+
+    return at_least_one(text)
 
 
 def add_paper_parser(subparsers) -> argparse.ArgumentParser:
@@ -808,7 +814,8 @@ def add_paper_parser(subparsers) -> argparse.ArgumentParser:
     paper.add_argument("--ablations", default="all",
                        help=f"'all', 'none' or a comma-separated subset of {','.join(ABLATIONS)}")
     paper.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
-    paper.add_argument("--workers", type=int, default=2, help="local worker processes")
+    paper.add_argument("--workers", type=_at_least_one, default=2,
+                       help="local worker processes (>= 1; default 2)")
     paper.add_argument("--out", default=str(DEFAULT_OUT), help="results folder")
     paper.add_argument("--short", action="store_true",
                        help="a shortened protocol (~40 s simulated per trial) for a quick check")

@@ -10,13 +10,18 @@ worker processes is started; ``scheduler`` connects to an existing Dask schedule
 workers must see the same file system).
 
 ``cosim sweep``: each (configuration, seed) pair is one task running
-:func:`cosim.experiment.run_trial`, writing into ``OUT/<config>_seed<N>/`` (done file
-``summary.json``).
+:func:`cosim.experiment.run_trial`, writing into ``OUT/<config>_seed<N>/``; its done file
+``done.json`` (the summary) is written last, atomically, after summary.json, the figures and the
+removal of run.h5 (``--no-run-files``), so a trial killed at any moment of its work is redone.
+Each call that finds earlier work reports it in one line on stderr: how many tasks were complete
+(read back), redone (a folder without its done file) and new.
 """
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -24,23 +29,55 @@ from typing import Callable
 from .protocols import Protocol
 
 
-def parse_seeds(text: str) -> list[int]:
-    """'1-10' → [1..10]; '1,4,7' → [1, 4, 7]; '20' → [1..20] (the first N seeds)."""
+class SeedListError(ValueError):
+    """A seed list (``--seeds``) that gives no seeds or is not one; the message says why."""
+
+
+_SEED_FORMS = "use '1-10' (a range), '1,3,5' (a list) or N (seeds 1..N)"
+
+
+def parse_seeds(text: str, option: str = "--seeds") -> list[int]:
+    """'1-10' → [1..10]; '1,4,7' → [1, 4, 7]; '20' → [1..20] (the first N seeds).
+
+    Seeds are integers >= 0; anything else, an empty range ('5-1') or no seeds at all ('0')
+    raises :class:`SeedListError` naming ``option``."""
+    text = str(text).strip()
     seeds: list[int] = []
-    for part in str(text).split(","):
+    for part in text.split(","):
         part = part.strip()
-        if "-" in part:
-            low, high = (int(x) for x in part.split("-", 1))
-            if high < low:
-                raise ValueError(f"seed range '{part}' is empty")
-            seeds.extend(range(low, high + 1))
-        elif part:
-            seeds.append(int(part))
-    if len(seeds) == 1 and "," not in str(text) and "-" not in str(text):
+        low, dash, high = part.partition("-")
+        try:
+            if dash:
+                first, last = int(low), int(high)
+                if last < first:
+                    raise SeedListError(f"{option} {text!r}: the range {part!r} is empty "
+                                        f"(write it as {last}-{first})")
+                seeds.extend(range(first, last + 1))
+            else:
+                seeds.append(int(part))
+        except ValueError as error:
+            if isinstance(error, SeedListError):
+                raise
+            raise SeedListError(f"{option} {text!r}: {part!r} is not a seed (an integer >= 0); "
+                                f"{_SEED_FORMS}") from None
+    if len(seeds) == 1 and "," not in text and "-" not in text:
+        if seeds[0] < 1:
+            raise SeedListError(f"{option} {text!r} asks for the first {seeds[0]} seeds, none; "
+                                f"{_SEED_FORMS}")
         seeds = list(range(1, seeds[0] + 1))
-    if not seeds or min(seeds) < 0:
-        raise ValueError(f"invalid seeds '{text}'")
     return sorted(set(seeds))
+
+
+def write_done(path, result: dict) -> Path:
+    """Write a task's done file (JSON) atomically: a temporary file, then ``os.replace``, so a
+    kill never leaves a done file that is only half written."""
+    from .checkpoint import json_ready
+
+    path = Path(path)
+    temporary = path.with_name(path.name + ".tmp")
+    temporary.write_text(json.dumps(json_ready(result), indent=2))
+    os.replace(temporary, path)
+    return path
 
 
 def trial_dir(out_dir: Path, config: str, seed: int, ablate=(), gain="1") -> Path:
@@ -71,11 +108,19 @@ class Task:
 @dataclass
 class TaskRun:
     """What :func:`run_tasks` did: every finished task's result (done file or return value)
-    by key, which keys ran now and which were skipped as finished, and the errors of failed ones."""
+    by key, which keys ran now and which were skipped as finished, which of those to run were
+    redone (their folder existed without a done file) or new, and the errors of failed ones."""
     results: dict = field(default_factory=dict)
     ran: list = field(default_factory=list)
     skipped: list = field(default_factory=list)
+    redone: list = field(default_factory=list)
+    new: list = field(default_factory=list)
     failed: dict = field(default_factory=dict)
+
+    def resume_line(self, what: str = "tasks") -> str:
+        """``trials: 3 complete (read back), 1 redone (no completion marker), 2 new``."""
+        return (f"{what}: {len(self.skipped)} complete (read back), {len(self.redone)} redone "
+                f"(no completion marker), {len(self.new)} new")
 
 
 class TaskError(RuntimeError):
@@ -94,13 +139,17 @@ def read_done(task: Task) -> dict | None:
 
 
 def run_tasks(tasks, *, scheduler: str | None = None, workers: int = 2, progress: bool = True,
-              desc: str = "tasks", describe: Callable[[Task, dict], str] | None = None) -> TaskRun:
+              desc: str = "tasks", describe: Callable[[Task, dict], str] | None = None,
+              report: bool = True) -> TaskRun:
     """Run every task whose done file is missing, on Dask distributed; collect all results.
 
     Finished tasks are read back, not rerun. A failing task does not stop the others: its error
     is kept in ``TaskRun.failed`` (and the next call runs it again). ``describe(task, result)``
-    gives the progress bar's postfix after each task.
+    gives the progress bar's postfix after each task. With ``report``, a call that finds earlier
+    work (complete or half-done tasks) says so in one line on stderr (``TaskRun.resume_line``).
     """
+    if not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     tasks = list(tasks)
     keys = [t.key for t in tasks]
     if len(set(keys)) != len(keys):
@@ -116,7 +165,12 @@ def run_tasks(tasks, *, scheduler: str | None = None, workers: int = 2, progress
             continue
         if task.folder is not None and Path(task.folder).exists():
             shutil.rmtree(task.folder)
+            outcome.redone.append(task.key)
+        else:
+            outcome.new.append(task.key)
         todo.append(task)
+    if report and (outcome.skipped or outcome.redone):
+        print(outcome.resume_line(desc), file=sys.stderr)
     if not todo:
         return outcome
 
@@ -163,7 +217,8 @@ def run_tasks(tasks, *, scheduler: str | None = None, workers: int = 2, progress
 def _run_task(config: str, seed: int, out: str, protocol_fields: dict, plant_path, port_map,
               ablate: tuple, keep_run_file: bool, figures: bool, gain: float = 1.0,
               gain_choice: dict | None = None) -> dict:
-    """One trial in a worker process; returns its summary (and leaves summary.json behind)."""
+    """One trial in a worker process; returns its summary. Its done file (``DONE_FILE``, the
+    summary) is written last, after summary.json, figures and the run file's removal."""
     from .experiment import run_trial
 
     protocol = Protocol(**protocol_fields)
@@ -172,7 +227,12 @@ def _run_task(config: str, seed: int, out: str, protocol_fields: dict, plant_pat
                         gain_choice=gain_choice)
     if not keep_run_file:
         (Path(out) / "run.h5").unlink(missing_ok=True)
+    write_done(Path(out) / DONE_FILE, summary)
     return summary
+
+
+DONE_FILE = "done.json"
+"""A sweep trial's completion marker."""
 
 
 def ensure_plant(plant_path) -> str:
@@ -189,8 +249,9 @@ def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, p
               margin_deg: float | None = None) -> list[dict]:
     """Run every (configuration, seed) trial not already finished; return all their summaries.
 
-    Finished trials (``summary.json`` present) are read back, not rerun. A trial whose folder
-    exists without a summary (killed mid-way) is started again from scratch. ``gain``: a fixed
+    Finished trials (``done.json`` present, written last) are read back, not rerun. A trial
+    whose folder exists without it (killed mid-way, even while drawing its figures) is started
+    again from scratch. ``gain``: a fixed
     slope multiplier, or "auto" (``cosim.gain.choose_gain``, once per configuration here, before
     the trials, and reused for every seed; cached on disk).
     """
@@ -210,7 +271,7 @@ def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, p
         multiplier, choice = (gain, None) if gain != "auto" else (None, None)
         for seed in seeds:
             folder = trial_dir(out_dir, name, seed, ablate, "auto" if gain == "auto" else f"{gain:g}")
-            if multiplier is None and not (folder / "summary.json").is_file():
+            if multiplier is None and not (folder / DONE_FILE).is_file():
                 picked = choose_gain(config, plant_path=plant, port_map=port_map, protocol=protocol,
                                      margin_deg=margin_deg, ablate=tuple(ablate),
                                      report=stderr_report(progress))
@@ -218,7 +279,7 @@ def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, p
             tasks.append(Task(f"trial-{folder.name}", _run_task,
                               (name, seed, str(folder), fields, plant, port_map, tuple(ablate),
                                keep_run_files, figures, multiplier or 1.0, choice),
-                              folder / "summary.json", folder))
+                              folder / DONE_FILE, folder))
     outcome = run_tasks(tasks, scheduler=scheduler, workers=workers, progress=progress,
                         desc="trials", describe=_describe_trial)
     if outcome.failed:

@@ -1,10 +1,11 @@
 """Seeds x configurations on a 2-worker Dask local cluster, and resume after a partial sweep."""
 import json
+import re
 
 import pytest
 
 from cosim.protocols import load_protocol
-from cosim.sweep import parse_seeds, run_sweep, seed_table, trial_dir
+from cosim.sweep import DONE_FILE, SeedListError, parse_seeds, run_sweep, seed_table, trial_dir
 
 SHORT = dict(training_targets=1, training_presentation_s=2.0, center_out_repetitions=1,
              center_out_hold_s=0.5)
@@ -14,27 +15,39 @@ def test_parse_seeds():
     assert parse_seeds("1-3") == [1, 2, 3]
     assert parse_seeds("4,2,2") == [2, 4]
     assert parse_seeds("5") == [1, 2, 3, 4, 5]
-    with pytest.raises(ValueError):
-        parse_seeds("3-1")
+    assert parse_seeds("0,2") == [0, 2] and parse_seeds(" 2-3 ") == [2, 3]
+    for text, message in (("3-1", "the range '3-1' is empty"), ("abc", "'abc' is not a seed"),
+                          ("0", "the first 0 seeds, none"), ("1,x", "'x' is not a seed"),
+                          ("", "'' is not a seed"), ("-2", "'-2' is not a seed")):
+        with pytest.raises(SeedListError, match=re.escape(message)):
+            parse_seeds(text)
 
 
-def test_sweep_on_local_cluster_and_resume(tmp_path):
+def test_sweep_on_local_cluster_and_resume(tmp_path, capsys):
     protocol = load_protocol(**SHORT)
     out = tmp_path / "sweep"
     first = run_sweep(["static"], [1], out, protocol=protocol, workers=2, figures=False,
                       progress=False)
     assert [(s["config"], s["seed"]) for s in first] == [("static", 1)]
-    marker = trial_dir(out, "static", 1) / "summary.json"
+    marker = trial_dir(out, "static", 1) / DONE_FILE
     stamp = marker.stat().st_mtime_ns
-    # a killed trial leaves a folder without summary.json: it must be rerun from scratch
+    assert capsys.readouterr().err == ""                # a fresh sweep has nothing to report
+    # a killed trial leaves a folder without its done file: it must be rerun from scratch
     killed = trial_dir(out, "spinal", 2)
     killed.mkdir(parents=True)
     (killed / "run.h5").write_bytes(b"partial")
+    # killed while drawing its figures: summary.json is there, the completion marker is not
+    drawing = trial_dir(out, "static", 2)
+    drawing.mkdir(parents=True)
+    (drawing / "summary.json").write_text(json.dumps({"config": "static", "seed": 2}))
     both = run_sweep(["static", "spinal"], [1, 2], out, protocol=protocol, workers=2,
                      figures=False, progress=False, keep_run_files=False)
     assert sorted((s["config"], s["seed"]) for s in both) == [
         ("spinal", 1), ("spinal", 2), ("static", 1), ("static", 2)]
     assert marker.stat().st_mtime_ns == stamp          # finished trial skipped, not rerun
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "trials: 1 complete (read back), 2 redone (no completion marker), 1 new"]
+    assert json.loads((drawing / DONE_FILE).read_text())["simulated_s"] == pytest.approx(10)
     assert not (killed / "run.h5").exists()             # run files removed on request
     summary = json.loads((killed / "summary.json").read_text())
     assert summary["seed"] == 2 and summary["simulated_s"] == pytest.approx(2 + 8)
@@ -63,3 +76,12 @@ def test_run_tasks_keeps_going_past_a_failed_task(tmp_path):
     assert again.ran == [] and sorted(again.skipped) == ["rest", "s1"]
     with pytest.raises(ValueError, match="unique"):
         run_tasks([tasks[0], tasks[0]], progress=False)
+
+
+def test_workers_must_be_at_least_one(tmp_path):
+    from cosim.sweep import Task, run_tasks
+
+    task = Task("t", dict, (), tmp_path / "t.json")
+    for workers in (0, -1):
+        with pytest.raises(ValueError, match="workers must be an integer >= 1"):
+            run_tasks([task], workers=workers, progress=False)
