@@ -155,7 +155,10 @@ def choose_gain(config="spinal", *, plant_path=None, port_map=None, protocol=Non
                 margin_deg: float | None = None, ablate=(), use_cache: bool = True,
                 report=None) -> GainChoice:
     """The slope multiplier for ``config`` on the plant (see the module docstring), from the
-    cache when it holds this exact case. ``report(text)`` receives one line per stage."""
+    cache when it holds this exact case. ``report(text)`` receives one line per stage.
+    ``ablate``: ablations of the calibration trials (the margins step linearises the intact
+    network; ``cosim paper`` chooses for the intact configuration and reuses it for its
+    ablations, so an ablation changes only what it removes)."""
     from brain import load_config
 
     from .experiment import loop_config
@@ -230,9 +233,10 @@ def choose_gain(config="spinal", *, plant_path=None, port_map=None, protocol=Non
         _write_atomic(path, json.dumps(choice.as_dict(), indent=2))
     margin_text = ("no rest at the center" if choice.disk_phase_margin_deg is None
                    else f"disk phase margin {choice.disk_phase_margin_deg:.1f} deg")
-    say(f"gain auto: k = {k:.3f} ({margin_text} before training; {'confirmed' if choice.confirmed else 'NOT confirmed'} by "
-        f"{len(choice.calibration)} calibration tr{'y' if len(choice.calibration) == 1 else 'ies'}; "
-        f"{choice.seconds:.0f} s)")
+    verdict = "confirmed" if choice.confirmed else "NOT confirmed"
+    tries = len(choice.calibration)
+    say(f"gain auto: k = {k:.3f} ({margin_text} before training; {verdict} by {tries} "
+        f"calibration tr{'y' if tries == 1 else 'ies'}; {choice.seconds:.0f} s)")
     return choice
 
 
