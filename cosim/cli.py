@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -51,7 +52,9 @@ def _cmd_build_fmu(args) -> int:
 def _cmd_demo(args) -> int:
     from .demo import run_open_loop_demo
 
-    out = Path(args.out)
+    from .checkpoint import check_folder_path
+
+    out = check_folder_path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print(run_open_loop_demo(out))
     return 0
@@ -127,8 +130,10 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
+    from .checkpoint import check_folder_path
     from .sweep import parse_seeds, run_sweep, seed_table
 
+    check_folder_path(args.out)
     configs = [c.strip() for c in args.configs.split(",") if c.strip()]
     summaries = run_sweep(configs, parse_seeds(args.seeds), args.out,
                           protocol=_protocol_from_args(args), plant_path=args.plant,
@@ -185,7 +190,8 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="train the arm to reach, then center-out (the main job)")
     run.add_argument("--config", default="spinal",
                      help="spinal|cortical|static|synergistic|mixed, 1-5, or a TOML path")
-    run.add_argument("--seed", type=count, default=1)
+    run.add_argument("--seed", type=count, default=1,
+                     help="seed of everything random: initial weights, noise, targets (default 1)")
     run.add_argument("--out", default=None, help="results folder (default results/CONFIG_seedN)")
     resume = run.add_mutually_exclusive_group()
     resume.add_argument("--resume", action="store_true",
@@ -203,13 +209,14 @@ def build_parser() -> argparse.ArgumentParser:
     sweep = sub.add_parser("sweep", help="configurations x seeds as independent trials on Dask")
     sweep.add_argument("--configs", default="spinal", help="comma-separated configuration names")
     sweep.add_argument("--seeds", default="1-10", help="'1-10', '1,3,5', or N for seeds 1..N")
-    sweep.add_argument("--out", default="results/sweep")
+    sweep.add_argument("--out", default="results/sweep",
+                       help="folder of the trial folders and seeds.md (default results/sweep)")
     sweep.add_argument("--workers", type=at_least_one, default=2,
                        help="local worker processes (>= 1; default 2)")
     sweep.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
     sweep.add_argument("--no-run-files", action="store_true",
                        help="delete each trial's run.h5 after its summary and figures")
-    sweep.add_argument("--no-figures", action="store_true")
+    sweep.add_argument("--no-figures", action="store_true", help="draw no figures per trial")
     _add_protocol_options(sweep)
     sweep.set_defaults(func=_cmd_sweep)
 
@@ -228,8 +235,9 @@ def build_parser() -> argparse.ArgumentParser:
     validate.set_defaults(func=main_validate)
 
     info = sub.add_parser("info", help="summary of a configuration's network")
-    info.add_argument("--config", default="spinal")
-    info.add_argument("--json", action="store_true")
+    info.add_argument("--config", default="spinal",
+                      help="spinal|cortical|static|synergistic|mixed, 1-5, or a TOML path")
+    info.add_argument("--json", action="store_true", help="print the summary as JSON")
     info.set_defaults(func=_cmd_info)
 
     build = sub.add_parser("build-fmu", help="build the plant FMU with gcc")
@@ -242,14 +250,17 @@ def build_parser() -> argparse.ArgumentParser:
     build.set_defaults(func=_cmd_build_fmu)
 
     demo = sub.add_parser("demo", help="drive the plant open loop and plot it")
-    demo.add_argument("--out", default="results/demo")
+    demo.add_argument("--out", default="results/demo",
+                      help="folder of the demo plot (default results/demo)")
     demo.set_defaults(func=_cmd_demo)
     return parser
 
 
 def _user_errors() -> tuple[type[BaseException], ...]:
     """Exception types that mean bad input, reported without a traceback."""
-    errors: list[type[BaseException]] = [FileNotFoundError]
+    # path problems in what the user typed (a folder that is a file, a file without rights)
+    errors: list[type[BaseException]] = [FileNotFoundError, NotADirectoryError, FileExistsError,
+                                         IsADirectoryError, PermissionError]
     for module, name in (("brain", "ConfigError"), ("cosim.plant", "PlantError"),
                          ("cosim.portmap", "PlantValidationError"), ("plant_fmu.build", "BuildError"),
                          ("cosim.linear.brain_model", "LinearisationError"),
@@ -267,10 +278,26 @@ def _user_errors() -> tuple[type[BaseException], ...]:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        status = args.func(args)
+        sys.stdout.flush()    # a closed pipe shows here, not at interpreter exit
+        return status
+    except BrokenPipeError:
+        # the reader went away (`cosim info --json | head`): stop quietly, as other tools do
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141    # 128 + SIGPIPE, the shell's status for a command whose pipe closed
     except _user_errors() as exc:
-        print(f"cosim {args.command}: error: {exc}", file=sys.stderr)
+        print(f"cosim {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+
+
+def _one_line(exc: BaseException) -> str:
+    """An error's message in one line (the validation report's form for a plant's problems)."""
+    one_line = getattr(exc, "one_line", None)
+    text = one_line() if callable(one_line) else str(exc)
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        text = f"{exc.filename}: {exc.strerror}"    # not "[Errno 20] Not a directory: ..."
+    return " ".join(part.strip() for part in text.splitlines() if part.strip())
 
 
 if __name__ == "__main__":

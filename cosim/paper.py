@@ -774,7 +774,10 @@ def plan_from_args(args) -> PaperPlan:
 def main_paper(args) -> int:
     """``cosim paper``: run the plan, write the report; exit status 1 if a task failed, 2 for
     a bad command line (configuration, seeds, ablations or protocol)."""
+    from .checkpoint import check_folder_path
+
     try:
+        check_folder_path(args.out)
         plan = plan_from_args(args)
     except ValueError as error:      # ConfigError and ProtocolError are ValueErrors too
         print(f"cosim paper: error: {error}", file=sys.stderr)
@@ -819,11 +822,15 @@ def add_paper_parser(subparsers) -> argparse.ArgumentParser:
     paper.add_argument("--out", default=str(DEFAULT_OUT), help="results folder")
     paper.add_argument("--short", action="store_true",
                        help="a shortened protocol (~40 s simulated per trial) for a quick check")
-    paper.add_argument("--train-targets", type=_count, default=None)
-    paper.add_argument("--presentation-s", type=float, default=None)
-    paper.add_argument("--center-out-reps", type=_count, default=None)
+    paper.add_argument("--train-targets", type=_count, default=None,
+                       help="override the number of training presentations")
+    paper.add_argument("--presentation-s", type=float, default=None,
+                       help="override the training presentation length (s)")
+    paper.add_argument("--center-out-reps", type=_count, default=None,
+                       help="override the repetitions of each center-out target")
     paper.add_argument("--hold-s", type=float, default=None, help="center-out and drift hold (s)")
-    paper.add_argument("--drift-reps", type=_count, default=None)
+    paper.add_argument("--drift-reps", type=_count, default=None,
+                       help="override the repetitions of each PD-drift target")
     paper.add_argument("--protocol", default=None, help="protocol TOML (default paper.toml)")
     paper.add_argument("--plant", default=None, help="plant FMU (default models/arm6.fmu)")
     paper.add_argument("--port-map", default=None, help="port map TOML")

@@ -77,15 +77,44 @@ def _extracted(fmu_path: Path) -> tuple[str, object]:
         target = tempfile.mkdtemp(dir=_EXTRACT_ROOT[0])
         try:
             unzip_dir = extract(str(fmu_path), unzipdir=target)
+        except Exception as error:
+            raise PlantError(f"{fmu_path} is not a readable FMU: it is not a zip archive "
+                             f"({_without(error, target)}); {_fmu_hint(fmu_path)}") from None
+        if not (Path(unzip_dir) / "modelDescription.xml").is_file():
+            raise PlantError(f"{fmu_path} is not a readable FMU: the archive holds no "
+                             f"modelDescription.xml; {_fmu_hint(fmu_path)}")
+        try:
             # validate_plant has reported fmpy's schema findings (warnings for third-party FMUs)
             description = read_model_description(unzip_dir, validate=False)
         except Exception as error:
-            raise PlantError(f"{fmu_path} is not a readable FMU ({type(error).__name__}: {error}); "
-                             "rebuild it with `cosim build-fmu --force`") from error
+            raise PlantError(f"{fmu_path} is not a readable FMU: its modelDescription.xml cannot "
+                             f"be read ({type(error).__name__}: {_without(error, target)}); "
+                             f"{_fmu_hint(fmu_path)}") from None
         if description.coSimulation is None:
             raise PlantError(f"{fmu_path} is not a Co-Simulation FMU")
         _EXTRACTED[key] = (unzip_dir, description)
     return _EXTRACTED[key]
+
+
+def _fmu_hint(fmu_path: Path, broken: str = "archive") -> str:
+    """What to do about an unusable FMU: ours are rebuilt; another one's maker must fix it.
+    ``broken``: "archive" (not an FMU at all) or "binary" (its shared library does not load)."""
+    if built_variant(fmu_path) is not None:
+        return "rebuild it with `cosim build-fmu --force`"
+    if broken == "binary":
+        return ("its shared library is damaged or not built for this machine (linux64); ask its "
+                "maker for a working linux64 Co-Simulation build")
+    return ("an FMI 2.0 FMU is a zip archive with modelDescription.xml and binaries/linux64/; "
+            "check the file or ask its maker for a linux64 Co-Simulation build")
+
+
+def _without(error: BaseException, unzip_dir) -> str:
+    """An error's text with the temporary extraction folder left out (it names nothing the user
+    has: paths inside it are shown relative to the FMU archive)."""
+    text = str(error)
+    for prefix in (str(Path(unzip_dir).resolve()), str(unzip_dir)):
+        text = text.replace(prefix + "/", "").replace(prefix, "the FMU")
+    return text
 
 
 def forward_kinematics(q1: float, q2: float, L1: float = 0.3, L2: float = 0.3) -> tuple[float, float]:
@@ -188,9 +217,15 @@ class Plant:
         self._variables = {v.name: v for v in description.modelVariables}
         self._fixed_step = None if self.capabilities.variable_step_size else math.nan
         self._messages: deque[str] = deque(maxlen=20)
-        self._fmu = FMU2Slave(guid=description.guid, unzipDirectory=unzip_dir,
-                              modelIdentifier=description.coSimulation.modelIdentifier,
-                              instanceName=instance_name)
+        try:
+            self._fmu = FMU2Slave(guid=description.guid, unzipDirectory=unzip_dir,
+                                  modelIdentifier=description.coSimulation.modelIdentifier,
+                                  instanceName=instance_name)
+        except Exception as error:   # fmpy raises a bare Exception when dlopen fails
+            library = f"binaries/linux64/{description.coSimulation.modelIdentifier}.so"
+            reason = _without(error, unzip_dir).replace(f"Failed to load shared library {library}. ", "")
+            raise PlantError(f"{self.fmu_path}: cannot load its binary {library} ({reason}); "
+                             f"{_fmu_hint(self.fmu_path, 'binary')}") from None
         self._callbacks = self._make_callbacks()
         try:
             self._fmu.instantiate(callbacks=self._callbacks)

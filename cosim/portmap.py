@@ -96,6 +96,15 @@ class PlantValidationError(PlantError):
                          f"{len(errors)} problem{'s' if len(errors) != 1 else ''}\n"
                          + "\n".join(str(p) for p in errors))
 
+    def one_line(self) -> str:
+        """The message in one line (the CLI's form): every problem, ``;``-separated."""
+        report = self.report
+        problems = "; ".join(f"{p.where}: {p.message}" + (f" (hint: {p.hint})" if p.hint else "")
+                             for p in report.errors)
+        return (f"{report.fmu_path} with port map {report.port_map_source}: {problems} "
+                f"(`cosim validate-plant {report.fmu_path} --port-map {report.port_map_source}` "
+                "lists every finding)")
+
 
 @dataclass(frozen=True)
 class Signal:

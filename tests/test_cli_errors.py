@@ -1,0 +1,148 @@
+"""Every mistake a user can type ends in one line on stderr, a non-zero exit and no traceback.
+
+Most rows run ``cosim.cli.main`` in this process (an exception escaping it would be the
+traceback a user sees, and fails the test); the last tests run ``python -m cosim.cli`` in a
+subprocess to cover the real entry point and the closed-pipe case.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from cosim.cli import main
+from plant_fmu.build import ensure_fmu
+
+ROOT = Path(__file__).resolve().parents[1]
+SHORT = ["--train-targets", "1", "--presentation-s", "1", "--center-out-reps", "0"]
+
+
+def broken_fmus(folder: Path) -> dict[str, Path]:
+    """Third-party FMUs broken in four ways: not a zip, no model description, unreadable XML,
+    a shared library that does not load."""
+    folder.mkdir(exist_ok=True)
+    fmus = {name: folder / f"{name}.fmu" for name in ("text", "no_description", "bad_xml",
+                                                        "bad_binary")}
+    fmus["text"].write_text("not an FMU")
+    with zipfile.ZipFile(fmus["no_description"], "w") as archive:
+        archive.writestr("readme.txt", "nothing here")
+    with zipfile.ZipFile(ensure_fmu()) as source:
+        for name, edit in (("bad_xml", lambda item, data: b"<fmiModelDescription"
+                            if item == "modelDescription.xml" else data),
+                           ("bad_binary", lambda item, data: b"garbage"
+                            if item.endswith(".so") else data)):
+            with zipfile.ZipFile(fmus[name], "w") as target:
+                for item in source.namelist():
+                    target.writestr(item, edit(item, source.read(item)))
+    return fmus
+
+
+def _rows():
+    """(id, argv builder(tmp) -> argv, substrings the message must hold, ones it must not)."""
+    def in_file(tmp):
+        (tmp / "a_file").write_text("x")
+        return tmp / "a_file"
+
+    def holding_run(tmp):
+        (tmp / "old").mkdir()
+        (tmp / "old" / "summary.json").write_text("{}")
+        return tmp / "old"
+
+    rows = [
+        ("run --out FILE", lambda t: ["run", "--out", in_file(t)], ["is a file, not a folder"], []),
+        ("run --out FILE/sub", lambda t: ["run", "--out", in_file(t) / "sub"],
+         ["lies inside the file"], []),
+        ("sweep --out FILE/sub", lambda t: ["sweep", "--out", in_file(t) / "sub"],
+         ["lies inside the file"], []),
+        ("paper --out FILE", lambda t: ["paper", "--out", in_file(t)], ["is a file"], []),
+        ("demo --out FILE", lambda t: ["demo", "--out", in_file(t)], ["is a file"], []),
+        ("run into a folder holding a run", lambda t: ["run", "--out", holding_run(t)],
+         ["already holds a run", "--resume", "--overwrite"], []),
+        ("run --resume --overwrite", lambda t: ["run", "--resume", "--overwrite"],
+         ["not allowed with argument"], []),
+        ("run --seed abc", lambda t: ["run", "--seed", "abc"], ["--seed", "'abc' is not an integer"],
+         ["_positive_int", "count value"]),
+        ("run --seed -1", lambda t: ["run", "--seed", "-1"], ["--seed", "must be >= 0"], []),
+        ("run --train-targets x", lambda t: ["run", "--train-targets", "x"], ["--train-targets"], []),
+        ("sweep --seeds abc", lambda t: ["sweep", "--seeds", "abc"], ["--seeds", "not a seed"], []),
+        ("sweep --seeds 5-1", lambda t: ["sweep", "--seeds", "5-1"], ["range '5-1' is empty"], []),
+        ("sweep --seeds 0", lambda t: ["sweep", "--seeds", "0"], ["first 0 seeds, none"], []),
+        ("sweep --workers 0", lambda t: ["sweep", "--workers", "0"], ["--workers", ">= 1"], []),
+        ("sweep --workers -1", lambda t: ["sweep", "--workers", "-1"], ["--workers"], []),
+        ("paper --workers 0", lambda t: ["paper", "--workers", "0"], ["--workers", ">= 1"], []),
+        ("paper --seeds 5-1", lambda t: ["paper", "--seeds", "5-1"], ["range '5-1' is empty"], []),
+        ("run --config unknown", lambda t: ["run", "--config", "nosuch"],
+         ["unknown configuration 'nosuch'"], []),
+        ("info --config unknown", lambda t: ["info", "--config", "nosuch"],
+         ["unknown configuration"], []),
+        ("run --protocol missing", lambda t: ["run", "--protocol", t / "none.toml"], ["none.toml"], []),
+        ("unknown command", lambda t: ["frobnicate"], ["invalid choice"], []),
+    ]
+    for name, hint in (("text", "not a zip archive"), ("no_description", "no modelDescription.xml"),
+                       ("bad_xml", "modelDescription.xml cannot be read"),
+                       ("bad_binary", "cannot load its binary")):
+        rows.append((f"run --plant third-party FMU ({name})",
+                     lambda t, name=name: ["run", "--plant", broken_fmus(t / "fmus")[name],
+                                           "--out", t / "results", *SHORT],
+                     [hint], ["build-fmu", "arm6-fmu-", "Traceback"]))
+    return rows
+
+
+ROWS = _rows()
+
+
+@pytest.mark.parametrize("build, expected, forbidden", [row[1:] for row in ROWS],
+                         ids=[row[0] for row in ROWS])
+def test_a_user_error_is_one_line(build, expected, forbidden, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)      # default results folders land in the test's own folder
+    argv = [str(a) for a in build(tmp_path)]
+    try:
+        status = main(argv)
+    except SystemExit as exit_:       # argparse's usage errors
+        status = exit_.code
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert status not in (0, None), captured
+    assert len(lines) == 1, captured.err
+    for text in expected:
+        assert text in lines[0], lines[0]
+    for text in forbidden:
+        assert text not in lines[0], lines[0]
+    assert lines[0].startswith("cosim"), lines[0]
+    assert not (tmp_path / "results").exists()       # a failed run leaves no folder behind
+
+
+def test_the_hint_for_our_own_fmu_is_to_rebuild_it():
+    from cosim.plant import _fmu_hint
+
+    assert "cosim build-fmu --force" in _fmu_hint(ensure_fmu())
+    assert "build-fmu" not in _fmu_hint(Path("elsewhere/arm6.fmu"))
+
+
+def cosim(*args, **kwargs):
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    return subprocess.Popen([sys.executable, "-m", "cosim.cli", *map(str, args)], cwd=ROOT,
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kwargs)
+
+
+def test_the_entry_point_reports_in_one_line_without_traceback(tmp_path):
+    fmu = broken_fmus(tmp_path / "fmus")["bad_binary"]
+    for argv in (["sweep", "--seeds", "abc"],
+                 ["run", "--plant", fmu, "--out", tmp_path / "results", *SHORT]):
+        process = cosim(*argv)
+        out, err = process.communicate(timeout=120)
+        assert process.returncode == 2, err
+        assert len(err.decode().strip().splitlines()) == 1 and b"Traceback" not in err, err
+    assert not (tmp_path / "results").exists()
+
+
+def test_a_closed_pipe_ends_quietly():
+    """``cosim info --json | head``: the reader closes the pipe before cosim writes."""
+    process = cosim("info", "--config", "synergistic", "--json")
+    process.stdout.close()
+    err = process.stderr.read()
+    assert process.wait(timeout=60) == 141 and err == b"", err
