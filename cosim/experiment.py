@@ -226,6 +226,7 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
 
         n_total = sum(round(p.duration_s / net.block_dt) for p in schedule)
         flush_blocks = max(1, round(protocol.flush_every_s / net.block_dt))
+        weights_every = max(1, round(protocol.weights_every_s / net.block_dt))
         labels = progress_labels(schedule)
         out_dir.mkdir(parents=True, exist_ok=True)
         bar = _progress_bar(n_total, net.block_dt, enabled=progress, done=loop.blocks)
@@ -239,16 +240,15 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
                 file_meta = meta if file == "run.h5" else {**meta, "stage": file_stages[0]}
                 if checkpoint is not None and file_index == resume_file:
                     counts = position["writer"]
-                    writer = RunWriter.reopen(out_dir / file, rows=counts["rows"],
-                                              blocks=counts["blocks"],
-                                              presentations=counts["presentations"])
+                    writer = RunWriter.reopen(out_dir / file, **counts)
                 else:
                     writer = RunWriter(out_dir / file, meta=file_meta,
                                        unit_names=list(net.unit_names),
                                        weight_names=[f"{pre}->{post}"
                                                      for pre, post, *_ in net.plastic_synapses],
                                        plant_signal_names=list(plant.RECORDED_OUTPUT_NAMES),
-                                       sample_every=protocol.sample_every, block_dt=net.block_dt)
+                                       sample_every=protocol.sample_every, block_dt=net.block_dt,
+                                       weights_every=weights_every)
                 with writer:
                     loop.writer = writer
                     for stage in file_stages:

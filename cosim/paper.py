@@ -842,7 +842,7 @@ def add_paper_parser(subparsers) -> argparse.ArgumentParser:
     paper.add_argument("--no-mass", action="store_true", help="skip the mass-change trials")
     paper.add_argument("--no-fields", action="store_true", help="skip the direction fields")
     paper.add_argument("--keep-run-files", action="store_true",
-                       help="keep the *.h5 results files (~300 MB per trial)")
+                       help="keep the *.h5 results files (~75 MB per trial)")
     paper.add_argument("--report-only", action="store_true",
                        help="write the report from finished tasks without running any")
     paper.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -75,6 +75,7 @@ class Protocol:
     fields_bootstrap_iterations: int = 400
     fields_bootstrap_level: float = 0.01
     sample_every: int = 1
+    weights_every_s: float = 0.1
     flush_every_s: float = 20.0
     source: str = field(default="", compare=False)
 
@@ -134,6 +135,7 @@ _SCHEMA = {
     ("direction_fields", "bootstrap_level"): ("fields_bootstrap_level", float,
                                               lambda v: 0 < v < 1, "in (0, 1)"),
     ("record", "sample_every"): ("sample_every", int, lambda v: v >= 1, "an integer >= 1"),
+    ("record", "weights_every_s"): ("weights_every_s", float, lambda v: v > 0, "> 0"),
     ("record", "flush_every_s"): ("flush_every_s", float, lambda v: v > 0, "> 0"),
 }
 

@@ -8,7 +8,9 @@ dataset             shape               content
 ==================  ==================  ====================================================
 ``t``               (n,)                simulated time of the row (s), as passed by the loop
 ``activities``      (n, n_units)        unit activities (A, S_A, S_P, S_PA, M, CE, CI, α, ...)
-``weights``         (n, P)              plastic weights, named ``weight_names``
+``weights``         (m, P)              plastic weights, named ``weight_names``, one row every
+                                        ``weights_every`` blocks (default: as the other rows)
+``weights_t``       (m,)                simulated time of each weights row (s)
 ``plant``           (n, n_signals)      plant outputs (hand_x, hand_y, q_*, qd_*, muscle signals)
 ``target_xy``       (n, 2)              hand target of the current presentation (m)
 ``sp``              (n, 6)              the desired S_P pattern of the current presentation
@@ -17,13 +19,17 @@ dataset             shape               content
 
 Root attributes: ``meta_json`` (the run's ``meta`` dict as JSON: configuration name and TOML
 text, seed, package versions, protocol, rest-pose arm geometry, ...), ``block_dt``,
-``sample_every``, ``row_dt`` (= ``sample_every * block_dt``), and, updated at every flush,
-``rows_flushed``, ``blocks_flushed``, ``presentations_flushed`` and ``closed``.
+``sample_every``, ``row_dt`` (= ``sample_every * block_dt``), ``weights_every``,
+``weight_row_dt``, and, updated at every flush, ``rows_flushed``, ``weight_rows_flushed``,
+``blocks_flushed``, ``presentations_flushed`` and ``closed``. Version 1 files (weights sampled
+with the other rows, no ``weights_t``) are still read.
 
 Sampling rate: the loop calls :meth:`RunWriter.append_block` once per exchange block
 (``block_dt``, 10 ms); one row in every ``sample_every`` blocks is kept (blocks 0, N, 2N, ...), so the
 row period is ``sample_every * block_dt`` (default 1 × 10 ms = 10 ms; the original analyses
-sampled every 5 ms, notes §4).
+sampled every 5 ms, notes §4). The plastic weights have their own period, ``weights_every`` blocks
+(``cosim run``: the protocol's ``[record] weights_every_s``, 100 ms): they change over seconds,
+and at every 10 ms they were 85 % of a full run's file.
 
 Crash safety: rows are copied into preallocated in-memory chunks; HDF5 is touched only when a
 chunk fills or on :meth:`RunWriter.flush`, and each such write ends with an HDF5 file flush. A
@@ -33,8 +39,9 @@ guaranteed safe (HDF5 without SWMR is not journaled), although 140 SIGKILLs at r
 writer that never stops writing all left readable files holding a consistent prefix of the rows.
 Flushing does not fsync, so an operating-system crash may lose more.
 
-Storage type: ``t`` is float64; the other data sets are float32 by default (``dtype``), which
-halves file size and recording time (a full 1,120 s run with ~700 columns: ~320 MB).
+Storage type: ``t`` and ``weights_t`` are float64; the other data sets are float32 by default
+(``dtype``), which halves file size and recording time (a full 1,120 s run of configuration 1:
+309 MB with its 582 weights every 10 ms, 75 MB with them every 100 ms).
 """
 from __future__ import annotations
 
@@ -47,7 +54,7 @@ import h5py
 import numpy as np
 
 FORMAT_NAME = "cosim-run"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2     # 2: weights sampled on their own (weights_t, weights_every)
 PHASES = ("train", "center", "target")
 # HDF5 1.8 file format: readable by every HDF5 >= 1.8, allows attributes > 64 KiB (long config
 # text), and has no "file open for writing" flag, so a killed writer's file opens without h5clear.
@@ -80,7 +87,7 @@ class RunWriter:
     chunk_rows : rows per in-memory chunk and per HDF5 chunk; a full chunk is written and flushed.
     dtype : storage type of activities, weights, plant, target_xy and sp (``t`` is always float64).
         float32 (default; relative resolution 6e-8, far below the model's noise) halves the file
-        (a full run, 112,000 rows × ~700 columns: 320 MB instead of 640 MB) and the recording time;
+        (a full run with its weights at the 10 ms rows: 309 MB instead of ~620 MB) and the recording time;
         pass "float64" for bit-exact copies of the loop's arrays.
     compression : HDF5 filter for the data sets (``None``, ``"gzip"`` or ``"lzf"``). Off by default:
         on noisy activities gzip saves ~40 % of the size but makes recording ~7× slower.
@@ -88,9 +95,13 @@ class RunWriter:
 
     def __init__(self, path, *, meta: dict, unit_names: list[str], weight_names: list[str],
                  plant_signal_names: list[str], sample_every: int = 1, block_dt: float = 0.01,
-                 chunk_rows: int = 500, dtype="float32", compression: str | None = None):
+                 chunk_rows: int = 500, dtype="float32", compression: str | None = None,
+                 weights_every: int | None = None):
         if not isinstance(sample_every, (int, np.integer)) or sample_every < 1:
             raise ValueError(f"sample_every must be an integer >= 1, got {sample_every!r}")
+        weights_every = sample_every if weights_every is None else weights_every
+        if not isinstance(weights_every, (int, np.integer)) or weights_every < 1:
+            raise ValueError(f"weights_every must be an integer >= 1, got {weights_every!r}")
         if not (isinstance(block_dt, (int, float)) and np.isfinite(block_dt) and block_dt > 0):
             raise ValueError(f"block_dt must be a finite number > 0 (s), got {block_dt!r}")
         if not isinstance(chunk_rows, (int, np.integer)) or chunk_rows < 1:
@@ -106,12 +117,13 @@ class RunWriter:
             raise TypeError(f"meta must be JSON-serialisable: {exc}") from None
         self.path = Path(path)
         self.sample_every = int(sample_every)
+        self.weights_every = int(weights_every)
         self.block_dt = float(block_dt)
         self.chunk_rows = int(chunk_rows)
         dtype = np.dtype(dtype)
 
         widths = self._widths()
-        self._allocate(dtype, blocks=0, rows=0, presentations=0)
+        self._allocate(dtype, blocks=0, rows=0, presentations=0, weight_rows=0)
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = h5py.File(self.path, "w", libver=_LIBVER)
@@ -123,27 +135,36 @@ class RunWriter:
             raise
 
     def _widths(self) -> dict[str, int]:
-        return {"activities": len(self.unit_names), "weights": len(self.weight_names),
-                "plant": len(self.plant_signal_names), "target_xy": 2, "sp": 6}
+        """Width of each data set sampled every ``sample_every`` blocks (not the weights)."""
+        return {"activities": len(self.unit_names), "plant": len(self.plant_signal_names),
+                "target_xy": 2, "sp": 6}
 
-    def _allocate(self, dtype, *, blocks: int, rows: int, presentations: int) -> None:
-        """The in-memory chunks and counters of a writer that has ``rows`` rows on disk."""
+    def _allocate(self, dtype, *, blocks: int, rows: int, presentations: int,
+                  weight_rows: int) -> None:
+        """The in-memory chunks and counters of a writer that has ``rows`` rows and
+        ``weight_rows`` weight rows on disk."""
         # One preallocated chunk per data set: append_block only copies into these.
         self._buffers = {"t": np.empty(self.chunk_rows, dtype=np.float64)}
         for name, width in self._widths().items():
             self._buffers[name] = np.empty((self.chunk_rows, width), dtype=dtype)
+        self._weight_buffers = {
+            "weights_t": np.empty(self.chunk_rows, dtype=np.float64),
+            "weights": np.empty((self.chunk_rows, len(self.weight_names)), dtype=dtype)}
         self._pending_rows = 0
+        self._pending_weight_rows = 0
         self._pending_presentations: list[tuple] = []
         self._blocks = blocks
         self._rows_written = rows
+        self._weight_rows_written = weight_rows
         self._presentations_written = presentations
         self._closed = False
 
     @classmethod
-    def reopen(cls, path, *, rows: int, blocks: int, presentations: int,
+    def reopen(cls, path, *, rows: int, blocks: int, presentations: int, weight_rows: int,
                chunk_rows: int = 500) -> "RunWriter":
         """Continue writing an existing run file as it stood after ``rows`` rows, ``blocks``
-        blocks and ``presentations`` presentations (a checkpoint's counts): anything the file
+        blocks, ``presentations`` presentations and ``weight_rows`` weight rows (a
+        checkpoint's :meth:`counts`): anything the file
         holds beyond them (written after that checkpoint, before a kill) is cut off, so the
         continued file equals one written without interruption. Layout, names, sampling and
         storage type come from the file."""
@@ -156,15 +177,16 @@ class RunWriter:
         except OSError as exc:
             raise RunFileError(f"cannot reopen {path} to continue it: {exc}") from None
         try:
-            if f.attrs.get("format") != FORMAT_NAME:
-                raise RunFileError(f"{path} is not a {FORMAT_NAME} file")
+            if f.attrs.get("format") != FORMAT_NAME or f.attrs["format_version"] != FORMAT_VERSION:
+                raise RunFileError(f"{path} is not a {FORMAT_NAME} file of version {FORMAT_VERSION}")
             have = (int(f.attrs["rows_flushed"]), int(f.attrs["blocks_flushed"]),
-                    int(f.attrs["presentations_flushed"]))
-            if have[0] < rows or have[1] < blocks or have[2] < presentations:
-                raise RunFileError(f"{path} holds {have[0]} rows, {have[1]} blocks and {have[2]} "
-                                   f"presentations, fewer than the {rows}, {blocks} and "
-                                   f"{presentations} to continue from")
+                    int(f.attrs["presentations_flushed"]), int(f.attrs["weight_rows_flushed"]))
+            wanted = (rows, blocks, presentations, weight_rows)
+            if any(h < w for h, w in zip(have, wanted)):
+                raise RunFileError(f"{path} holds {have} rows, blocks, presentations and weight "
+                                   f"rows, fewer than the {wanted} to continue from")
             self.sample_every = int(f.attrs["sample_every"])
+            self.weights_every = int(f.attrs["weights_every"])
             self.block_dt = float(f.attrs["block_dt"])
             self.unit_names = [str(s) for s in f["activities"].attrs["columns"]]
             self.weight_names = [str(s) for s in f["weights"].attrs["columns"]]
@@ -172,8 +194,10 @@ class RunWriter:
             dtype = f["activities"].dtype
             for name in ("t", *self._widths()):
                 f[name].resize(rows, axis=0)
+            for name in ("weights_t", "weights"):
+                f[name].resize(weight_rows, axis=0)
             f["presentations"].resize(presentations, axis=0)
-            f.attrs.update(rows_flushed=rows, blocks_flushed=blocks,
+            f.attrs.update(rows_flushed=rows, blocks_flushed=blocks, weight_rows_flushed=weight_rows,
                            presentations_flushed=presentations, closed=False)
             if "error" in f.attrs:
                 del f.attrs["error"]
@@ -182,7 +206,8 @@ class RunWriter:
             f.close()
             raise
         self._file = f
-        self._allocate(dtype, blocks=blocks, rows=rows, presentations=presentations)
+        self._allocate(dtype, blocks=blocks, rows=rows, presentations=presentations,
+                       weight_rows=weight_rows)
         return self
 
     def _create_layout(self, meta_json, widths, dtype, compression):
@@ -191,7 +216,9 @@ class RunWriter:
             "format": FORMAT_NAME, "format_version": FORMAT_VERSION, "meta_json": meta_json,
             "block_dt": self.block_dt, "sample_every": self.sample_every,
             "row_dt": self.sample_every * self.block_dt,
-            "rows_flushed": 0, "blocks_flushed": 0, "presentations_flushed": 0, "closed": False,
+            "weights_every": self.weights_every, "weight_row_dt": self.weights_every * self.block_dt,
+            "rows_flushed": 0, "blocks_flushed": 0, "presentations_flushed": 0,
+            "weight_rows_flushed": 0, "closed": False,
             "description": "Results of one co-simulation run; load with cosim.record.load_run(path).",
         })
         columns = {"activities": self.unit_names, "weights": self.weight_names,
@@ -208,7 +235,12 @@ class RunWriter:
                              dtype=np.float64, **filters)
         t.attrs.update(units="s", columns=_string_array(["t"]),
                        description="simulated time of each row (as passed to append_block)")
-        for name, width in widths.items():
+        wt = f.create_dataset("weights_t", shape=(0,), maxshape=(None,), chunks=(self.chunk_rows,),
+                              dtype=np.float64, **filters)
+        wt.attrs.update(units="s", columns=_string_array(["t"]),
+                        description="simulated time of each weights row (every weights_every "
+                                    "blocks)")
+        for name, width in {**widths, "weights": len(self.weight_names)}.items():
             # A zero-width fixed axis cannot be chunked; let it be resizable instead.
             maxshape = (None, width) if width > 0 else (None, None)
             ds = f.create_dataset(name, shape=(0, width), maxshape=maxshape,
@@ -231,25 +263,31 @@ class RunWriter:
             raise RuntimeError(f"RunWriter for {self.path} is closed; cannot append")
         block = self._blocks
         self._blocks = block + 1
-        if block % self.sample_every:
+        keep_row = not block % self.sample_every
+        keep_weights = not block % self.weights_every
+        if not (keep_row or keep_weights):
             return
         if block == 0:
             self._check_row_shapes(activities, weights, plant, target_xy, sp)
-        row = self._pending_rows
+        row, weight_row = self._pending_rows, self._pending_weight_rows
         b = self._buffers
         try:
-            b["t"][row] = t
-            b["activities"][row] = activities
-            b["weights"][row] = weights
-            b["plant"][row] = plant
-            b["target_xy"][row] = target_xy
-            b["sp"][row] = sp
+            if keep_row:
+                b["t"][row] = t
+                b["activities"][row] = activities
+                b["plant"][row] = plant
+                b["target_xy"][row] = target_xy
+                b["sp"][row] = sp
+            if keep_weights:
+                self._weight_buffers["weights_t"][weight_row] = t
+                self._weight_buffers["weights"][weight_row] = weights
         except (ValueError, TypeError) as exc:
             self._blocks = block  # leave the writer as it was
             raise ValueError(f"append_block at t = {t}: a row does not match the declared widths "
                              f"({exc})") from None
-        self._pending_rows = row + 1
-        if self._pending_rows == self.chunk_rows:
+        self._pending_rows = row + keep_row
+        self._pending_weight_rows = weight_row + keep_weights
+        if self.chunk_rows in (self._pending_rows, self._pending_weight_rows):
             self._write_pending()
 
     def _check_row_shapes(self, activities, weights, plant, target_xy, sp):
@@ -301,6 +339,15 @@ class RunWriter:
                 ds[start:stop] = buf[:n_new]
             self._rows_written = stop
             self._pending_rows = 0
+        n_new = self._pending_weight_rows
+        if n_new:
+            start, stop = self._weight_rows_written, self._weight_rows_written + n_new
+            for name, buf in self._weight_buffers.items():
+                ds = f[name]
+                ds.resize(stop, axis=0)
+                ds[start:stop] = buf[:n_new]
+            self._weight_rows_written = stop
+            self._pending_weight_rows = 0
         if self._pending_presentations:
             records = np.array(self._pending_presentations, dtype=_PRESENTATION_DTYPE)
             ds = f["presentations"]
@@ -310,6 +357,7 @@ class RunWriter:
             self._presentations_written += len(records)
             self._pending_presentations = []
         f.attrs["rows_flushed"] = self._rows_written
+        f.attrs["weight_rows_flushed"] = self._weight_rows_written
         f.attrs["blocks_flushed"] = self._blocks
         f.attrs["presentations_flushed"] = self._presentations_written
         f.flush()
@@ -340,7 +388,8 @@ class RunWriter:
         """Rows, blocks and presentations on disk (all of them right after :meth:`flush`): what
         :meth:`reopen` continues from."""
         return {"rows": self._rows_written, "blocks": self._blocks,
-                "presentations": self._presentations_written}
+                "presentations": self._presentations_written,
+                "weight_rows": self._weight_rows_written}
 
     @property
     def rows(self) -> int:
@@ -365,6 +414,8 @@ class Run:
     presentations: list[dict]
     block_dt: float = 0.01
     sample_every: int = 1
+    weights_t: np.ndarray | None = None     # times of the weights rows; None: those of ``t``
+    weights_every: int | None = None        # blocks per weights row; None: ``sample_every``
     blocks: int = 0
     closed: bool = True
     error: str | None = None
@@ -374,6 +425,10 @@ class Run:
     _weight_index: dict = field(init=False, repr=False)
 
     def __post_init__(self):
+        if self.weights_t is None:
+            self.weights_t = self.t
+        if self.weights_every is None:
+            self.weights_every = self.sample_every
         self._unit_index = {n: i for i, n in enumerate(self.unit_names)}
         self._signal_index = {n: i for i, n in enumerate(self.plant_signal_names)}
         self._weight_index = {n: i for i, n in enumerate(self.weight_names)}
@@ -400,7 +455,7 @@ class Run:
         return self.plant[:, _lookup(self._signal_index, name, "plant signal")]
 
     def weight(self, name: str) -> np.ndarray:
-        """Plastic weight ``name`` (``"pre->post"``) over time, shape (n,)."""
+        """Plastic weight ``name`` (``"pre->post"``) at the times ``weights_t``, shape (m,)."""
         return self.weights[:, _lookup(self._weight_index, name, "weight")]
 
     @property
@@ -449,9 +504,15 @@ def load_run(path, datasets=RUN_DATASETS) -> Run:
         unknown = sorted(set(datasets) - set(RUN_DATASETS))
         if unknown:
             raise ValueError(f"unknown run datasets {unknown}; known: {list(RUN_DATASETS)}")
-        arrays = {name: (f[name][:n] if name in datasets else np.zeros((n, 0), f[name].dtype))
+        # version 1 sampled the weights with the other data sets
+        n_weights = int(f.attrs["weight_rows_flushed"]) if version >= 2 else n
+        rows = {name: n_weights if name == "weights" else n for name in RUN_DATASETS}
+        arrays = {name: (f[name][:rows[name]] if name in datasets
+                         else np.zeros((rows[name], 0), f[name].dtype))
                   for name in RUN_DATASETS}
         arrays["t"] = f["t"][:n]
+        arrays["weights_t"] = f["weights_t"][:n_weights] if version >= 2 else arrays["t"]
+        weights_every = int(f.attrs["weights_every"]) if version >= 2 else int(f.attrs["sample_every"])
         names = {name: [str(s) for s in f[name].attrs["columns"]] if name in datasets else []
                  for name in ("activities", "weights", "plant")}
         presentations = [
@@ -464,6 +525,7 @@ def load_run(path, datasets=RUN_DATASETS) -> Run:
                    unit_names=names["activities"], weight_names=names["weights"],
                    plant_signal_names=names["plant"], presentations=presentations,
                    block_dt=float(f.attrs["block_dt"]), sample_every=int(f.attrs["sample_every"]),
+                   weights_every=weights_every,
                    blocks=int(f.attrs["blocks_flushed"]), closed=bool(f.attrs["closed"]),
                    error=None if error is None else str(error), path=path)
 

@@ -275,3 +275,57 @@ def test_descriptive_errors(tmp_path):
     (tmp_path / "junk.h5").write_bytes(b"not hdf5 at all")
     with pytest.raises(RunFileError, match="cannot open"):
         load_run(tmp_path / "junk.h5")
+
+
+def test_weights_have_their_own_sampling_period(tmp_path):
+    rows = random_rows(103)
+    with new_writer(tmp_path / "run.h5", sample_every=2, weights_every=10, chunk_rows=4,
+                    dtype="float64") as writer:
+        write_rows(writer, rows, range(103))
+    run = load_run(tmp_path / "run.h5")
+    assert run.weights_every == 10 and run.sample_every == 2
+    np.testing.assert_array_equal(run.t, rows["t"][::2])
+    np.testing.assert_array_equal(run.weights_t, rows["t"][::10])
+    np.testing.assert_array_equal(run.weights, rows["weights"][::10])
+    np.testing.assert_array_equal(run.weight("M3->CE1"),
+                                  rows["weights"][::10, WEIGHT_NAMES.index("M3->CE1")])
+    with h5py.File(tmp_path / "run.h5", "r") as f:
+        assert f.attrs["weight_row_dt"] == pytest.approx(0.1) and f.attrs["format_version"] == 2
+
+
+def test_reopen_continues_a_file_as_if_never_stopped(tmp_path):
+    rows = random_rows(90, seed=3)
+    with new_writer(tmp_path / "whole.h5", sample_every=2, weights_every=7, chunk_rows=5) as writer:
+        write_rows(writer, rows, range(90))
+        writer.add_presentation(**PRESENTATIONS[0])
+    writer = new_writer(tmp_path / "cut.h5", sample_every=2, weights_every=7, chunk_rows=5)
+    write_rows(writer, rows, range(41))
+    writer.flush()
+    counts = writer.counts()
+    write_rows(writer, rows, range(41, 60))   # written after the "checkpoint", then a "kill"
+    writer.add_presentation(**PRESENTATIONS[1])
+    writer.flush()
+    writer._file.close()
+    with RunWriter.reopen(tmp_path / "cut.h5", **counts, chunk_rows=3) as resumed:
+        write_rows(resumed, rows, range(41, 90))
+        resumed.add_presentation(**PRESENTATIONS[0])
+    whole, cut = load_run(tmp_path / "whole.h5"), load_run(tmp_path / "cut.h5")
+    for name in ("t", "weights_t", "activities", "weights", "plant", "target_xy", "sp"):
+        np.testing.assert_array_equal(getattr(cut, name), getattr(whole, name), err_msg=name)
+    assert cut.presentations == whole.presentations and cut.closed and cut.blocks == 90
+    with pytest.raises(RunFileError, match="fewer than"):
+        RunWriter.reopen(tmp_path / "cut.h5", **{**counts, "rows": 10_000})
+
+
+def test_a_version_1_file_is_still_read(tmp_path):
+    rows = random_rows(12)
+    with new_writer(tmp_path / "old.h5", sample_every=3) as writer:
+        write_rows(writer, rows, range(12))
+    with h5py.File(tmp_path / "old.h5", "r+") as f:     # the layout before weights_every
+        f.attrs["format_version"] = 1
+        for name in ("weights_every", "weight_row_dt", "weight_rows_flushed"):
+            del f.attrs[name]
+        del f["weights_t"]
+    run = load_run(tmp_path / "old.h5")
+    assert run.weights_every == 3 and run.weights.shape == (4, len(WEIGHT_NAMES))
+    np.testing.assert_array_equal(run.weights_t, run.t)
