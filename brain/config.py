@@ -14,7 +14,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "models" / "configs"
+from cosim.paths import models_dir  # standard library only: brain/ stays free of FMI and the master
+
+CONFIG_DIR = models_dir() / "configs"
 CONFIG_NAMES = ("spinal", "cortical", "static", "synergistic", "mixed")
 
 

@@ -5,7 +5,9 @@
 none are committed. Run ``python -m plant_fmu.build [--force] [--variant NAME] [FMU]`` or call
 :func:`build_fmu`. A variant (``variables.VARIANTS``: ``arm6``, ``arm6_alt``, ``arm26``) is the
 common C sources plus those of its muscle model (``variables.MUSCLE_MODELS``) with its own variable
-table and start values; its default path is ``models/<variant>.fmu``.
+table and start values; its default path is ``models/<variant>.fmu`` in a git checkout (the folder
+:func:`cosim.paths.fmu_dir` resolves: ``$COSIM_FMU_DIR``, ``$COSIM_MODELS_DIR``, or the user cache
+``~/.cache/cosim/fmu`` for an installed wheel).
 """
 from __future__ import annotations
 
@@ -21,13 +23,14 @@ import tempfile
 import zipfile
 from pathlib import Path
 
+from cosim.paths import build_dir, fmu_dir
 from plant_fmu import variables
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 SRC_DIR = PACKAGE_DIR / "src"
 DRIVER_DIR = PACKAGE_DIR / "driver"
-BUILD_DIR = PACKAGE_DIR / "build"
-MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
+BUILD_DIR = build_dir()
+MODELS_DIR = fmu_dir()  # where the FMUs are built (models/ in a checkout)
 DEFAULT_FMU_PATH = MODELS_DIR / f"{variables.MODEL_IDENTIFIER}.fmu"
 
 
