@@ -120,13 +120,11 @@ class GainChoice:
 
 
 def cache_dir() -> Path:
-    """Where gain choices are cached: ``$COSIM_CACHE_DIR/gain``, else
-    ``$XDG_CACHE_HOME/cosim/gain``, else ``~/.cache/cosim/gain``."""
-    root = os.environ.get("COSIM_CACHE_DIR")
-    if root:
-        return Path(root) / "gain"
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "cosim" / "gain"
+    """Where gain choices are cached: ``gain/`` in the user cache (``cosim.paths.cache_dir``:
+    ``$COSIM_CACHE_DIR``, else ``$XDG_CACHE_HOME/cosim``, else ``~/.cache/cosim``)."""
+    from .paths import cache_dir as user_cache
+
+    return user_cache() / "gain"
 
 
 def _file_hash(path) -> str:
