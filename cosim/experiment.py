@@ -153,7 +153,7 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
                wall_start) -> dict:
     from .figures import make_figures
     from .metrics import summarize
-    from .record import RUN_DATASETS, RunWriter, load_run
+    from .record import RUN_DATASETS, RunFileError, RunWriter, load_run
 
     plant = Plant(plant_path, port_map, start_pose=START_POSE, parameters=plant_parameters)
     try:
@@ -240,7 +240,11 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
                 file_meta = meta if file == "run.h5" else {**meta, "stage": file_stages[0]}
                 if checkpoint is not None and file_index == resume_file:
                     counts = position["writer"]
-                    writer = RunWriter.reopen(out_dir / file, **counts)
+                    try:
+                        writer = RunWriter.reopen(out_dir / file, **counts)
+                    except RunFileError as error:   # e.g. killed in the middle of an HDF5 write
+                        raise ResultsFolderError(f"cannot resume {out_dir}: {error}; use "
+                                                 "--overwrite to run it again") from None
                 else:
                     writer = RunWriter(out_dir / file, meta=file_meta,
                                        unit_names=list(net.unit_names),

@@ -170,3 +170,12 @@ def test_a_plant_that_cannot_serialise_its_state_cannot_be_resumed(tmp_path):
     (out / "run.h5").write_bytes(b"a run killed mid-way")
     line = one_line_error(cosim("run", *SHORT, "--plant", limited, "--out", out, "--resume"))
     assert "cannot resume this plant" in line and "canSerializeFMUstate" in line, line
+
+
+def test_a_damaged_run_file_is_refused_with_a_hint(killed, fast_protocol, tmp_path):
+    damaged = tmp_path / "damaged"
+    shutil.copytree(killed[0].parent / "copy", damaged)
+    (damaged / "run.h5").write_bytes(b"not HDF5 any more")
+    line = one_line_error(cosim("run", "--protocol", fast_protocol, *SHORT, "--out", damaged,
+                                "--resume"))
+    assert "cannot resume" in line and "--overwrite" in line, line
