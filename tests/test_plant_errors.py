@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import struct
 import time
 
 import numpy as np
@@ -10,6 +11,7 @@ import pytest
 
 from cosim.plant import Plant, PlantError
 from plant_fmu import memcheck
+from plant_fmu.build import variant_fmu_path
 
 
 @pytest.mark.parametrize("value, word", [(math.nan, "NaN"), (math.inf, "infinity"), (-math.inf, "infinity")])
@@ -111,6 +113,30 @@ def test_do_step_at_a_wrong_time_is_refused():
         status = plant._dll.fmi2DoStep(plant._c, ctypes.c_double(1.0), ctypes.c_double(0.01), 1)
         assert status == 3
         assert "differs from the FMU time" in plant._log_tail()
+
+
+@pytest.mark.parametrize("fmu", ["arm6", "arm26"])
+@pytest.mark.parametrize("value, word", [(math.nan, "not finite"), (-1.0, "must be positive")])
+def test_a_damaged_serialised_state_is_refused_and_the_plant_keeps_its_own(fmu, value, word):
+    # fuzzing found that a state holding NaN (or a negative mass) behind a valid header was
+    # accepted and then read back as NaN with fmi2OK; a checkpoint file can be damaged like that
+    with Plant(variant_fmu_path(fmu)) as plant:
+        plant.exchange(np.full(6, 0.2), 0.01)
+        data = bytearray(plant.serialize_state())
+        before = np.concatenate([plant.record(), plant.afferents()])
+        index = plant.model_description.modelVariables
+        m_upper = next(v.valueReference for v in index if v.name == "m_upper")
+        offset = _payload_offset(data) + 8 * m_upper
+        data[offset:offset + 8] = struct.pack("<d", value)
+        with pytest.raises(PlantError, match=rf"damaged state.*m_upper.*{word}"):
+            plant.deserialize_state(bytes(data))
+        np.testing.assert_array_equal(np.concatenate([plant.record(), plant.afferents()]), before)
+        plant.exchange(np.full(6, 0.2), 0.01)
+
+
+def _payload_offset(data: bytes) -> int:
+    """Where the Arm6Model bytes start: after the magic, the GUID with its NUL and the uint64 size."""
+    return data.index(b"\0", 10) + 1 + 8
 
 
 def test_c_driver_runs_natively():

@@ -465,12 +465,62 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
     return fmi2OK;
 }
 
+/* Whether a deserialised model holds what this FMU could have saved: every number finite, the
+ * variables within their constraints, Booleans 0 or 1, the parameters consistent. Serialised bytes
+ * come from files (checkpoints): a damaged one is refused instead of stepping from NaN. */
+static int valid_model_state(Instance *inst, const Arm6Model *m) {
+    char message[MESSAGE_SIZE];
+    const double *numbers[] = {m->x, &m->time, &m->h_next, &m->prox_local[0][0], &m->dist_local[0][0], m->l0};
+    const size_t counts[] = {ARM6_N_STATES, 1, 1, 2 * ARM6_N_MUSCLES, 2 * ARM6_N_MUSCLES, ARM6_N_MUSCLES};
+    size_t i, j;
+    for (i = 0; i < ARM6_N_REAL; ++i) {
+        if (!isfinite(m->real[i])) {
+            LOG_ERROR(inst, "fmi2DeSerializeFMUstate: damaged state: %s is not finite", arm6_real_names[i]);
+            return 0;
+        }
+        if (!constraint_ok(inst, "fmi2DeSerializeFMUstate (damaged state)", arm6_real_names[i],
+                           arm6_real_constraint[i], m->real[i]))
+            return 0;
+    }
+    for (i = 0; i < ARM6_N_INTEGER; ++i) {
+        if (!constraint_ok(inst, "fmi2DeSerializeFMUstate (damaged state)", arm6_integer_names[i],
+                           arm6_integer_constraint[i], m->integer[i]))
+            return 0;
+    }
+    for (i = 0; i < ARM6_N_BOOLEAN; ++i) {
+        if (m->boolean[i] != 0 && m->boolean[i] != 1) {
+            LOG_ERROR(inst, "fmi2DeSerializeFMUstate: damaged state: %s is %d, not a Boolean", arm6_boolean_names[i],
+                      m->boolean[i]);
+            return 0;
+        }
+    }
+    for (i = 0; i < sizeof(counts) / sizeof(counts[0]); ++i) {
+        for (j = 0; j < counts[i]; ++j) {
+            if (!isfinite(numbers[i][j])) {
+                LOG_ERROR(inst, "fmi2DeSerializeFMUstate: damaged state: the time, step size, state or geometry "
+                          "holds a non-finite number");
+                return 0;
+            }
+        }
+    }
+    if (!(m->h_next >= 0.0)) {
+        LOG_ERROR(inst, "fmi2DeSerializeFMUstate: damaged state: negative step-size proposal");
+        return 0;
+    }
+    if (arm6_check_parameters(m, message, sizeof(message))) {
+        LOG_ERROR(inst, "fmi2DeSerializeFMUstate: damaged state: %s", message);
+        return 0;
+    }
+    return 1;
+}
+
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate) {
     Instance *inst = (Instance *)c;
     const char *p = serializedState;
     uint64_t model_size;
     StoredState *stored;
+    Arm6Model model;
     if (!inst || !FMUstate) return fmi2Error;
     if (!serializedState || size != SERIAL_SIZE || memcmp(p, SERIAL_MAGIC, SERIAL_MAGIC_LENGTH) != 0) {
         LOG_ERROR(inst, "fmi2DeSerializeFMUstate: not a serialised " ARM6_MODEL_IDENTIFIER " state (%lu bytes)", (unsigned long)size);
@@ -489,6 +539,8 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
         LOG_ERROR(inst, "fmi2DeSerializeFMUstate: state size mismatch");
         return fmi2Error;
     }
+    memcpy(&model, p, sizeof(Arm6Model));
+    if (!valid_model_state(inst, &model)) return fmi2Error;
     stored = (StoredState *)*FMUstate;
     if (!stored) {
         stored = (StoredState *)inst->callbacks.allocateMemory(1, sizeof(StoredState));
@@ -498,7 +550,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
         }
     }
     stored->magic = STATE_MAGIC;
-    memcpy(&stored->model, p, sizeof(Arm6Model));
+    stored->model = model;
     *FMUstate = stored;
     return fmi2OK;
 }
@@ -559,7 +611,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     Dopri5Settings settings;
     Dopri5Stats stats;
     Dopri5Result result;
-    double t_end;
+    double t_end, t_start;
+    size_t i;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (!inst || !allowed(inst, "fmi2DoStep", IN_STEP)) return fmi2Error;
     m = &inst->model;
@@ -593,8 +646,22 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
                   settings.max_attempts, failure_reason(result), m->time);
         return fmi2Error;
     }
+    t_start = m->time;
     m->time = t_end;
     arm6_compute_outputs(m);
+    for (i = 0; i < ARM6_N_REAL; ++i) {
+        if (!isfinite(m->real[i])) {
+            /* a finite state whose outputs are not (never seen with valid parameters): refuse it too */
+            memcpy(m->x, inst->backup_x, sizeof(m->x));
+            m->h_next = inst->backup_h_next;
+            m->time = t_start;
+            arm6_compute_outputs(m);
+            inst->phase = PHASE_ERROR;
+            LOG_ERROR(inst, "fmi2DoStep from t = %.9g to %.9g failed: %s became non-finite; the state was rolled "
+                      "back to t = %.9g", currentCommunicationPoint, t_end, arm6_real_names[i], m->time);
+            return fmi2Error;
+        }
+    }
     LOG_DEBUG(inst, "fmi2DoStep to t = %.9g: %d attempts, %d rejected, %d landed on a tension sign change",
               t_end, stats.attempts, stats.rejected, stats.kink_landings);
     return fmi2OK;
