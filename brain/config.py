@@ -4,13 +4,21 @@ A configuration is a TOML file whose every key is checked against ``SCHEMA``: an
 missing key, a value of the wrong type or outside its range stops loading with a ``ConfigError``
 that names the file, the key and the value. The five configurations of the paper are
 ``spinal`` (1), ``cortical`` (2), ``static`` (3), ``synergistic`` (4) and ``mixed`` (5).
+
+Variants: ``NAME@VARIANT`` (e.g. ``static@as-run``) loads ``models/configs/<variant>/NAME.toml``
+(``-`` becomes ``_``), a small *overlay* file whose ``base = "static"`` names the configuration it
+modifies and whose other keys replace or add values of that base, key by key (a table in the
+overlay changes only the keys it lists). The overlay is merged into the base's text and the
+result validated like any configuration, so ``source_text`` is the complete configuration used.
+The ``as-run`` variants are what the authors' batch actually ran where it differs from the
+paper's text (``models/configs/as_run/``; docs/paper.md "As-run variants").
 """
 from __future__ import annotations
 
 import math
 import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -45,9 +53,9 @@ class ConfigError(ValueError):
 class Field:
     """One allowed key: its type, range and whether it must be present.
 
-    ``kind`` is "float", "int", "bool", "str", "floats6" (a list of 6 floats) or
-    "float_or_floats6"; ``low``/``high`` bound numbers (``low_open`` excludes ``low``);
-    ``choices`` restricts strings.
+    ``kind`` is "float", "int", "bool", "str", "floats6" (a list of 6 floats),
+    "float_or_floats6" or "matrix12" (12 lists of 12 floats); ``low``/``high`` bound numbers
+    (``low_open`` excludes ``low``); ``choices`` restricts strings.
     """
     kind: str
     low: float = -math.inf
@@ -142,7 +150,8 @@ SCHEMA: dict[str, Any] = {
               "ACT_M": _f(-100.0, 100.0), "M_M": _f(-100.0, 100.0)},
     "dh": {"lambda": _nonneg(100.0), "second_derivative_rate": _pos(1e4)},
     "SPA_M": {"rule": Field("str", choices=("one_to_one", "dh", "mixed")),
-              "weight": _f(-100.0, 100.0, required=False), **_PLASTIC},
+              "weight": _f(-100.0, 100.0, required=False),
+              "matrix": Field("matrix12", -100.0, 100.0, required=False), **_PLASTIC},
     "M_C": {"rule": Field("str", choices=("dh", "static")), **_PLASTIC},
     "M_alpha": {"rule": Field("str", choices=("dh", "static")), **_PLASTIC},
     "A_C": {"rule": Field("str", choices=("ic", "static")),
@@ -158,12 +167,21 @@ SCHEMA: dict[str, Any] = {
 
 @dataclass(frozen=True)
 class BrainConfig:
-    """A validated configuration: ``values`` mirrors the TOML tables (``values["M"]["beta"]``)."""
+    """A validated configuration: ``values`` mirrors the TOML tables (``values["M"]["beta"]``).
+
+    A variant (an overlay file, see the module docstring) also has ``base`` (the base
+    configuration's name), ``base_path`` and ``overrides``: one ``(dotted key, base value, new
+    value)`` per key whose value the overlay changes (``name`` and ``description`` aside), the base
+    value ``None`` where the base has no such key.
+    """
     name: str
     number: int
     path: Path
     source_text: str
     values: dict = field(repr=False)
+    base: str | None = None
+    base_path: Path | None = None
+    overrides: tuple = field(default=(), repr=False)
 
     def __getitem__(self, section: str) -> dict:
         return self.values[section]
@@ -184,9 +202,25 @@ class BrainConfig:
 
 
 def resolve_config_path(name) -> Path:
-    """Path of a configuration given as a name, a number 1..5 or a path to a .toml file."""
+    """Path of a configuration given as a name, a number 1..5, ``NAME@VARIANT`` (a variant, e.g.
+    ``static@as-run`` or ``3@as-run``) or a path to a .toml file."""
     if isinstance(name, Path) or (isinstance(name, str) and name.endswith(".toml")):
         return Path(name)
+    if isinstance(name, str) and "@" in name:
+        base, _, variant = (part.strip() for part in name.partition("@"))
+        try:
+            stem = resolve_config_path(base).stem if base and "@" not in base else None
+        except ConfigError:
+            stem = None
+        if stem not in CONFIG_NAMES:
+            raise ConfigError(f"unknown configuration {base!r} in {name!r}; use one of "
+                              f"{', '.join(CONFIG_NAMES)} or a number 1..5 before the '@'")
+        folder = variant.replace("-", "_")
+        path = CONFIG_DIR / folder / f"{stem}.toml"
+        if not re.fullmatch(r"[A-Za-z0-9_-]+", variant) or not path.is_file():
+            raise ConfigError(f"configuration {stem!r} has no variant {variant!r}; available: "
+                              f"{', '.join(config_variants()) or 'none'}")
+        return path
     if isinstance(name, bool):
         raise ConfigError(f"unknown configuration {name!r}")
     if isinstance(name, int) or (isinstance(name, str) and name.strip().isdigit()):
@@ -197,11 +231,25 @@ def resolve_config_path(name) -> Path:
     if isinstance(name, str) and name in CONFIG_NAMES:
         return CONFIG_DIR / f"{name}.toml"
     raise ConfigError(f"unknown configuration {name!r}; use one of {', '.join(CONFIG_NAMES)}, "
-                      "a number 1..5 or a path to a .toml file")
+                      "a number 1..5, NAME@VARIANT (" + (", ".join(config_variants()) or "none")
+                      + ") or a path to a .toml file")
+
+
+def config_variants(variant: str | None = None) -> tuple[str, ...]:
+    """The shipped variants as ``NAME@VARIANT`` (e.g. ``("static@as-run", "mixed@as-run")``),
+    only those of ``variant`` if given; in ``CONFIG_NAMES`` order within each variant."""
+    found = []
+    if CONFIG_DIR.is_dir():
+        for folder in sorted(p for p in CONFIG_DIR.iterdir() if p.is_dir()):
+            label = folder.name.replace("_", "-")
+            if variant is None or label == variant:
+                found += [f"{n}@{label}" for n in CONFIG_NAMES if (folder / f"{n}.toml").is_file()]
+    return tuple(found)
 
 
 def load_config(name) -> BrainConfig:
-    """Load and validate a configuration (``"spinal"``, ``3``, ``"3"`` or a .toml path)."""
+    """Load and validate a configuration (``"spinal"``, ``3``, ``"3"``, ``"static@as-run"`` or a
+    .toml path, which may be an overlay naming its ``base``)."""
     path = resolve_config_path(name)
     try:
         text = path.read_text(encoding="utf-8")
@@ -234,10 +282,14 @@ def with_overrides(cfg: BrainConfig, **values) -> BrainConfig:
         if not done:
             raise ConfigError("cannot override a key the file does not set", file=str(cfg.path),
                               key=f"{section}.{key}" if section else key, value=value)
-    return parse_config("\n".join(lines) + "\n", cfg.path)
+    result = parse_config("\n".join(lines) + "\n", cfg.path)
+    return replace(result, base=cfg.base, base_path=cfg.base_path, overrides=cfg.overrides)
 
 
-def _toml_literal(value) -> str:
+def _toml_literal(value, multiline: bool = False) -> str:
+    if multiline and isinstance(value, (list, tuple)) and value \
+            and all(isinstance(v, (list, tuple)) for v in value):
+        return "[\n" + "".join(f"    {_toml_literal(v)},\n" for v in value) + "]"
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):
@@ -248,18 +300,115 @@ def _toml_literal(value) -> str:
 
 
 def parse_config(text: str, path) -> BrainConfig:
-    """Validate configuration ``text`` (read from ``path``, which error messages name)."""
+    """Validate configuration ``text`` (read from ``path``, which error messages name). A text
+    with a top-level ``base`` key is an overlay, merged into its base first
+    (:func:`merge_overlay`)."""
     path = Path(path)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"invalid TOML: {exc}", file=str(path)) from None
+    if "base" in data:
+        return merge_overlay(data, path)
     plant = _validate_plant_table(data.pop("plant", {}), str(path))
     values = _validate_table(data, SCHEMA, str(path), prefix="")
     values["plant"] = plant
     _check_timing(values, str(path))
     return BrainConfig(name=values["name"], number=values["number"], path=path,
                        source_text=text, values=values)
+
+
+def merge_overlay(data: dict, path: Path) -> BrainConfig:
+    """The configuration an overlay describes (``data``: the parsed overlay file ``path``): its
+    ``base`` (a configuration name, or a .toml path relative to the overlay) with every other key
+    of the overlay replacing or adding the base's value. The merged text is validated like any
+    configuration; its errors name the overlay file."""
+    file = str(path)
+    data = dict(data)
+    base = data.pop("base")
+    if not isinstance(base, str) or not base.strip():
+        raise ConfigError("expected the name of a configuration", file=file, key="base",
+                          value=base)
+    if base.endswith(".toml"):
+        base_path = Path(base) if Path(base).is_absolute() else path.parent / base
+    elif base in CONFIG_NAMES:
+        base_path = CONFIG_DIR / f"{base}.toml"
+    else:
+        raise ConfigError(f"unknown base configuration; use one of {', '.join(CONFIG_NAMES)} "
+                          "or a .toml path", file=file, key="base", value=base)
+    try:
+        base_text = base_path.read_text(encoding="utf-8")
+        base_data = tomllib.loads(base_text)
+    except OSError as exc:
+        raise ConfigError(f"cannot read the base configuration: {exc.strerror}", file=file,
+                          key="base", value=base) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"invalid TOML: {exc}", file=str(base_path)) from None
+    if "base" in base_data:
+        raise ConfigError("the base of an overlay must be a complete configuration, not another "
+                          "overlay", file=file, key="base", value=base)
+    if "name" not in data:
+        raise ConfigError('an overlay must give its own name (e.g. "static@as-run")', file=file,
+                          key="name")
+    lines = base_text.splitlines()
+    overrides = []
+    marker = f"   # <- {path.parent.name}/{path.name}"
+    for key, value in data.items():
+        expected = SCHEMA.get(key, {} if key == "plant" else None)
+        if isinstance(value, dict):
+            if not isinstance(expected, dict):
+                raise ConfigError("unknown table" if expected is None else "expected a value, "
+                                  "not a table", file=file, key=key)
+            base_table = base_data.get(key, {})
+            for sub, sub_value in value.items():
+                if isinstance(sub_value, dict):
+                    raise ConfigError("unknown table", file=file, key=f"{key}.{sub}")
+                if base_table.get(sub) != sub_value:
+                    overrides.append((f"{key}.{sub}", base_table.get(sub), sub_value))
+                _set_line(lines, key, sub, sub_value, marker, file)
+        else:
+            if isinstance(expected, dict):
+                raise ConfigError("expected a table", file=file, key=key, value=value)
+            if key not in ("name", "description") and base_data.get(key) != value:
+                overrides.append((key, base_data.get(key), value))
+            _set_line(lines, "", key, value, marker, file)
+    header = [f"# Configuration {data['name']!r}: the overlay {path.parent.name}/{path.name} "
+              f"applied to {base_path.name}",
+              "# (lines marked '<-' come from the overlay; brain/config.py merge_overlay).", ""]
+    merged = parse_config("\n".join(header + lines) + "\n", path)
+    return replace(merged, base=base_data.get("name", base_path.stem), base_path=base_path,
+                   overrides=tuple(overrides))
+
+
+def _set_line(lines: list, section: str, key: str, value, marker: str, file: str) -> None:
+    """Set ``section.key`` (``section`` "" for a top-level key) in the TOML ``lines`` in place:
+    replace its line, else add it at the end of its table, else add the table at the end."""
+    text = f"{key} = {_toml_literal(value, multiline=True)}{marker}"
+    current, last, first_header = "", None, None
+    for i, line in enumerate(lines):
+        content = line.strip().split("#", 1)[0].strip()
+        if content.startswith("[") and content.endswith("]") and "=" not in content:
+            first_header = i if first_header is None else first_header
+            current = content[1:-1].strip()
+            if current == section:
+                last = i
+            continue
+        if current != section:
+            continue
+        if content:
+            last = i
+        if re.match(rf"{re.escape(key)}\s*=", content):
+            if content.count("[") != content.count("]"):   # every shipped value is on one line
+                raise ConfigError("cannot override a base value that spans several lines",
+                                  file=file, key=f"{section}.{key}" if section else key)
+            lines[i] = text
+            return
+    if section == "":
+        lines.insert(len(lines) if first_header is None else first_header, text)
+    elif last is not None:
+        lines.insert(last + 1, text)
+    else:
+        lines += ["", f"[{section}]", text]
 
 
 def _validate_plant_table(table, file: str) -> dict:
@@ -343,6 +492,14 @@ def _validate_value(value, spec: Field, file: str, key: str):
         if spec.kind == "floats6":
             raise bad("expected a list of 6 numbers (one per muscle)")
         return (number(value),) * 6
+    if spec.kind == "matrix12":
+        if (not isinstance(value, list) or len(value) != 12
+                or not all(isinstance(row, list) and len(row) == 12 for row in value)):
+            raise ConfigError("expected 12 lists of 12 numbers (W[M unit, S_PA unit])",
+                              file=file, key=key)
+        element = Field("float", spec.low, spec.high)
+        return tuple(tuple(_validate_value(v, element, file, f"{key}[{r}][{c}]")
+                           for c, v in enumerate(row)) for r, row in enumerate(value))
     raise ValueError(f"schema kind {spec.kind!r} unknown")  # a bug in SCHEMA, not in the file
 
 

@@ -289,13 +289,18 @@ def _add_spa_m(proj, cfg, ablate):
     sec = cfg.values["SPA_M"]
     delay = cfg.values["delays"]["SPA_M"]
     rule = sec["rule"]
+    if "matrix" in sec and rule != "mixed":
+        raise cfg.error("SPA_M.matrix is only used with rule \"mixed\"", "SPA_M.rule", rule)
     if rule == "one_to_one":
         w = cfg.require("SPA_M", "weight")
         proj.append(ProjectionSpec("S_PA->M", "S_PA", "M", 1, delay,
                                    tuple((i, i) for i in range(12)), (w,) * 12))
     elif rule == "mixed":
-        r_star = MIXING_R / np.linalg.norm(MIXING_R, axis=1, keepdims=True)
-        w = np.block([[r_star, -r_star], [-r_star, r_star]])  # W[M, S_PA], as the paper writes it
+        if "matrix" in sec:      # an explicit W[M, S_PA], e.g. the original's realised one
+            w = np.array(sec["matrix"], dtype=float)
+        else:
+            r_star = MIXING_R / np.linalg.norm(MIXING_R, axis=1, keepdims=True)
+            w = np.block([[r_star, -r_star], [-r_star, r_star]])  # as the paper writes it
         proj.append(_matrix_projection("S_PA->M", "S_PA", "M", 1, delay, w))
     else:
         kw, init = _dh_kwargs(cfg, "SPA_M", ablate)

@@ -24,6 +24,10 @@ def network_summary(config, ablate=frozenset()) -> dict:
         "number": cfg.number,
         "description": cfg.values["description"],
         "file": str(cfg.path),
+        "variant_of": None if cfg.base is None else {
+            "config": cfg.base, "file": str(cfg.base_path),
+            "overrides": [{"key": k, "base": _jsonable(old), "value": _jsonable(new)}
+                          for k, old, new in cfg.overrides]},
         "populations": [{"name": p.name, "size": p.size, "model": p.model}
                         for p in spec.populations],
         "projections": projections,
@@ -43,6 +47,7 @@ def format_summary(d: dict) -> str:
     """Human-readable form of ``network_summary``'s dictionary."""
     lines = [f"configuration {d['number']} '{d['config']}': {d['description']}",
              f"  file {d['file']}",
+             *_variant_lines(d.get("variant_of")),
              f"  timing: Euler substep {d['timing']['substep_ms']:g} ms, plasticity every "
              f"{d['timing']['plasticity_interval_ms']:g} ms, exchange block "
              f"{d['timing']['block_ms']:g} ms; afferent delay {d['delays_ms']['afferent']:g} ms, "
@@ -57,3 +62,27 @@ def format_summary(d: dict) -> str:
     lines += ["", f"n_units {d['n_units']}, synapses {d['n_synapses']} "
                   f"(plastic {d['n_plastic_synapses']}), afferent inputs {d['afferent_inputs']}"]
     return "\n".join(lines)
+
+
+def _jsonable(value):
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    return value
+
+
+def _short(value) -> str:
+    if value is None:
+        return "(not set)"
+    if isinstance(value, (list, tuple)) and value and isinstance(value[0], (list, tuple)):
+        return f"a {len(value)}x{len(value[0])} matrix"
+    return repr(value)
+
+
+def _variant_lines(variant) -> list[str]:
+    """The overlay's changes to its base, one line each (``cosim info`` of e.g. static@as-run)."""
+    if not variant:
+        return []
+    lines = [f"  variant of '{variant['config']}' ({variant['file']}); it changes:"]
+    lines += [f"    {o['key']}: {_short(o['base'])} -> {_short(o['value'])}"
+              for o in variant["overrides"]] or ["    nothing"]
+    return lines

@@ -35,6 +35,31 @@ from .sweep import Task, TaskRun, ensure_plant, parse_seeds, run_tasks, seed_tab
 
 DEFAULT_OUT = Path("results") / "paper"
 CONFIG_NUMBERS = {"spinal": 1, "cortical": 2, "static": 3, "synergistic": 4, "mixed": 5}
+VARIANTS = ("text", "as-run")
+"""``--variant``: "text" runs the configurations as given (the paper's text, project decision 2);
+"as-run" adds, right after each configuration that has one, its ``NAME@as-run`` variant (what the
+authors' batch actually ran, ``models/configs/as_run/``), so the report shows both rows."""
+
+
+def config_number(config) -> int | None:
+    """The paper's number of a configuration name, a variant's (``static@as-run``) included."""
+    return CONFIG_NUMBERS.get(str(config).partition("@")[0])
+
+
+def with_variant(configs, variant: str = "text") -> tuple[str, ...]:
+    """``configs`` for ``--variant``: each followed by its ``@as-run`` variant where one exists
+    (``("static", "mixed")`` -> ``("static", "static@as-run", "mixed", "mixed@as-run")``)."""
+    from brain.config import config_variants
+
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown --variant {variant!r}; use one of {', '.join(VARIANTS)}")
+    out: list[str] = []
+    for config in configs:
+        extra = f"{config}@{variant}"
+        for name in (config, extra if extra in config_variants(variant) else None):
+            if name is not None and name not in out:
+                out.append(name)
+    return tuple(out)
 ABLATIONS = ("dh", "ic", "act", "noise", "ia_ib", "agonist_antagonist")
 ABLATION_LABELS = {"dh": "no differential Hebbian learning", "ic": "no input-correlation learning",
                    "act": "no ACT", "noise": "no noise", "ia_ib": "no Ia/Ib (II instead)",
@@ -467,7 +492,7 @@ def comparison_rows(plan: PaperPlan, data: dict) -> list[dict]:
     rows = []
     for spec in PAPER_ROWS:
         for config in plan.configs:
-            number = CONFIG_NUMBERS.get(config)
+            number = config_number(config)
             if number not in spec.paper:
                 continue
             paper_mean, paper_sd = spec.paper[number]
@@ -519,7 +544,7 @@ def write_report(plan: PaperPlan, outcome: TaskRun, *, wall_s: float, field_erro
                    if isinstance(outcome.results.get(k), dict))
     lines = [
         "# Reproduction report: Verduzco-Flores & De Schutter (2022)", "",
-        f"Configurations {', '.join(f'{CONFIG_NUMBERS.get(c, c)} {c}' for c in plan.configs)}; "
+        f"Configurations {', '.join(f'{config_number(c)} {c}' for c in plan.configs)}; "
         f"seeds {_seed_text(plan.seeds)}; ablation seeds {_seed_text(plan.ablation_seeds)}; "
         f"protocol: {which} ({p.training_targets} × {p.training_presentation_s:g} s training, "
         f"{p.center_out_targets} × {p.center_out_repetitions} center-out reaches of "
@@ -529,6 +554,7 @@ def write_report(plan: PaperPlan, outcome: TaskRun, *, wall_s: float, field_erro
         f"{ran_wall:.0f} s of worker time (all finished tasks: {task_wall:.0f} s).", "",
         "Slope multiplier k of M and S_A (`--gain " + str(plan.gain) + "`): " + _gain_text(outcome)
         + ".", "",
+        *_variant_note(plan.configs),
         "Like-with-like: the paper's numbers came from the original code, so the rows compare "
         "them with our `original` variants (docs/analysis.md); the paper's own definitions are "
         "in the second table. σ: population sd over trials (ddof 0).", "",
@@ -554,13 +580,13 @@ def write_report(plan: PaperPlan, outcome: TaskRun, *, wall_s: float, field_erro
         learned = sum(bool(t["task"].get("learned")) for t in trials)
         bim = [_get(t["analysis"], "center_out", "tuning", "bimodality_paper", "bimodal") for t in trials]
         bio = [_get(t["analysis"], "center_out", "tuning", "bimodality_original", "bimodal") for t in trials]
-        lines.append(f"| {CONFIG_NUMBERS.get(config)} {config} | "
+        lines.append(f"| {config_number(config)} {config} | "
                      f"{'19/20' if config == 'spinal' else '20/20'} | {learned}/{len(trials)} | "
                      f"{sum(bool(b) for b in bim)}/{sum(b is not None for b in bim)} | "
                      f"{sum(bool(b) for b in bio)}/{sum(b is not None for b in bio)} |")
 
     lines += ["", "## 2. Our numbers in the paper's own definitions and other measures", "",
-              "| measurement | " + " | ".join(f"{CONFIG_NUMBERS.get(c)} {c}" for c in plan.configs) + " |",
+              "| measurement | " + " | ".join(f"{config_number(c)} {c}" for c in plan.configs) + " |",
               "|---|" + "---|" * len(plan.configs)]
     for key, label in OURS_ONLY_ROWS:
         cells = [_ours_cell(_mean_sd(_values(key, data["trials"][c]))) for c in plan.configs]
@@ -585,7 +611,7 @@ def write_report(plan: PaperPlan, outcome: TaskRun, *, wall_s: float, field_erro
                            ("fig3_center_out.png", "Fig. 3 center-out"),
                            ("fig4_reach_profiles.png", "Fig. 4 reach profiles")):
             if (first / name).is_file():
-                lines.append(f"- {what}, configuration {CONFIG_NUMBERS.get(config)}: "
+                lines.append(f"- {what}, configuration {config_number(config)}: "
                              f"[{first.relative_to(out) / name}]({first.relative_to(out) / name})")
     for path, what in figures:
         rel = Path(path).relative_to(out)
@@ -601,6 +627,18 @@ def write_report(plan: PaperPlan, outcome: TaskRun, *, wall_s: float, field_erro
     report = out / "report.md"
     report.write_text("\n".join(lines) + "\n")
     return report, outside
+
+
+def _variant_note(configs) -> list[str]:
+    """The report's sentence on ``NAME@VARIANT`` rows (``--variant as-run``), if any."""
+    variants = [c for c in configs if "@" in c]
+    if not variants:
+        return []
+    return [f"Rows {', '.join(f'`{c}`' for c in variants)}: the as-run variants "
+            "(models/configs/as_run/, docs/paper.md \"As-run variants\"), what the authors' batch "
+            "actually ran where it differs from the paper's text (static@as-run: plastic "
+            "input-correlation A→C/M, notes §3.9; mixed@as-run: the realised S_PA→M matrix, "
+            "notes §3.5). The rows without '@' follow the paper's text (project decision 2).", ""]
 
 
 def _gain_text(outcome: TaskRun) -> str:
@@ -644,14 +682,14 @@ def _mass_section(plan: PaperPlan, data: dict) -> list[str]:
     for config in plan.configs:
         mass = data["mass"].get(config)
         if not mass or not mass.get("analysis"):
-            lines.append(f"| {CONFIG_NUMBERS.get(config)} {config} | – | not run | | | | | |")
+            lines.append(f"| {config_number(config)} {config} | – | not run | | | | | |")
             continue
         for stage in ("center_out", "light", "heavy"):
             a = mass["analysis"].get(stage, {})
             ref = {"light": "light_error", "heavy": "heavy_error", "center_out": "center_out_error"}[stage]
             lines.append(
-                f"| {CONFIG_NUMBERS.get(config)} {config} | {stage} | {_fmt(a.get('error_cm'))} | "
-                f"{_fmt(paper[ref].get(CONFIG_NUMBERS.get(config), (None,))[0])} | "
+                f"| {config_number(config)} {config} | {stage} | {_fmt(a.get('error_cm'))} | "
+                f"{_fmt(paper[ref].get(config_number(config), (None,))[0])} | "
                 f"{_fmt(_get(a, 'tuning', 'n_tuned'))} | {_fmt(_get(a, 'tuning', 'r2_original'))} | "
                 f"{_fmt(_get(a, 'tuning', 'main_axis_original_deg'))} | "
                 f"{_fmt(_get(a, 'jpca', 'original', 'eigenvalue_share_original'))} |")
@@ -674,7 +712,7 @@ def _fields_section(plan: PaperPlan, data: dict, errors: dict) -> list[str]:
         return lines[:2] + ["Not run (--no-fields)."]
     for config in plan.configs:
         a = data["fields"].get(config)
-        number = CONFIG_NUMBERS.get(config)
+        number = config_number(config)
         if a is None:
             why = errors.get(config, "not finished")
             lines.append(f"| {number} {config} | {why} |" + " |" * 9)
@@ -707,7 +745,7 @@ def _ablation_section(plan: PaperPlan, data: dict, t_test, band) -> list[str]:
                ("center_out_error_cm", lambda t: t.get("center_out_error_cm")))
     for (config, ablation), trials in data["ablations"].items():
         intact = data["intact"].get(config, [])
-        number = CONFIG_NUMBERS.get(config)
+        number = config_number(config)
         cells, checks = [], []
         for name, get in metrics:
             a = [get(t["task"]) for t in trials]
@@ -738,6 +776,7 @@ def plan_from_args(args) -> PaperPlan:
     configs = tuple(load_config(c.strip()).name for c in args.configs.split(",") if c.strip())
     if not configs:
         raise ValueError("--configs names no configuration")
+    configs = with_variant(configs, getattr(args, "variant", "text"))
     overrides = dict(SHORT_PROTOCOL) if args.short else {}
     for option, name in (("train_targets", "training_targets"),
                          ("presentation_s", "training_presentation_s"),
@@ -839,6 +878,10 @@ def add_paper_parser(subparsers) -> argparse.ArgumentParser:
                             "per configuration, cosim.gain; default 1)")
     paper.add_argument("--gain-margin-target", type=float, default=None, metavar="DEG",
                        help="disk phase margin that --gain auto aims for (default 10 deg)")
+    paper.add_argument("--variant", default="text", choices=VARIANTS,
+                       help="'as-run': also run each configuration's as-run variant (what the "
+                            "authors' batch ran: static@as-run, mixed@as-run), reported beside "
+                            "the text's rows (default 'text')")
     paper.add_argument("--no-mass", action="store_true", help="skip the mass-change trials")
     paper.add_argument("--no-fields", action="store_true", help="skip the direction fields")
     paper.add_argument("--keep-run-files", action="store_true",

@@ -236,14 +236,14 @@ def make_paper_figures(plan, data: dict, folder) -> list[tuple[Path, str]]:
     from brain.spec import spinal_sites
 
     from .direction_fields import load_fields
-    from .paper import CONFIG_NUMBERS
+    from .paper import config_number
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     written = []
 
     def label(config):
-        return f"configuration {CONFIG_NUMBERS.get(config, '?')} ({config})"
+        return f"configuration {config_number(config) or '?'} ({config})"
 
     reps = {}
     for config in plan.configs:

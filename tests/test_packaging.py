@@ -74,7 +74,7 @@ def test_wheel_holds_every_subpackage(wheel_names):
 
 
 def test_wheel_holds_the_models_data_and_the_c_sources(wheel_names):
-    for folder in ("configs", "protocols", "portmaps"):
+    for folder in ("configs", "configs/as_run", "protocols", "portmaps"):
         for name in _checkout_files(f"models/{folder}", "*.toml"):
             assert "cosim/" + name in wheel_names, name  # models/... travels as cosim/models/...
     for name in (_checkout_files("plant_fmu/src", "*.c") + _checkout_files("plant_fmu/src", "*.h")
