@@ -153,7 +153,7 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
                wall_start) -> dict:
     from .figures import make_figures
     from .metrics import summarize
-    from .record import RUN_DATASETS, RunFileError, RunWriter, load_run
+    from .record import RunFileError, RunWriter, load_run
 
     plant = Plant(plant_path, port_map, start_pose=START_POSE, parameters=plant_parameters)
     try:
@@ -284,13 +284,13 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
     finally:
         plant.close()
 
-    # summary, figures and analyses never read the weights: leave them on disk (peak memory)
-    analysed = tuple(name for name in RUN_DATASETS if name != "weights")
-    run = load_run(out_dir / "run.h5", datasets=analysed)
+    # load_run is lazy: the summary reads t and the plant signals, the figures and analyses the
+    # columns they use, and nothing reads the weights (peak memory)
+    run = load_run(out_dir / "run.h5")
     summary = summarize(run)
     summary.update(config=cfg.name, seed=seed, ablate=sorted(ablate), gain=gain_record,
                    wall_s=wall_before + time.perf_counter() - wall_start, versions=meta["versions"])
-    extra = {stage: load_run(out_dir / stage_file(stage), datasets=analysed) for stage in stages
+    extra = {stage: load_run(out_dir / stage_file(stage)) for stage in stages
              if stage_file(stage) != "run.h5"}
     if extra:
         summary["stages"] = {stage: summarize(stage_run) for stage, stage_run in extra.items()}

@@ -17,6 +17,9 @@ dataset             shape               content
 ``presentations``   (m,) compound       index, phase, t_start, t_end, target_x, target_y, target_id
 ==================  ==================  ====================================================
 
+Reading: :func:`load_run` is lazy: it reads ``t``, the presentations and the names, and each
+data set when it is first used (``run.unit("M3")`` one column, ``run.activities`` all of it).
+
 Root attributes: ``meta_json`` (the run's ``meta`` dict as JSON: configuration name and TOML
 text, seed, package versions, protocol, rest-pose arm geometry, ...), ``block_dt``,
 ``sample_every``, ``row_dt`` (= ``sample_every * block_dt``), ``weights_every``,
@@ -47,7 +50,6 @@ from __future__ import annotations
 
 import difflib
 import json
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
@@ -397,42 +399,101 @@ class RunWriter:
         return self._rows_written + self._pending_rows
 
 
-@dataclass
 class Run:
-    """One run loaded back from disk (see the module docstring for the meaning of each array)."""
+    """One run loaded back from disk (see the module docstring for the meaning of each array).
 
-    meta: dict
-    t: np.ndarray
-    activities: np.ndarray
-    weights: np.ndarray
-    plant: np.ndarray
-    target_xy: np.ndarray
-    sp: np.ndarray
-    unit_names: list[str]
-    weight_names: list[str]
-    plant_signal_names: list[str]
-    presentations: list[dict]
-    block_dt: float = 0.01
-    sample_every: int = 1
-    weights_t: np.ndarray | None = None     # times of the weights rows; None: those of ``t``
-    weights_every: int | None = None        # blocks per weights row; None: ``sample_every``
-    blocks: int = 0
-    closed: bool = True
-    error: str | None = None
-    path: Path | None = None
-    _unit_index: dict = field(init=False, repr=False)
-    _signal_index: dict = field(init=False, repr=False)
-    _weight_index: dict = field(init=False, repr=False)
+    Lazy: :func:`load_run` reads the attributes, ``t``, ``weights_t``, the column names and the
+    presentations; a data set (``activities``, ``weights``, ``plant``, ``target_xy``, ``sp``) is
+    read from ``path`` when first used and kept, and :meth:`unit`, :meth:`signal` and
+    :meth:`weight` read just their column while the whole data set has not been read. So a
+    summary that needs the hand reads the plant signals only, and a figure the columns it draws.
+    The rows are those flushed when the run was loaded (a writer continuing the file later adds
+    none of its rows here).
+    """
 
-    def __post_init__(self):
-        if self.weights_t is None:
-            self.weights_t = self.t
-        if self.weights_every is None:
-            self.weights_every = self.sample_every
+    _DATASETS = ("activities", "weights", "plant", "target_xy", "sp")
+
+    def __init__(self, meta: dict, t: np.ndarray, activities=None, weights=None, plant=None,
+                 target_xy=None, sp=None, unit_names=(), weight_names=(), plant_signal_names=(),
+                 presentations=(), block_dt: float = 0.01, sample_every: int = 1,
+                 weights_t: np.ndarray | None = None, weights_every: int | None = None,
+                 blocks: int = 0, closed: bool = True, error: str | None = None,
+                 path: Path | None = None, *, rows: dict | None = None):
+        self.meta = meta
+        self.t = t
+        self.unit_names = list(unit_names)
+        self.weight_names = list(weight_names)
+        self.plant_signal_names = list(plant_signal_names)
+        self.presentations = list(presentations)
+        self.block_dt = block_dt
+        self.sample_every = sample_every
+        self.weights_t = t if weights_t is None else weights_t
+        self.weights_every = sample_every if weights_every is None else weights_every
+        self.blocks = blocks
+        self.closed = closed
+        self.error = error
+        self.path = path
+        given = dict(activities=activities, weights=weights, plant=plant, target_xy=target_xy, sp=sp)
+        # rows of each data set on disk (lazy ones); given arrays are used as they are
+        self._rows = dict(rows or {})
+        self._arrays = {name: np.asarray(value) for name, value in given.items() if value is not None}
+        for name in self._DATASETS:
+            if name not in self._arrays and name not in self._rows:
+                n = self.weights_t.size if name == "weights" else self.t.size
+                self._arrays[name] = np.zeros((n, 0), np.float32)   # nothing recorded
+        self._columns: dict[str, dict[int, np.ndarray]] = {name: {} for name in self._DATASETS}
         self._unit_index = {n: i for i, n in enumerate(self.unit_names)}
         self._signal_index = {n: i for i, n in enumerate(self.plant_signal_names)}
         self._weight_index = {n: i for i, n in enumerate(self.weight_names)}
 
+    def __repr__(self) -> str:
+        loaded = [name for name in self._DATASETS if name in self._arrays]
+        return (f"Run(path={self.path!r}, rows={self.t.size}, config={self.meta.get('config')!r}, "
+                f"seed={self.meta.get('seed')!r}, loaded={loaded})")
+
+    # --- reading on demand ------------------------------------------------------------------------
+    def _open(self):
+        try:
+            return h5py.File(self.path, "r")
+        except OSError as exc:
+            raise RunFileError(f"cannot read {self.path} again for the data of this run: {exc}") from None
+
+    def _dataset(self, name: str) -> np.ndarray:
+        array = self._arrays.get(name)
+        if array is None:
+            with self._open() as f:
+                array = f[name][:self._rows[name]]
+            self._arrays[name] = array
+            self._columns[name].clear()
+        return array
+
+    def _column(self, name: str, index: int) -> np.ndarray:
+        array = self._arrays.get(name)
+        if array is not None:
+            return array[:, index]
+        column = self._columns[name].get(index)
+        if column is None:
+            with self._open() as f:
+                column = f[name][:self._rows[name], index]
+            self._columns[name][index] = column
+        return column
+
+    def loaded(self) -> list[str]:
+        """The data sets read into memory so far."""
+        return [name for name in self._DATASETS if name in self._arrays]
+
+    activities = property(lambda self: self._dataset("activities"),
+                          doc="unit activities (n, n_units), read on first use")
+    weights = property(lambda self: self._dataset("weights"),
+                       doc="plastic weights (m, P) at ``weights_t``, read on first use")
+    plant = property(lambda self: self._dataset("plant"),
+                     doc="plant outputs (n, n_signals), read on first use")
+    target_xy = property(lambda self: self._dataset("target_xy"),
+                         doc="hand target of each row (n, 2), read on first use")
+    sp = property(lambda self: self._dataset("sp"),
+                  doc="desired S_P pattern of each row (n, 6), read on first use")
+
+    # --- views ------------------------------------------------------------------------------------
     @property
     def row_dt(self) -> float:
         """Row period (s): ``sample_every * block_dt``."""
@@ -448,15 +509,15 @@ class Run:
 
     def unit(self, name: str) -> np.ndarray:
         """Activity of unit ``name`` (e.g. ``"S_A0"``, ``"M7"``, ``"CE0"``) over time, shape (n,)."""
-        return self.activities[:, _lookup(self._unit_index, name, "unit")]
+        return self._column("activities", _lookup(self._unit_index, name, "unit"))
 
     def signal(self, name: str) -> np.ndarray:
         """Plant output ``name`` (e.g. ``"hand_x"``, ``"q_elbow"``, ``"tension_3"``), shape (n,)."""
-        return self.plant[:, _lookup(self._signal_index, name, "plant signal")]
+        return self._column("plant", _lookup(self._signal_index, name, "plant signal"))
 
     def weight(self, name: str) -> np.ndarray:
         """Plastic weight ``name`` (``"pre->post"``) at the times ``weights_t``, shape (m,)."""
-        return self.weights[:, _lookup(self._weight_index, name, "weight")]
+        return self._column("weights", _lookup(self._weight_index, name, "weight"))
 
     @property
     def hand(self) -> np.ndarray:
@@ -464,15 +525,15 @@ class Run:
         return np.column_stack([self.signal("hand_x"), self.signal("hand_y")])
 
 
-RUN_DATASETS = ("activities", "weights", "plant", "target_xy", "sp")
+RUN_DATASETS = Run._DATASETS
 
 
-def load_run(path, datasets=RUN_DATASETS) -> Run:
+def load_run(path, datasets=()) -> Run:
     """Load a run file written by :class:`RunWriter`, complete or cut short by a crash.
 
-    ``datasets``: which of :data:`RUN_DATASETS` to read (``t`` and the presentations always);
-    the others come back as (n, 0) arrays without column names, so e.g. ``datasets=("plant",)`` gives ``run.hand``
-    without reading the activities and weights.
+    Lazy (see :class:`Run`): ``t``, the presentations, the column names and the attributes are
+    read now, each data set of :data:`RUN_DATASETS` when it is first used (``run.unit("M3")``
+    reads one column). ``datasets`` names data sets to read right away.
 
     Only flushed rows and presentations are returned (``rows_flushed``); ``run.closed`` says
     whether the writer finished normally and ``run.error`` holds the exception that ended it, if any.
@@ -486,6 +547,9 @@ def load_run(path, datasets=RUN_DATASETS) -> Run:
     path = Path(path)
     if not path.is_file():
         raise RunFileError(f"no run file at {path}")
+    unknown = sorted(set(datasets) - set(RUN_DATASETS))
+    if unknown:
+        raise ValueError(f"unknown run datasets {unknown}; known: {list(RUN_DATASETS)}")
     try:
         f = h5py.File(path, "r")
     except OSError as exc:
@@ -501,19 +565,14 @@ def load_run(path, datasets=RUN_DATASETS) -> Run:
                                f"{FORMAT_VERSION}")
         n = int(f.attrs["rows_flushed"])
         m = int(f.attrs["presentations_flushed"])
-        unknown = sorted(set(datasets) - set(RUN_DATASETS))
-        if unknown:
-            raise ValueError(f"unknown run datasets {unknown}; known: {list(RUN_DATASETS)}")
         # version 1 sampled the weights with the other data sets
         n_weights = int(f.attrs["weight_rows_flushed"]) if version >= 2 else n
         rows = {name: n_weights if name == "weights" else n for name in RUN_DATASETS}
-        arrays = {name: (f[name][:rows[name]] if name in datasets
-                         else np.zeros((rows[name], 0), f[name].dtype))
-                  for name in RUN_DATASETS}
-        arrays["t"] = f["t"][:n]
-        arrays["weights_t"] = f["weights_t"][:n_weights] if version >= 2 else arrays["t"]
+        arrays = {name: f[name][:rows[name]] for name in datasets}
+        t = f["t"][:n]
+        weights_t = f["weights_t"][:n_weights] if version >= 2 else t
         weights_every = int(f.attrs["weights_every"]) if version >= 2 else int(f.attrs["sample_every"])
-        names = {name: [str(s) for s in f[name].attrs["columns"]] if name in datasets else []
+        names = {name: [str(s) for s in f[name].attrs["columns"]]
                  for name in ("activities", "weights", "plant")}
         presentations = [
             {"index": int(r["index"]), "phase": r["phase"].decode(), "t_start": float(r["t_start"]),
@@ -521,13 +580,13 @@ def load_run(path, datasets=RUN_DATASETS) -> Run:
              "target_id": int(r["target_id"])}
             for r in f["presentations"][:m]]
         error = f.attrs.get("error")
-        return Run(meta=json.loads(f.attrs["meta_json"]), **arrays,
+        return Run(meta=json.loads(f.attrs["meta_json"]), t=t, **arrays, weights_t=weights_t,
                    unit_names=names["activities"], weight_names=names["weights"],
                    plant_signal_names=names["plant"], presentations=presentations,
                    block_dt=float(f.attrs["block_dt"]), sample_every=int(f.attrs["sample_every"]),
                    weights_every=weights_every,
                    blocks=int(f.attrs["blocks_flushed"]), closed=bool(f.attrs["closed"]),
-                   error=None if error is None else str(error), path=path)
+                   error=None if error is None else str(error), path=path, rows=rows)
 
 
 def _json_default(value):

@@ -16,11 +16,9 @@ import sys
 import warnings
 from pathlib import Path
 
-from ..jsonsafe import json_ready
-from .analysis import MUSCLES, GainSearch, margins_report
-from .brain_model import LinearisationError
-from .operating import KNOBS, new_loop, slope_scales, train
-from .plots import loop_plots
+# The analysis (python-control, the brain, matplotlib) is imported when it runs: `cosim`
+# builds this parser for every subcommand, and `cosim run` should not carry python-control.
+KNOB_CHOICES = ("both", "m", "sa")   # the keys of cosim.linear.operating.KNOBS
 
 
 def add_linear_parser(subparsers):
@@ -37,7 +35,7 @@ def add_linear_parser(subparsers):
     cmd.add_argument("--port-map", default=None, help="port map TOML of the plant")
     cmd.add_argument("--multiplier", type=float, default=1.0,
                      help="slope multiplier to analyse (default 1: the paper's slopes)")
-    cmd.add_argument("--knob", choices=tuple(KNOBS), default="both",
+    cmd.add_argument("--knob", choices=KNOB_CHOICES, default="both",
                      help="which slopes the multiplier scales: M and S_A (both, the paper's "
                           "gain knob), M alone (m) or S_A alone (sa)")
     cmd.add_argument("--train-targets", type=int, default=0,
@@ -57,6 +55,12 @@ def add_linear_parser(subparsers):
 
 def main_linear(args) -> int:
     """Run the analysis described by parsed ``args`` (see :func:`add_linear_parser`)."""
+    from ..jsonsafe import json_ready
+    from .analysis import GainSearch, margins_report
+    from .brain_model import LinearisationError
+    from .operating import new_loop, slope_scales, train
+    from .plots import loop_plots
+
     warnings.simplefilter("ignore", UserWarning)     # python-control's FRD interpolation notes
     start = new_loop(args.config, args.seed, pose=args.pose, plant_path=args.plant,
                      port_map=args.port_map)
@@ -143,6 +147,9 @@ def main_linear(args) -> int:
 
 def format_table(summary: dict) -> str:
     """The margins table printed by ``cosim linear``."""
+    from .analysis import MUSCLES
+    from .operating import KNOBS
+
     lines = [f"cosim linear: {summary['config']} (seed {summary['seed']}), target "
              f"{tuple(round(v, 3) for v in summary['target_xy'])} m, plant "
              f"{Path(summary['plant']).name}, slope multiplier {summary['multiplier']:g} "
