@@ -1,12 +1,13 @@
 """``cosim linear``: margins of the linearised loop, the oscillation onset and the auto-gain.
 
     cosim linear [--config NAME] [--pose Q1 Q2] [--plant FMU] [--target-phase-margin DEG]
-                 [--out DIR] [--json] [--seed N] [--multiplier K] [--knob both|m|sa]
-                 [--train-targets N] [--presentation-s S] [--port-map TOML]
+                 [--out DIR] [--plots] [--json] [--quiet] [--seed N] [--multiplier K]
+                 [--knob both|m|sa] [--train-targets N] [--presentation-s S] [--port-map TOML]
 
 Prints a margins table at the analysed multiplier (default 1: the paper's slopes), the onset
 multiplier and frequency, and (with ``--target-phase-margin``) the proposed multiplier; writes
-``linear.json`` and the plots into ``--out``.
+``linear.json`` into ``--out`` (default results/linear), and the plots too with ``--plots`` or
+when ``--out`` is given.
 """
 from __future__ import annotations
 
@@ -19,6 +20,14 @@ from pathlib import Path
 # The analysis (python-control, the brain, matplotlib) is imported when it runs: `cosim`
 # builds this parser for every subcommand, and `cosim run` should not carry python-control.
 KNOB_CHOICES = ("both", "m", "sa")   # the keys of cosim.linear.operating.KNOBS
+DEFAULT_OUT = "results/linear"
+
+
+def output_folder(args) -> tuple[Path, bool]:
+    """Where ``cosim linear`` writes linear.json, and whether it writes the plots there: with
+    ``--plots``, or when ``--out`` names the folder (default: linear.json only, in
+    :data:`DEFAULT_OUT`)."""
+    return Path(args.out or DEFAULT_OUT), bool(args.plots or args.out is not None)
 
 
 def add_linear_parser(subparsers):
@@ -27,7 +36,9 @@ def add_linear_parser(subparsers):
                                                "of oscillations and auto-gain (python-control)")
     cmd.add_argument("--config", default="static",
                      help="spinal|cortical|static|synergistic|mixed, 1-5, or a TOML path")
-    cmd.add_argument("--seed", type=int, default=1)
+    cmd.add_argument("--seed", type=int, default=1,
+                     help="seed of the network (its random initial weights and noise) and of the "
+                          "--train-targets training, as in `cosim run` (default 1)")
     cmd.add_argument("--pose", type=float, nargs=2, metavar=("Q1", "Q2"), default=None,
                      help="operating pose: shoulder and elbow angles (rad); default the center "
                           "(0.3, 0.3) m")
@@ -45,9 +56,13 @@ def add_linear_parser(subparsers):
                      help="length of each training presentation (default the protocol's 40 s)")
     cmd.add_argument("--target-phase-margin", type=float, default=None, metavar="DEG",
                      help="propose the multiplier whose multiloop disk phase margin is DEG")
-    cmd.add_argument("--out", default="results/linear", help="folder for linear.json and plots")
+    cmd.add_argument("--out", default=None,
+                     help=f"folder for linear.json and the plots (default {DEFAULT_OUT}; "
+                          "naming it also writes the plots)")
     cmd.add_argument("--json", action="store_true", help="print the JSON summary")
-    cmd.add_argument("--no-plots", action="store_true", help="write linear.json only")
+    cmd.add_argument("--plots", action="store_true",
+                     help="write the Bode, Nyquist, singular-value, pole and spectral-radius plots "
+                          "(also written when --out is given)")
     cmd.add_argument("--quiet", action="store_true", help="no per-stage lines on stderr")
     cmd.set_defaults(func=main_linear)
     return cmd
@@ -97,8 +112,8 @@ def main_linear(args) -> int:
             except LinearisationError as error:
                 proposal_note = str(error)
         label = f"({start.net.config.name}, k = {args.multiplier:g}, {args.knob})"
-        plots = [] if args.no_plots else loop_plots(model, args.out, gain_search=search,
-                                                    label=label)
+        out, with_plots = output_folder(args)
+        plots = loop_plots(model, out, gain_search=search, label=label) if with_plots else []
         worst, disk = margins["worst_channel"], margins["multiloop_disk"]
         summary = {
             "config": start.net.config.name, "seed": args.seed, "target_xy": list(target),
@@ -135,7 +150,6 @@ def main_linear(args) -> int:
     finally:
         start.plant.close()
     summary = json_ready(summary)
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "linear.json").write_text(json.dumps(summary, indent=2))
     if args.json:
