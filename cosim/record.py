@@ -86,19 +86,26 @@ class RunWriter:
         ``plant``; they fix the row widths.
     sample_every : keep one row every ``sample_every`` blocks (row period ``sample_every*block_dt``).
     block_dt : duration of one exchange block (s); with ``sample_every`` it sets the row period.
-    chunk_rows : rows per in-memory chunk and per HDF5 chunk; a full chunk is written and flushed.
+    chunk_rows : rows per in-memory chunk and per HDF5 chunk (fewer in the HDF5 chunks of wide data
+        sets, so a chunk stays within 256 KiB: HDF5's chunk cache holds 1 MiB); a full chunk is
+        written and flushed.
     dtype : storage type of activities, weights, plant, target_xy and sp (``t`` is always float64).
         float32 (default; relative resolution 6e-8, far below the model's noise) halves the file
         (a full run with its weights at the 10 ms rows: 309 MB instead of ~620 MB) and the recording time;
         pass "float64" for bit-exact copies of the loop's arrays.
-    compression : HDF5 filter for the data sets (``None``, ``"gzip"`` or ``"lzf"``). Off by default:
-        on noisy activities gzip saves ~40 % of the size but makes recording ~7× slower.
+    compression : HDF5 filter (with shuffle) for every data set (``None``, ``"gzip"`` or ``"lzf"``),
+        or a mapping from data set names (``t``, ``weights_t``, ``activities``, ``weights``,
+        ``plant``, ``target_xy``, ``sp``) to those; ``compression_level`` is gzip's level (default 4).
+        Off by default: it does not pay. A full run at the defaults (75 MB, 5.3 s wall with its
+        figures) takes 50 MB and 6.9 s with gzip level 1 on everything, 53 MB and 5.8 s with
+        lzf (which tools outside h5py need a plugin to read); the activities' noise leaves
+        float32 mantissas that no lossless filter shrinks much (33 MB -> 22 MB with gzip).
     """
 
     def __init__(self, path, *, meta: dict, unit_names: list[str], weight_names: list[str],
                  plant_signal_names: list[str], sample_every: int = 1, block_dt: float = 0.01,
-                 chunk_rows: int = 500, dtype="float32", compression: str | None = None,
-                 weights_every: int | None = None):
+                 chunk_rows: int = 500, dtype="float32", compression: str | dict | None = None,
+                 weights_every: int | None = None, compression_level: int | None = None):
         if not isinstance(sample_every, (int, np.integer)) or sample_every < 1:
             raise ValueError(f"sample_every must be an integer >= 1, got {sample_every!r}")
         weights_every = sample_every if weights_every is None else weights_every
@@ -108,8 +115,7 @@ class RunWriter:
             raise ValueError(f"block_dt must be a finite number > 0 (s), got {block_dt!r}")
         if not isinstance(chunk_rows, (int, np.integer)) or chunk_rows < 1:
             raise ValueError(f"chunk_rows must be an integer >= 1, got {chunk_rows!r}")
-        if compression not in (None, "gzip", "lzf"):
-            raise ValueError(f"compression must be None, 'gzip' or 'lzf', got {compression!r}")
+        self._filters = _filters(compression, compression_level)
         self.unit_names = _check_names("unit_names", unit_names)
         self.weight_names = _check_names("weight_names", weight_names)
         self.plant_signal_names = _check_names("plant_signal_names", plant_signal_names)
@@ -130,7 +136,7 @@ class RunWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = h5py.File(self.path, "w", libver=_LIBVER)
         try:
-            self._create_layout(meta_json, widths, dtype, compression)
+            self._create_layout(meta_json, widths, dtype)
             self._file.flush()
         except BaseException:
             self._file.close()
@@ -212,7 +218,7 @@ class RunWriter:
                        weight_rows=weight_rows)
         return self
 
-    def _create_layout(self, meta_json, widths, dtype, compression):
+    def _create_layout(self, meta_json, widths, dtype):
         f = self._file
         f.attrs.update({
             "format": FORMAT_NAME, "format_version": FORMAT_VERSION, "meta_json": meta_json,
@@ -232,13 +238,13 @@ class RunWriter:
             "target_xy": ("hand target of the current presentation", "m"),
             "sp": ("desired S_P pattern of the current presentation", "1"),
         }
-        filters = {} if compression is None else {"compression": compression, "shuffle": True}
+        filters = self._filters
         t = f.create_dataset("t", shape=(0,), maxshape=(None,), chunks=(self.chunk_rows,),
-                             dtype=np.float64, **filters)
+                             dtype=np.float64, **filters.get("t", {}))
         t.attrs.update(units="s", columns=_string_array(["t"]),
                        description="simulated time of each row (as passed to append_block)")
         wt = f.create_dataset("weights_t", shape=(0,), maxshape=(None,), chunks=(self.chunk_rows,),
-                              dtype=np.float64, **filters)
+                              dtype=np.float64, **filters.get("weights_t", {}))
         wt.attrs.update(units="s", columns=_string_array(["t"]),
                         description="simulated time of each weights row (every weights_every "
                                     "blocks)")
@@ -246,7 +252,9 @@ class RunWriter:
             # A zero-width fixed axis cannot be chunked; let it be resizable instead.
             maxshape = (None, width) if width > 0 else (None, None)
             ds = f.create_dataset(name, shape=(0, width), maxshape=maxshape,
-                                  chunks=(self.chunk_rows, max(width, 1)), dtype=dtype, **filters)
+                                  chunks=(_chunk_rows(self.chunk_rows, width, dtype), max(width, 1)),
+                                  dtype=dtype,
+                                  **filters.get(name, {}))
             text, units = descriptions[name]
             ds.attrs.update(description=text, units=units, columns=_string_array(columns[name]))
         pres = f.create_dataset("presentations", shape=(0,), maxshape=(None,), chunks=(64,),
@@ -587,6 +595,35 @@ def load_run(path, datasets=()) -> Run:
                    weights_every=weights_every,
                    blocks=int(f.attrs["blocks_flushed"]), closed=bool(f.attrs["closed"]),
                    error=None if error is None else str(error), path=path, rows=rows)
+
+
+def _chunk_rows(rows: int, width: int, dtype) -> int:
+    """Rows per HDF5 chunk: ``rows``, fewer where a chunk would outgrow HDF5's 1 MiB chunk cache
+    (the weights: a chunk not in the cache is read back, and with a filter decompressed and
+    compressed again, at every write into it)."""
+    return max(1, min(rows, _CHUNK_BYTES // max(1, width * np.dtype(dtype).itemsize)))
+
+
+_CHUNK_BYTES = 256 * 1024
+_FILTERED = ("t", "weights_t", "activities", "weights", "plant", "target_xy", "sp")
+
+
+def _filters(compression, level) -> dict[str, dict]:
+    """h5py filter arguments per data set from ``compression``: None, "gzip" or "lzf" for all, or
+    a mapping of data set names to those (names left out: none); shuffle goes with each."""
+    per_name = compression if isinstance(compression, dict) else dict.fromkeys(_FILTERED, compression)
+    unknown = sorted(set(per_name) - set(_FILTERED))
+    if unknown:
+        raise ValueError(f"compression names unknown data sets {unknown}; known: {list(_FILTERED)}")
+    filters = {}
+    for name, kind in per_name.items():
+        if kind not in (None, "gzip", "lzf"):
+            raise ValueError(f"compression must be None, 'gzip' or 'lzf', got {kind!r}")
+        if kind is not None:
+            filters[name] = {"compression": kind, "shuffle": True}
+            if kind == "gzip" and level is not None:
+                filters[name]["compression_opts"] = int(level)
+    return filters
 
 
 def _json_default(value):

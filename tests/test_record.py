@@ -13,7 +13,7 @@ import h5py
 import numpy as np
 import pytest
 
-from cosim.record import RunFileError, RunWriter, load_run
+from cosim.record import RUN_DATASETS, RunFileError, RunWriter, load_run
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
@@ -329,3 +329,39 @@ def test_a_version_1_file_is_still_read(tmp_path):
     run = load_run(tmp_path / "old.h5")
     assert run.weights_every == 3 and run.weights.shape == (4, len(WEIGHT_NAMES))
     np.testing.assert_array_equal(run.weights_t, run.t)
+
+
+@pytest.mark.parametrize("compression", ["gzip", "lzf", {"weights": "gzip", "sp": "lzf"}])
+def test_compressed_files_hold_the_same_data(tmp_path, compression):
+    rows = random_rows(57, seed=5)
+    with new_writer(tmp_path / "plain.h5", chunk_rows=8, weights_every=3) as writer:
+        write_rows(writer, rows, range(57))
+    with new_writer(tmp_path / "packed.h5", chunk_rows=8, weights_every=3, compression=compression,
+                    compression_level=1) as writer:
+        write_rows(writer, rows, range(57))
+        writer.flush()
+        write_rows(writer, rows, range(3))      # rows after a flush land in a compressed chunk
+    plain, packed = (load_run(tmp_path / name, datasets=RUN_DATASETS) for name in ("plain.h5", "packed.h5"))
+    for name in RUN_DATASETS:
+        np.testing.assert_array_equal(getattr(packed, name)[:len(getattr(plain, name))], getattr(plain, name))
+    with h5py.File(tmp_path / "packed.h5", "r") as f:
+        wanted = compression if isinstance(compression, str) else None
+        assert f["activities"].compression == wanted
+        assert f["weights"].compression == (compression if isinstance(compression, str) else "gzip")
+
+
+def test_compression_names_are_checked(tmp_path):
+    with pytest.raises(ValueError, match="unknown data sets"):
+        new_writer(tmp_path / "x.h5", compression={"weigths": "gzip"})
+    with pytest.raises(ValueError, match="compression must be None"):
+        new_writer(tmp_path / "x.h5", compression="zstd")
+    assert not (tmp_path / "x.h5").exists()
+
+
+def test_wide_data_sets_get_chunks_within_the_chunk_cache(tmp_path):
+    with RunWriter(tmp_path / "w.h5", meta=META, unit_names=UNIT_NAMES,
+                   weight_names=[f"w{i}" for i in range(600)], plant_signal_names=PLANT_NAMES) as writer:
+        pass
+    with h5py.File(tmp_path / "w.h5", "r") as f:
+        assert f["weights"].chunks == (109, 600)      # 256 KiB of float32
+        assert f["activities"].chunks == (500, len(UNIT_NAMES))
