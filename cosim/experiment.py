@@ -101,6 +101,14 @@ def spa_to_m_matrix(net) -> np.ndarray:
     return w
 
 
+def gain_identity(gain_record: dict) -> dict:
+    """What of a run's gain record a resume must match: the multiplier, the mode and the
+    choice's cache key (``cosim.gain``) — not whether the choice was read from the cache this
+    time, nor how long it took."""
+    return {"multiplier": gain_record["multiplier"], "mode": gain_record["mode"],
+            "key": gain_record.get("key")}
+
+
 def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, port_map=None,
               protocol: Protocol | None = None, progress: bool = True, figures: bool = True,
               ablate=frozenset(), plant_parameters=None, stages=DEFAULT_STAGES,
@@ -189,7 +197,7 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
             "ablate": sorted(ablate), "protocol": meta["protocol"],
             "plant": str(Path(fmu_path).resolve()), "plant_guid": plant.model_description.guid,
             "port_map": str(plant.port_map.source), "plant_parameters": plant_parameters,
-            "gain": gain_record, "stages": list(stages)})
+            "gain": gain_identity(gain_record), "stages": list(stages)})
         checkpoint = _checkpoint_to_resume(out_dir, plant, identity) if resume else None
         loop = ClosedLoop(plant, net)
         files = list(dict.fromkeys(stage_file(stage) for stage in stages))

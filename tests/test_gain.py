@@ -153,3 +153,15 @@ def test_bad_gain_values_are_refused_with_their_name(text):
 def test_gain_values_parse():
     assert gain.parse_gain("auto") == "auto" and gain.parse_gain("AUTO") == "auto"
     assert gain.parse_gain("0.7") == 0.7
+
+
+def test_a_resume_matches_the_gain_choice_not_its_cache_hit(choice):
+    """``cosim run --gain auto --resume`` reads the choice from the cache (hit) where the killed
+    run computed it (no hit): the run's identity must not change with that."""
+    from cosim.experiment import gain_identity
+
+    first = {"multiplier": choice.multiplier, "mode": "fixed", **choice.as_dict()}
+    again = {**first, "cache": {**first["cache"], "hit": True}, "seconds": 0.0}
+    assert gain_identity(first) == gain_identity(again)
+    other = {**first, "multiplier": 0.5 * first["multiplier"]}
+    assert gain_identity(other) != gain_identity(first)
