@@ -17,14 +17,14 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from brain import Network, load_config
 from cosim.experiment import START_POSE, loop_config, target_patterns
 from cosim.loop import ClosedLoop
 from cosim.plant import Plant
 from cosim.protocols import build_schedule, load_protocol
 from cosim.record import RunWriter
-
-import numpy as np
 
 
 class TimedPlant:

@@ -13,8 +13,7 @@ import numpy as np
 
 from .config import BrainConfig, ConfigError
 from .kernel import N_PORTS, Model, Rule
-from .spec import (ACT, CHG, DH, IC, LOG, SIGMOID, SOURCE, STATIC, NetworkSpec, UniformWeights,
-                   build_spec)
+from .spec import ACT, CHG, DH, IC, LOG, SIGMOID, SOURCE, STATIC, NetworkSpec, UniformWeights, build_spec
 
 MODEL_CODES = {LOG: int(Model.LOG), SIGMOID: int(Model.SIGMOID), ACT: int(Model.ACT),
                SOURCE: int(Model.SOURCE)}
@@ -133,7 +132,7 @@ def build_network(cfg: BrainConfig, seed: int = 1, *, heterogeneity: bool = True
         populations[pop.name] = np.arange(len(names), len(names) + n)
         names += [f"{pop.name}{i}" for i in range(n)]
 
-        def per_unit(values, default=np.nan):
+        def per_unit(values, default=np.nan, n=n):
             return np.asarray(values, dtype=float) if len(values) else np.full(n, default)
 
         tau, beta, eta = per_unit(pop.tau, 1.0), per_unit(pop.beta), per_unit(pop.eta)

@@ -126,7 +126,7 @@ class RestPose:
                 float(np.linalg.norm(self.hand - self.elbow)))
 
     @classmethod
-    def from_geometry(cls, geometry: dict) -> "RestPose | None":
+    def from_geometry(cls, geometry: dict) -> RestPose | None:
         try:
             s, e, h = (np.asarray(geometry[k], dtype=float) for k in ("shoulder", "elbow", "hand"))
         except (KeyError, TypeError, ValueError):

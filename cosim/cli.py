@@ -50,9 +50,8 @@ def _cmd_build_fmu(args) -> int:
 
 
 def _cmd_demo(args) -> int:
-    from .demo import run_open_loop_demo
-
     from .checkpoint import check_folder_path
+    from .demo import run_open_loop_demo
 
     out = check_folder_path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -23,8 +23,15 @@ import numpy as np
 from brain import Network, load_config
 from brain.config import with_overrides
 
-from .checkpoint import (CHECKPOINT_FILE, ResultsFolderError, holds_run, json_ready,
-                         prepare_results_folder, read_checkpoint, write_checkpoint)
+from .checkpoint import (
+    CHECKPOINT_FILE,
+    ResultsFolderError,
+    holds_run,
+    json_ready,
+    prepare_results_folder,
+    read_checkpoint,
+    write_checkpoint,
+)
 from .loop import ClosedLoop, exchange_hold_compensation
 from .plant import Plant, rest_afferents
 from .protocols import DEFAULT_STAGES, Protocol, build_schedule, check_stages, load_protocol

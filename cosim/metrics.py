@@ -114,8 +114,8 @@ def reach_profiles(run, duration: float = 5.0) -> dict:
     is |d(hand)/dt| by central differences over the whole trajectory (so onset rows use the sample
     before). Returns arrays of shape (n_reaches, n_samples): ``time_s`` (time since onset),
     ``distance_m``, ``speed_m_s``; ``hand_xy`` (n_reaches, n_samples, 2); ``t_axis_s``
-    (n_samples,), the common time axis (median first-row delay + k × row period); ``target_ids``, ``target_xy`` (n_reaches, 2),
-    ``presentation_index`` (n_reaches,).
+    (n_samples,), the common time axis (median first-row delay + k × row period); ``target_ids``,
+    ``target_xy`` (n_reaches, 2), ``presentation_index`` (n_reaches,).
     """
     if not (np.isfinite(duration) and duration > 0):
         raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")

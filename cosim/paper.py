@@ -29,7 +29,6 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-
 from .protocols import DEFAULT_STAGES, MASS_STAGES, PAPER_STAGES, Protocol, load_protocol
 from .sweep import Task, TaskRun, ensure_plant, parse_seeds, run_tasks, seed_table, trial_dir
 
@@ -398,7 +397,9 @@ def _ours(kind: str, trial: dict, mass: dict | None):
     lists for the per-unit measurements."""
     task, analysis = trial.get("task") or {}, trial.get("analysis") or {}
     co, drift = analysis.get("center_out", {}), analysis.get("drift", {})
-    cm = (lambda v: None if v is None else 100 * v)
+    def cm(v):
+        return None if v is None else 100 * v
+
     table = {
         "failed_reaches": lambda: task.get("failed_reaches"),
         "center_out_error": lambda: task.get("center_out_error_cm"),
@@ -676,7 +677,8 @@ def _mass_section(plan: PaperPlan, data: dict) -> list[str]:
              "with R² between .74 and .92; all units in M were significantly tuned; the main axis "
              "ranged between 56 and 61 degrees, and the first jPCA plane captured between 33% "
              "and 58% of the variance\".", "",
-             "| config | stage | error (cm) | paper error (cm) | tuned | R² (orig.) | main axis (orig., deg) | jPCA share (orig.) |",
+             "| config | stage | error (cm) | paper error (cm) | tuned | R² (orig.) | main axis (orig., deg) "
+             "| jPCA share (orig.) |",
              "|---|---|---|---|---|---|---|---|"]
     paper = {row.key: row.paper for row in PAPER_ROWS}
     for config in plan.configs:
@@ -706,7 +708,8 @@ def _fields_section(plan: PaperPlan, data: dict, errors: dict) -> list[str]:
              f"{p.fields_bootstrap_iterations} iterations, significant below the "
              f"{100 * p.fields_bootstrap_level:g} % quantile. The paper reports configuration 1's "
              "cord (C_1, the layout of configurations 1, 2, 3, 5) and configuration 4's.", "",
-             "| config | resting field | γ_global (deg) | paper | shuffled mean (deg) | paper | p | significant | γ_global, resting removed | shuffled, removed | magnitude ratio ‖D(a+b)‖ / ‖D(a) + D(b)‖ |",
+             "| config | resting field | γ_global (deg) | paper | shuffled mean (deg) | paper | p | significant "
+             "| γ_global, resting removed | shuffled, removed | magnitude ratio ‖D(a+b)‖ / ‖D(a) + D(b)‖ |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     if not plan.fields:
         return lines[:2] + ["Not run (--no-fields)."]
@@ -737,7 +740,8 @@ def _ablation_section(plan: PaperPlan, data: dict, t_test, band) -> list[str]:
               "intact reference is the main trials of the same seeds. p: one-sided t-test "
               "(Student), H1 = the ablation raises the value. Paper cells with a σ are checked "
               "against ±2σ.", "",
-              "| removed | config | learned | last-4 error cm: intact → ablated (p) | failed reaches (p) | center-out error cm (p) | paper | inside ±2σ |",
+              "| removed | config | learned | last-4 error cm: intact → ablated (p) | failed reaches (p) "
+              "| center-out error cm (p) | paper | inside ±2σ |",
               "|---|---|---|---|---|---|---|---|"]
     metrics = (("error_last4_cm", lambda t: None if t.get("error_last4_m") is None
                 else 100 * t["error_last4_m"]),

@@ -14,11 +14,11 @@ import math
 import shutil
 import tempfile
 from collections import deque
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Mapping, Sequence
 
 import numpy as np
-from fmpy import extract, read_model_description
+from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
@@ -30,7 +30,6 @@ from fmpy.fmi2 import (
     fmi2Real,
     fmi2True,
 )
-from fmpy import calloc, free
 
 from plant_fmu.build import built_variant, ensure_fmu
 
@@ -139,7 +138,7 @@ class PlantState:
 
     __slots__ = ("_pointer", "time", "_owner")
 
-    def __init__(self, pointer: fmi2FMUstate, time: float, owner: "Plant"):
+    def __init__(self, pointer: fmi2FMUstate, time: float, owner: Plant):
         self._pointer = pointer
         self.time = time
         self._owner = owner
@@ -151,7 +150,7 @@ class _Channel:
 
     __slots__ = ("signals", "labels", "count", "vr", "values", "pointer", "scale", "offset")
 
-    def __init__(self, plant: "Plant", signals: Sequence[Signal]):
+    def __init__(self, plant: Plant, signals: Sequence[Signal]):
         self.signals = tuple(signals)
         self.labels = tuple(s.name if s.name == s.variable else f"{s.name} (FMU {s.variable!r})" for s in signals)
         self.count = len(signals)
@@ -586,7 +585,7 @@ class Plant:
         self._dll.fmi2FreeInstance(self._c)
         self._fmu.freeLibrary()
 
-    def __enter__(self) -> "Plant":
+    def __enter__(self) -> Plant:
         return self
 
     def __exit__(self, *exc) -> None:

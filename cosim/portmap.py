@@ -18,9 +18,9 @@ import math
 import tomllib
 import warnings
 import zipfile
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable
 
 from .paths import MODELS_DIR
 
@@ -89,7 +89,7 @@ class Problem:
 class PlantValidationError(PlantError):
     """The FMU or its port map cannot be used; ``report`` holds every problem found."""
 
-    def __init__(self, report: "PlantReport"):
+    def __init__(self, report: PlantReport):
         self.report = report
         errors = report.errors
         super().__init__(f"{report.fmu_path} with port map {report.port_map_source}: "
@@ -353,7 +353,7 @@ class PlantCapabilities:
     one_instance_per_process: bool = False
 
     @classmethod
-    def from_description(cls, description) -> "PlantCapabilities":
+    def from_description(cls, description) -> PlantCapabilities:
         cs = description.coSimulation
         return cls(can_get_and_set_state=bool(cs.canGetAndSetFMUstate),
                    can_serialize_state=bool(cs.canGetAndSetFMUstate and cs.canSerializeFMUstate),

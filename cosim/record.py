@@ -169,7 +169,7 @@ class RunWriter:
 
     @classmethod
     def reopen(cls, path, *, rows: int, blocks: int, presentations: int, weight_rows: int,
-               chunk_rows: int = 500) -> "RunWriter":
+               chunk_rows: int = 500) -> RunWriter:
         """Continue writing an existing run file as it stood after ``rows`` rows, ``blocks``
         blocks, ``presentations`` presentations and ``weight_rows`` weight rows (a
         checkpoint's :meth:`counts`): anything the file

@@ -32,10 +32,22 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis import (ORIGINAL_WINDOW_S, PAPER, PAPER_WINDOW_S, center_out_target_positions,
-                       center_out_tuning, condition_average_traces, condition_means,
-                       contraction_directions, jpca_analysis, pd_drift_deg, preferred_directions,
-                       reach_means, required_contraction, vector_sum_directions)
+from .analysis import (
+    ORIGINAL_WINDOW_S,
+    PAPER,
+    PAPER_WINDOW_S,
+    center_out_target_positions,
+    center_out_tuning,
+    condition_average_traces,
+    condition_means,
+    contraction_directions,
+    jpca_analysis,
+    pd_drift_deg,
+    preferred_directions,
+    reach_means,
+    required_contraction,
+    vector_sum_directions,
+)
 from .metrics import presentation_rows, reach_profiles
 from .plant import Plant, inverse_kinematics
 from .protocols import Protocol, center_out_targets

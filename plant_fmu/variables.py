@@ -323,9 +323,9 @@ def _arm26_reference_state() -> tuple[list[float], list[tuple[float, float]], li
     fibre = [arm26_musculotendon_length(m, *REFERENCE_POSE) - m.tendon_slack_length for m in ARM26_MUSCLES]
     arms = [(-(m.length_a1_shoulder + 2 * m.length_a2_shoulder * d1), -(m.length_a1_elbow + 2 * m.length_a2_elbow * d2))
             for m in ARM26_MUSCLES]
-    force = [m.max_isometric_force * max(1.0 - ((l / m.optimal_fibre_length - 1.0) / _ARM26_FL_WIDTH) ** 2,
+    force = [m.max_isometric_force * max(1.0 - ((fl / m.optimal_fibre_length - 1.0) / _ARM26_FL_WIDTH) ** 2,
                                          _ARM26_FL_MIN)
-             for m, l in zip(ARM26_MUSCLES, fibre)]
+             for m, fl in zip(ARM26_MUSCLES, fibre)]
     return fibre, arms, force
 
 
@@ -642,7 +642,7 @@ def variables_of(type_: str, variant: str = MODEL_IDENTIFIER) -> list[Variable]:
 def guid(variant: str = MODEL_IDENTIFIER) -> str:
     """A GUID derived from the table, so a binary and a modelDescription.xml of one table match."""
     digest = hashlib.sha256(repr([v.__dict__ for v in table(variant)]).encode()).hexdigest()
-    return "{%s-%s-%s-%s-%s}" % (digest[:8], digest[8:12], digest[12:16], digest[16:20], digest[20:32])
+    return f"{{{digest[:8]}-{digest[8:12]}-{digest[12:16]}-{digest[16:20]}-{digest[20:32]}}}"
 
 
 # --- units: name -> SI base-unit exponents ---------------------------------------------------------
@@ -681,14 +681,14 @@ def model_description_xml(variant: str = MODEL_IDENTIFIER) -> str:
         raise ValueError(f"units without a definition: {unknown}")
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
-        '<fmiModelDescription fmiVersion="2.0" modelName=%s guid=%s'
-        % (quoteattr(info.model_identifier), quoteattr(guid(variant))),
-        '  description=%s' % quoteattr(info.description),
+        f'<fmiModelDescription fmiVersion="2.0" modelName={quoteattr(info.model_identifier)} '
+        f'guid={quoteattr(guid(variant))}',
+        f'  description={quoteattr(info.description)}',
         '  generationTool="plant_fmu.variables" variableNamingConvention="flat" numberOfEventIndicators="0">',
-        '  <CoSimulation modelIdentifier=%s canHandleVariableCommunicationStepSize="true" '
+        f'  <CoSimulation modelIdentifier={quoteattr(info.model_identifier)} '
+        'canHandleVariableCommunicationStepSize="true" '
         'canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="false" '
-        'canInterpolateInputs="false" maxOutputDerivativeOrder="0" providesDirectionalDerivative="false">'
-        % quoteattr(info.model_identifier),
+        'canInterpolateInputs="false" maxOutputDerivativeOrder="0" providesDirectionalDerivative="false">',
         "    <SourceFiles>",
     ]
     lines += [f'      <File name="{name}"/>' for name in c_source_files(variant)]
@@ -814,7 +814,7 @@ def c_tables(variant: str = MODEL_IDENTIFIER) -> str:
         t = type_.lower()
         ctype = "double" if type_ == "Real" else "int"
 
-        def start(v: Variable) -> str:
+        def start(v: Variable, type_: str = type_) -> str:
             if v.start is None:
                 return "0.0" if type_ == "Real" else "0"
             if type_ == "Real":

@@ -4,20 +4,20 @@ import pytest
 
 from cosim.analysis import jpca as jp
 
-J, T, I, DT = 8, 50, 12, 0.01        # 8 conditions, 0.5 s at 10 ms, 12 M units
+J, T, N, DT = 8, 50, 12, 0.01        # 8 conditions, 0.5 s at 10 ms, 12 M units
 
 
 def rotating_population(seed, frequency_hz=1.5, decay_amplitude=0.15, offset=0.3):
     """A rotation in the plane of Q[:, :2], phase 2 pi j / J for condition j, plus decaying
     (non-rotational) components of condition-dependent size in the other 10 dimensions."""
     rng = np.random.default_rng(seed)
-    basis = np.linalg.qr(rng.normal(size=(I, I)))[0]
+    basis = np.linalg.qr(rng.normal(size=(N, N)))[0]
     t = np.arange(T) * DT
     omega = 2 * np.pi * frequency_hz
     phases = 2 * np.pi * np.arange(J) / J
-    sizes = rng.normal(0.0, decay_amplitude, size=(J, I - 2))
-    taus = rng.uniform(0.1, 0.5, size=I - 2)
-    traces = np.empty((J, T, I))
+    sizes = rng.normal(0.0, decay_amplitude, size=(J, N - 2))
+    taus = rng.uniform(0.1, 0.5, size=N - 2)
+    traces = np.empty((J, T, N))
     for j in range(J):
         rotation = (np.outer(np.cos(omega * t + phases[j]), basis[:, 0])
                     + np.outer(np.sin(omega * t + phases[j]), basis[:, 1]))
@@ -42,7 +42,7 @@ def test_pure_rotation_fills_the_first_plane(seed):
 def test_random_walks_put_much_less_variance_in_the_first_plane():
     rotation = jp.jpca_analysis(rotating_population(0)[0], DT).variance_fraction
     for seed in range(5):
-        walks = np.cumsum(np.random.default_rng(seed).normal(size=(J, T, I)), axis=1)
+        walks = np.cumsum(np.random.default_rng(seed).normal(size=(J, T, N)), axis=1)
         result = jp.jpca_analysis(walks, DT)
         assert result.variance_fraction < 0.3 < rotation
         assert result.r2_skew < 0.2          # white increments: no linear dynamics to fit
@@ -82,8 +82,8 @@ def vectorised_skew_lstsq(states, derivatives):
 @pytest.mark.parametrize("rank", [2, 5, 12])
 def test_skew_fit_equals_the_vectorised_minimum_norm_solution(rank):
     rng = np.random.default_rng(rank)
-    states = rng.normal(size=(300, rank)) @ rng.normal(size=(rank, I))
-    derivatives = rng.normal(size=(300, I))
+    states = rng.normal(size=(300, rank)) @ rng.normal(size=(rank, N))
+    derivatives = rng.normal(size=(300, N))
     np.testing.assert_allclose(jp.fit_skew_symmetric(states, derivatives),
                                vectorised_skew_lstsq(states, derivatives), atol=1e-12)
 
@@ -120,4 +120,4 @@ def test_condition_average_traces_window_and_average():
 
 def test_traces_without_differences_between_conditions_are_refused():
     with pytest.raises(ValueError, match="do not differ"):
-        jp.jpca_analysis(np.ones((J, T, I)), DT)
+        jp.jpca_analysis(np.ones((J, T, N)), DT)

@@ -11,9 +11,19 @@ import pytest
 from PIL import Image
 
 from cosim import animate
-from cosim.animate import (HAND_COLOR, AnimationError, ArmAnimation, RestPose, add_animate_parser,
-                           animate_run, arm_track, frame_count, gif_durations_ms,
-                           muscle_attachments, write_run_clips)
+from cosim.animate import (
+    HAND_COLOR,
+    AnimationError,
+    ArmAnimation,
+    RestPose,
+    add_animate_parser,
+    animate_run,
+    arm_track,
+    frame_count,
+    gif_durations_ms,
+    muscle_attachments,
+    write_run_clips,
+)
 from cosim.record import RunWriter, load_run
 
 L1 = L2 = 0.3
@@ -150,7 +160,8 @@ def test_frame_shows_the_hand_where_the_file_says(run):
         # the last recorded row at or before the frame's time (the first row for earlier frames)
         assert row == 0 or track.t[row] <= k / 30 + 1e-9 < track.t[row] + DT
         expected = animation.data_to_pixel(run.hand[row])
-        assert np.linalg.norm(hand_pixel(frame, animation) - expected) <= 2.0, (k, hand_pixel(frame, animation), expected)
+        pixel = hand_pixel(frame, animation)
+        assert np.linalg.norm(pixel - expected) <= 2.0, (k, pixel, expected)
 
 
 @needs_ffmpeg

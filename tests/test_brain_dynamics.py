@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 
 from brain import Network, load_config
-from brain.spec import (ACT, DH, LOG, SIGMOID, SOURCE, NetworkSpec, PopulationSpec,
-                        ProjectionSpec, UniformWeights)
+from brain.spec import ACT, DH, LOG, SIGMOID, SOURCE, NetworkSpec, PopulationSpec, ProjectionSpec, UniformWeights
 
 DATA = np.load(Path(__file__).parent / "data" / "original_open_loop.npz")
 CFG = load_config("spinal")
@@ -139,8 +138,13 @@ def test_normalisation_drives_incoming_and_outgoing_sums_to_w_sum():
     net = _dh_net(lam=0.03, lrate=500.0, n_e=3, n_c=3, init=UniformWeights(0.02, 0.1),
                   w_sum=1.2)
     b = net.built
-    w_in = lambda w: np.array([w[b.post[b.plastic] == u].sum() for u in b.populations["C"]])
-    w_out = lambda w: np.array([w[b.pre[b.plastic] == u].sum() for u in b.populations["E"]])
+
+    def w_in(w):
+        return np.array([w[b.post[b.plastic] == u].sum() for u in b.populations["C"]])
+
+    def w_out(w):
+        return np.array([w[b.pre[b.plastic] == u].sum() for u in b.populations["E"]])
+
     start = net.plastic_weights
     assert np.all(w_in(start) < 0.4)
     _run(net, 500)
@@ -193,7 +197,7 @@ def test_act_climbs_while_the_error_stays_high_and_resets_when_s_p_changes():
     net = _spinal()
     act, chg = net.populations["ACT"][0], net.populations["CHG"][0]
     trace = []
-    for k in range(600):
+    for _ in range(600):
         net.step_block(DATA["aff_table"][0])
         trace.append(net.activities[act])
     trace = np.array(trace)
@@ -201,7 +205,7 @@ def test_act_climbs_while_the_error_stays_high_and_resets_when_s_p_changes():
     assert np.all(np.diff(trace[150:]) > 0) and trace[-1] > 0.3
     net.set_sp_target(DATA["B1_SP"])
     after = []
-    for k in range(30):
+    for _ in range(30):
         net.step_block(DATA["aff_table"][0])
         after.append(net.activities[[act, chg]])
     after = np.array(after)

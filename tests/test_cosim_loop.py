@@ -9,7 +9,7 @@ from brain import Network, load_config
 from cosim.cli import main
 from cosim.experiment import loop_config, target_patterns
 from cosim.loop import ClosedLoop
-from cosim.plant import Plant, PlantError, inverse_kinematics
+from cosim.plant import Plant, inverse_kinematics
 from cosim.protocols import Presentation
 from cosim.record import load_run
 

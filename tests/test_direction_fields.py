@@ -7,7 +7,7 @@ import pytest
 
 from brain import Network, load_config
 from brain.spec import INPUT_UNIT, isolated_cord_spec, spinal_sites
-from cosim.direction_fields import (condition_name, field_conditions, grid_poses, run_condition)
+from cosim.direction_fields import condition_name, field_conditions, grid_poses, run_condition
 from cosim.protocols import load_protocol
 
 # a 3 x 3 grid centred on the rest pose (0, pi/2), 1 s per run: cheap, and the centre point shows
@@ -51,7 +51,9 @@ def test_stimulation_drives_the_cord_and_moves_the_hand_and_the_resting_field_is
     assert np.all(rest["ce_final"][:, 0] < 0.1) and np.all(site0["ce_final"][:, 0] > 0.5)
     # and muscle 0's motoneuron gains over its antagonist's (3), and vice versa: the pair's CI
     # gets I_amp too, so the stimulated site works mostly by inhibiting the antagonist
-    balance = (lambda r: r["alpha_final"][:, 0] - r["alpha_final"][:, 3])
+    def balance(r):
+        return r["alpha_final"][:, 0] - r["alpha_final"][:, 3]
+
     assert np.all(balance(site0) > balance(rest) + 0.03)
     assert np.all(balance(site3) < balance(rest) - 0.03)
     # the hand moves differently at every starting pose (> 4 mm in 1 s)

@@ -11,12 +11,19 @@ import textwrap
 
 import numpy as np
 import pytest
-
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-from cosim.figures import (MAX_PLOT_POINTS, MUSCLE_NAMES, _envelope, arm_geometry,
-                           center_out_figure, make_figures, moving_average,
-                           reach_profiles_figure, training_figure)
+from cosim.figures import (
+    MAX_PLOT_POINTS,
+    MUSCLE_NAMES,
+    _envelope,
+    arm_geometry,
+    center_out_figure,
+    make_figures,
+    moving_average,
+    reach_profiles_figure,
+    training_figure,
+)
 from cosim.record import RunWriter, load_run
 
 CORE_UNITS = ([f"A{i}" for i in range(18)] + [f"S_A{i}" for i in range(6)]
@@ -248,8 +255,7 @@ def test_figures_and_animation_frames_need_no_display(config1_run, tmp_path):
 
 def _paper_figures():
     """Figs. 6-9 of `cosim paper` from small synthetic inputs (two configurations)."""
-    from cosim.paper_figures import (direction_field_figure, jpca_figure, mass_change_figure,
-                                     pd_distribution_figure)
+    from cosim.paper_figures import direction_field_figure, jpca_figure, mass_change_figure, pd_distribution_figure
 
     rng = np.random.default_rng(3)
     pds = [("configuration 1", rng.normal(size=(12, 2)), 60.0),

@@ -6,10 +6,20 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from cosim.linear.margins import (MarginError, closed_loop_poles, disk_margin, era_realization,
-                                  frequency_grid, frequency_response, is_stable, loop_at_a_time,
-                                  markov_parameters, mu_upper_bound, negative_feedback_loop,
-                                  siso_margins, system_margins)
+from cosim.linear.margins import (
+    MarginError,
+    closed_loop_poles,
+    disk_margin,
+    era_realization,
+    frequency_grid,
+    frequency_response,
+    is_stable,
+    loop_at_a_time,
+    markov_parameters,
+    mu_upper_bound,
+    negative_feedback_loop,
+    system_margins,
+)
 
 DT = 1e-3
 

@@ -11,8 +11,14 @@ import control
 import numpy as np
 import pytest
 
-from cosim.linear.margins import (closed_loop_poles, disk_margin, frequency_grid,
-                                  frequency_response, is_stable, mu_upper_bound)
+from cosim.linear.margins import (
+    closed_loop_poles,
+    disk_margin,
+    frequency_grid,
+    frequency_response,
+    is_stable,
+    mu_upper_bound,
+)
 
 slycot = pytest.importorskip("slycot")
 

@@ -6,9 +6,17 @@ import os
 
 import pytest
 
-from cosim.paper import (ABLATIONS, PaperPlan, SHORT_PROTOCOL, add_paper_parser,
-                         applicable_ablations, comparison_rows, main_paper, plan_from_args,
-                         run_paper)
+from cosim.paper import (
+    ABLATIONS,
+    SHORT_PROTOCOL,
+    PaperPlan,
+    add_paper_parser,
+    applicable_ablations,
+    comparison_rows,
+    main_paper,
+    plan_from_args,
+    run_paper,
+)
 from cosim.protocols import load_protocol
 
 PROTOCOL = load_protocol(**{**SHORT_PROTOCOL, "fields_grid_points": 2})

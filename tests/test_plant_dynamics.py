@@ -6,7 +6,6 @@ import math
 import numpy as np
 
 from cosim.plant import Plant
-from plant_fmu.variables import names
 
 ZERO = np.zeros(6)
 FREE_ARM = {"friction_shoulder": 0.0, "friction_elbow": 0.0, "joint_limits": False, "muscle_torques": False,

@@ -4,7 +4,8 @@ Random sequences of: setting the inputs (alpha_0..5, NaN/inf/huge/negative value
 the tunable parameters (m_upper, m_fore, bad values included; and a fixed one, which must be
 refused mid-run), fmi2DoStep with random step sizes (0, negative, tiny, huge, NaN, at a wrong
 time), fmi2Get/Set/FreeFMUstate, serialising and deserialising states (truncated, extended,
-bit-flipped copies and copies with a bad double written anywhere too), fmi2Reset, fmi2Terminate and free/re-instantiate. They run in a worker
+bit-flipped copies and copies with a bad double written anywhere too), fmi2Reset, fmi2Terminate
+and free/re-instantiate. They run in a worker
 subprocess (tests/fmu_fuzz_worker.py) so that a crash is seen as a dead worker and a hang as a
 silent one. The property: no crash, no hang, no fmi2Fatal, and never a non-finite value from
 fmi2GetReal together with fmi2OK (an error status for bad input is fine).
@@ -137,7 +138,8 @@ def worker(request):
     w.close()
 
 
-@settings(max_examples=MAX_EXAMPLES, deadline=None, derandomize=os.environ.get("COSIM_FUZZ_EXAMPLES") is None, database=None,
+@settings(max_examples=MAX_EXAMPLES, deadline=None, derandomize=os.environ.get("COSIM_FUZZ_EXAMPLES") is None,
+          database=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(operations=sequence)
 def test_random_fmi_call_sequences_never_crash_hang_or_return_nan_with_ok(worker, operations):

@@ -95,10 +95,10 @@ def joint_torques(q, tensions, elbow, prox, dist):
 def rhs(_t, x, alpha, legacy=False, joint_limits=True):
     q, qd = x[0:2], x[2:4]
     T, Td, Ts, Ib = x[4:10], x[10:16], x[16:22], x[22:28]
-    l, v, elbow, prox, dist = lengths_velocities(q, qd, legacy)
-    dT = K_SE / B * (K_PE * (l - REST_LENGTHS) + B * v - (1 + K_PE / K_SE) * T + G * alpha)
-    dTd = K_SE_D / B_D * (K_PE_D * (l - 0.8 * REST_LENGTHS) + B_D * v - (1 + K_PE_D / K_SE_D) * Td)
-    dTs = K_SE_S / B_S * (K_PE_S * (l - 0.7 * REST_LENGTHS) + B_S * v - (1 + K_PE_S / K_SE_S) * Ts)
+    lm, v, elbow, prox, dist = lengths_velocities(q, qd, legacy)
+    dT = K_SE / B * (K_PE * (lm - REST_LENGTHS) + B * v - (1 + K_PE / K_SE) * T + G * alpha)
+    dTd = K_SE_D / B_D * (K_PE_D * (lm - 0.8 * REST_LENGTHS) + B_D * v - (1 + K_PE_D / K_SE_D) * Td)
+    dTs = K_SE_S / B_S * (K_PE_S * (lm - 0.7 * REST_LENGTHS) + B_S * v - (1 + K_PE_S / K_SE_S) * Ts)
     dIb = (np.log(np.maximum(T, 0.0) / T0 + 1.0) - Ib) / TAU_IB
     tau = joint_torques(q, T, elbow, prox, dist)
     mu = np.array(MU, dtype=float)
@@ -120,9 +120,9 @@ def rhs(_t, x, alpha, legacy=False, joint_limits=True):
 
 
 def initial_state(q=REFERENCE):
-    l = lengths_velocities(q, (0.0, 0.0))[0]
-    Td = K_SE_D * K_PE_D / (K_SE_D + K_PE_D) * (l - 0.8 * REST_LENGTHS)
-    Ts = K_SE_S * K_PE_S / (K_SE_S + K_PE_S) * (l - 0.7 * REST_LENGTHS)
+    lm = lengths_velocities(q, (0.0, 0.0))[0]
+    Td = K_SE_D * K_PE_D / (K_SE_D + K_PE_D) * (lm - 0.8 * REST_LENGTHS)
+    Ts = K_SE_S * K_PE_S / (K_SE_S + K_PE_S) * (lm - 0.7 * REST_LENGTHS)
     return np.concatenate([q, [0.0, 0.0], np.zeros(6), Td, Ts, np.zeros(6)])
 
 

@@ -7,8 +7,15 @@ import numpy as np
 import pytest
 
 from cosim.plant import forward_kinematics, inverse_kinematics
-from cosim.protocols import (DEFAULT_STAGES, MASS_STAGES, PAPER_STAGES, ProtocolError,
-                             build_schedule, center_out_targets, load_protocol)
+from cosim.protocols import (
+    DEFAULT_STAGES,
+    MASS_STAGES,
+    PAPER_STAGES,
+    ProtocolError,
+    build_schedule,
+    center_out_targets,
+    load_protocol,
+)
 
 
 def test_paper_protocol_durations_match_the_paper():

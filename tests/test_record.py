@@ -360,7 +360,7 @@ def test_compression_names_are_checked(tmp_path):
 
 def test_wide_data_sets_get_chunks_within_the_chunk_cache(tmp_path):
     with RunWriter(tmp_path / "w.h5", meta=META, unit_names=UNIT_NAMES,
-                   weight_names=[f"w{i}" for i in range(600)], plant_signal_names=PLANT_NAMES) as writer:
+                   weight_names=[f"w{i}" for i in range(600)], plant_signal_names=PLANT_NAMES):
         pass
     with h5py.File(tmp_path / "w.h5", "r") as f:
         assert f["weights"].chunks == (109, 600)      # 256 KiB of float32

@@ -15,8 +15,7 @@ from pathlib import Path
 import h5py
 import pytest
 
-from cosim.checkpoint import (CHECKPOINT_FILE, ResultsFolderError, prepare_results_folder,
-                              read_checkpoint)
+from cosim.checkpoint import CHECKPOINT_FILE, ResultsFolderError, prepare_results_folder, read_checkpoint
 from plant_fmu.build import ensure_fmu
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -79,7 +78,7 @@ def killed(fast_protocol, tmp_path_factory) -> tuple[Path, float]:
     copy is kept). A kill that came too late (the simulation was over, only figures were left)
     is tried again with a shorter delay, so the resume always has simulation left to do."""
     moment = random.Random().uniform(0.0, 0.8)
-    for attempt in range(4):
+    for _attempt in range(4):
         out = tmp_path_factory.mktemp("killed") / "run"
         process = cosim("run", "--protocol", fast_protocol, *SHORT, "--out", out, background=True)
         deadline = time.monotonic() + 60

@@ -22,8 +22,15 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .brain_model import BrainModel, LinearisationError, linearise_brain
-from .margins import (closed_loop_poles, disk_margin, frequency_grid, frequency_response,
-                      negative_feedback_loop, singular_values, system_margins)
+from .margins import (
+    closed_loop_poles,
+    disk_margin,
+    frequency_grid,
+    frequency_response,
+    negative_feedback_loop,
+    singular_values,
+    system_margins,
+)
 from .operating import LoopState, OperatingPoint, OperatingPointError, operating_point
 from .plant_id import PlantModel, identify_plant
 

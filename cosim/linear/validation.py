@@ -32,6 +32,7 @@ import numpy as np
 from ..loop import ClosedLoop
 from .operating import LoopState, prepare_hold, slope_scales
 
+
 class ValidationError(RuntimeError):
     """A validation run cannot measure what was asked (the message says why)."""
 
