@@ -15,7 +15,14 @@ dataset             shape               content
 ``target_xy``       (n, 2)              hand target of the current presentation (m)
 ``sp``              (n, 6)              the desired S_P pattern of the current presentation
 ``presentations``   (m,) compound       index, phase, t_start, t_end, target_x, target_y, target_id
+``unit``, ``weight``, ``signal``, ``xy``, ``sp_unit``, ``presentation``: coordinates (below)
 ==================  ==================  ====================================================
+
+Dimension scales: ``t`` and ``weights_t`` are HDF5 dimension scales attached to axis 0 of the
+data sets they time; axis 1 of ``activities``, ``weights``, ``plant``, ``target_xy`` and ``sp``
+has a scale holding its column names (``unit``, ``weight``, ``signal``, ``xy``, ``sp_unit``), and
+``presentations`` has ``presentation`` (the index of each). netCDF-4 tools read these as named
+dimensions with coordinates: ``xarray.open_dataset(path, engine="h5netcdf")`` (docs/cosim.md).
 
 Reading: :func:`load_run` is lazy: it reads ``t``, the presentations and the names, and each
 data set when it is first used (``run.unit("M3")`` one column, ``run.activities`` all of it).
@@ -66,6 +73,15 @@ _PRESENTATION_DTYPE = np.dtype([
     ("target_x", "<f8"), ("target_y", "<f8"), ("target_id", "<i8"),
 ])
 _SP_NAMES = [f"S_P{i}" for i in range(6)]
+# the dimension of each data set's columns: its name (a data set of the column names, attached to
+# the data set's axis 1 as an HDF5 dimension scale) and what it lists
+_COLUMN_DIMS = {
+    "activities": ("unit", "unit names, the columns of activities"),
+    "weights": ("weight", "plastic weight names 'pre->post', the columns of weights"),
+    "plant": ("signal", "plant output names, the columns of plant"),
+    "target_xy": ("xy", "the columns of target_xy"),
+    "sp": ("sp_unit", "S_P unit names, the columns of sp"),
+}
 
 
 class RunFileError(ValueError):
@@ -205,6 +221,8 @@ class RunWriter:
             for name in ("weights_t", "weights"):
                 f[name].resize(weight_rows, axis=0)
             f["presentations"].resize(presentations, axis=0)
+            if "presentation" in f:
+                f["presentation"].resize(presentations, axis=0)
             f.attrs.update(rows_flushed=rows, blocks_flushed=blocks, weight_rows_flushed=weight_rows,
                            presentations_flushed=presentations, closed=False)
             if "error" in f.attrs:
@@ -248,6 +266,16 @@ class RunWriter:
         wt.attrs.update(units="s", columns=_string_array(["t"]),
                         description="simulated time of each weights row (every weights_every "
                                     "blocks)")
+        # HDF5 dimension scales (netCDF-4 dimensions: xarray/h5netcdf, netCDF tools, HDFView):
+        # the time axes and, for the columns, their names as coordinates
+        t.make_scale("t")
+        wt.make_scale("weights_t")
+        scales = {"t": t, "weights_t": wt}
+        for name, (dim, text) in _COLUMN_DIMS.items():
+            scale = f.create_dataset(dim, data=_string_array(columns[name]))
+            scale.attrs.update(description=text, units="-")
+            scale.make_scale(dim)
+            scales[dim] = scale
         for name, width in {**widths, "weights": len(self.weight_names)}.items():
             # A zero-width fixed axis cannot be chunked; let it be resizable instead.
             maxshape = (None, width) if width > 0 else (None, None)
@@ -257,11 +285,19 @@ class RunWriter:
                                   **filters.get(name, {}))
             text, units = descriptions[name]
             ds.attrs.update(description=text, units=units, columns=_string_array(columns[name]))
+            ds.dims[0].attach_scale(scales["weights_t" if name == "weights" else "t"])
+            ds.dims[1].attach_scale(scales[_COLUMN_DIMS[name][0]])
         pres = f.create_dataset("presentations", shape=(0,), maxshape=(None,), chunks=(64,),
                                 dtype=_PRESENTATION_DTYPE)
         pres.attrs.update(description="one record per presentation; a row belongs to a "
                           "presentation when t_start <= t < t_end",
                           units="index, -, s, s, m, m, - (target_id: -1 training, -2 center)")
+        index = f.create_dataset("presentation", shape=(0,), maxshape=(None,), chunks=(64,),
+                                 dtype=np.int64)
+        index.attrs.update(description="index of each presentation (the presentations' field "
+                                       "'index')", units="-")
+        index.make_scale("presentation")
+        pres.dims[0].attach_scale(index)
 
     # -- hot path -------------------------------------------------------------------------------
     def append_block(self, t: float, activities, weights, plant, target_xy, sp) -> None:
@@ -360,10 +396,12 @@ class RunWriter:
             self._pending_weight_rows = 0
         if self._pending_presentations:
             records = np.array(self._pending_presentations, dtype=_PRESENTATION_DTYPE)
-            ds = f["presentations"]
             start = self._presentations_written
-            ds.resize(start + len(records), axis=0)
-            ds[start:] = records
+            for name, values in (("presentations", records), ("presentation", records["index"])):
+                if name in f:   # files written before the dimension scales have no "presentation"
+                    ds = f[name]
+                    ds.resize(start + len(records), axis=0)
+                    ds[start:] = values
             self._presentations_written += len(records)
             self._pending_presentations = []
         f.attrs["rows_flushed"] = self._rows_written

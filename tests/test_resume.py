@@ -13,6 +13,7 @@ import zipfile
 from pathlib import Path
 
 import h5py
+import numpy as np
 import pytest
 
 from cosim.checkpoint import CHECKPOINT_FILE, ResultsFolderError, prepare_results_folder, read_checkpoint
@@ -53,8 +54,11 @@ def reference(fast_protocol, tmp_path_factory) -> Path:
 
 
 def datasets(path: Path) -> dict:
+    """Every data set of a run file; variable-length strings (the column-name coordinates) as
+    fixed-width arrays, whose bytes are their text rather than pointers."""
     with h5py.File(path, "r") as f:
-        return {name: f[name][()] for name in f}
+        return {name: np.array(f[name].asstr()[()], dtype=str) if h5py.check_string_dtype(f[name].dtype)
+                else f[name][()] for name in f}
 
 
 def comparable(summary_path: Path) -> dict:
