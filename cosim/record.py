@@ -374,26 +374,24 @@ class RunWriter:
             raise RuntimeError(f"RunWriter for {self.path} is closed; cannot flush")
         self._write_pending()
 
+    def _append_rows(self, buffers: dict, written: int, n_new: int) -> int:
+        """Append the first ``n_new`` rows of each buffer to its dataset; the new row count."""
+        if n_new:
+            for name, buf in buffers.items():
+                ds = self._file[name]
+                ds.resize(written + n_new, axis=0)
+                ds[written:written + n_new] = buf[:n_new]
+        return written + n_new
+
     def _write_pending(self):
         f = self._file
-        n_new = self._pending_rows
-        if n_new:
-            start, stop = self._rows_written, self._rows_written + n_new
-            for name, buf in self._buffers.items():
-                ds = f[name]
-                ds.resize(stop, axis=0)
-                ds[start:stop] = buf[:n_new]
-            self._rows_written = stop
-            self._pending_rows = 0
-        n_new = self._pending_weight_rows
-        if n_new:
-            start, stop = self._weight_rows_written, self._weight_rows_written + n_new
-            for name, buf in self._weight_buffers.items():
-                ds = f[name]
-                ds.resize(stop, axis=0)
-                ds[start:stop] = buf[:n_new]
-            self._weight_rows_written = stop
-            self._pending_weight_rows = 0
+        self._rows_written = self._append_rows(self._buffers, self._rows_written,
+                                               self._pending_rows)
+        self._pending_rows = 0
+        self._weight_rows_written = self._append_rows(self._weight_buffers,
+                                                      self._weight_rows_written,
+                                                      self._pending_weight_rows)
+        self._pending_weight_rows = 0
         if self._pending_presentations:
             records = np.array(self._pending_presentations, dtype=_PRESENTATION_DTYPE)
             start = self._presentations_written
