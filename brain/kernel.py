@@ -18,9 +18,19 @@ Hot loops index with unsigned integers: numba then skips negative-index wraparou
 from __future__ import annotations
 
 import math
+import os
 from enum import IntEnum
 
 from numba import njit, uint64
+from numba.core import config as numba_config
+
+from cosim.paths import cache_dir  # standard library only: brain/ stays free of FMI and the master
+
+# Compiled kernels are cached across processes in the user cache, not in the source tree or
+# site-packages; an explicit NUMBA_CACHE_DIR wins. Set in the environment (numba re-reads it)
+# and in numba's config, which it read when first imported, maybe before this module.
+os.environ.setdefault("NUMBA_CACHE_DIR", str(cache_dir() / "numba"))
+numba_config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
 
 N_PORTS = 4
 
