@@ -1,6 +1,6 @@
 """Benchmark: what sits in front of a trial with ``--gain auto`` — the loop's operating point,
 its margins, the oscillation onset and the multiplier for the target disk phase margin, for one
-configuration and plant — and, separately, a whole ``cosim.gain.choose_gain`` (margins plus
+configuration and plant — and, separately, a whole ``cosim.linear.gain.choose_gain`` (margins plus
 calibration trials, no cache).
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/bench_linear.py [--config static] [--plant FMU]
@@ -56,7 +56,7 @@ def main() -> None:
     print(f"  total {t5 - t0:.2f} s, {len(search.models)} linearisations "
           f"({(t5 - t1) / len(search.models):.2f} s each)")
     if args.choose:
-        from cosim.gain import choose_gain
+        from cosim.linear.gain import choose_gain
 
         with tempfile.TemporaryDirectory() as cache:
             os.environ["COSIM_CACHE_DIR"] = cache

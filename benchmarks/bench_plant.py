@@ -3,7 +3,7 @@
 Two paths are timed with prebuilt value-reference arrays and preallocated buffers:
   * fmpy   - fmpy's low-level FMU2Slave methods (fmi2SetReal, fmi2DoStep, fmi2GetReal), getting every
              Real output of the FMU;
-  * adapter - cosim.plant.Plant.exchange (raw ctypes functions, 18 afferents) plus Plant.record.
+  * adapter - cosim.core.plant.Plant.exchange (raw ctypes functions, 18 afferents) plus Plant.record.
 The inputs change every exchange (a walk of excitations), so the integrator works as in a closed
 loop. Prints the median over repeats of microseconds per exchange and per simulated second.
 
@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from cosim.plant import Plant
+from cosim.core.plant import Plant
 from plant_fmu.build import ensure_fmu
 
 DT = 0.01

@@ -20,11 +20,11 @@ from pathlib import Path
 import numpy as np
 
 from brain import Network, load_config
-from cosim.experiment import START_POSE, loop_config, target_patterns
-from cosim.loop import ClosedLoop
-from cosim.plant import Plant
-from cosim.protocols import build_schedule, load_protocol
-from cosim.record import RunWriter
+from cosim.core.experiment import START_POSE, loop_config, target_patterns
+from cosim.core.loop import ClosedLoop
+from cosim.core.plant import Plant
+from cosim.core.protocols import build_schedule, load_protocol
+from cosim.core.record import RunWriter
 
 
 class TimedPlant:

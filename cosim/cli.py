@@ -50,8 +50,8 @@ def _cmd_build_fmu(args) -> int:
 
 
 def _cmd_demo(args) -> int:
-    from .checkpoint import check_folder_path
-    from .demo import run_open_loop_demo
+    from .core.checkpoint import check_folder_path
+    from .views.demo import run_open_loop_demo
 
     out = check_folder_path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -69,7 +69,7 @@ def _cmd_info(args) -> int:
 
 
 def _protocol_from_args(args):
-    from .protocols import load_protocol
+    from .core.protocols import load_protocol
 
     overrides = {}
     if args.train_targets is not None:
@@ -86,8 +86,8 @@ def _protocol_from_args(args):
 def _gain_from_args(args, protocol) -> tuple[float, dict | None]:
     """(slope multiplier, how it was chosen) for ``--gain``: a fixed K as given (with the
     one-line instability warning when ``--plant`` is another plant), or ``auto``
-    (``cosim.gain.choose_gain``, cached)."""
-    from .gain import choose_gain, fixed_gain_warning, parse_gain, stderr_report
+    (``cosim.linear.gain.choose_gain``, cached)."""
+    from .linear.gain import choose_gain, fixed_gain_warning, parse_gain, stderr_report
 
     gain = parse_gain(args.gain)
     if gain == "auto":
@@ -105,7 +105,7 @@ def _gain_from_args(args, protocol) -> tuple[float, dict | None]:
 
 
 def _cmd_run(args) -> int:
-    from .experiment import run_trial
+    from .core.experiment import run_trial
 
     protocol = _protocol_from_args(args)
     gain, choice = _gain_from_args(args, protocol)
@@ -118,9 +118,9 @@ def _cmd_run(args) -> int:
     print(json.dumps({**{k: summary.get(k) for k in keys},
                       "gain": summary["gain"]["multiplier"]}, indent=2))
     if args.animate:
-        from .animate import write_run_clips
-        from .experiment import default_out_dir
-        from .record import load_run
+        from .core.experiment import default_out_dir
+        from .core.record import load_run
+        from .views.animate import write_run_clips
 
         out_dir = Path(args.out) if args.out else default_out_dir(summary["config"], args.seed)
         for clip in write_run_clips(load_run(out_dir / "run.h5"), out_dir):
@@ -129,8 +129,8 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    from .checkpoint import check_folder_path
-    from .sweep import parse_seeds, run_sweep, seed_table
+    from .core.checkpoint import check_folder_path
+    from .study.sweep import parse_seeds, run_sweep, seed_table
 
     check_folder_path(args.out)
     configs = [c.strip() for c in args.configs.split(",") if c.strip()]
@@ -167,7 +167,7 @@ def _add_protocol_options(cmd) -> None:
     cmd.add_argument("--gain", default="1",
                      help="slope multiplier K of M and S_A (default 1: the configuration's own "
                           "slopes), or 'auto': chosen from the loop's margins and calibration "
-                          "trials (cosim.gain; cached per configuration, plant and port map)")
+                          "trials (cosim.linear.gain; cached per configuration, plant and port map)")
     cmd.add_argument("--gain-margin-target", type=float, default=None, metavar="DEG",
                      help="disk phase margin that --gain auto aims for (default 10 deg)")
 
@@ -219,13 +219,13 @@ def build_parser() -> argparse.ArgumentParser:
     _add_protocol_options(sweep)
     sweep.set_defaults(func=_cmd_sweep)
 
+    from .core.portmap import add_validate_arguments, main_validate
     from .linear import add_linear_parser
-    from .paper import add_paper_parser
-    from .portmap import add_validate_arguments, main_validate
+    from .study.paper import add_paper_parser
 
     add_paper_parser(sub)
     add_linear_parser(sub)
-    from .animate import add_animate_parser
+    from .views.animate import add_animate_parser
 
     add_animate_parser(sub)
 
@@ -260,13 +260,13 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     # path problems in what the user typed (a folder that is a file, a file without rights)
     errors: list[type[BaseException]] = [FileNotFoundError, NotADirectoryError, FileExistsError,
                                          IsADirectoryError, PermissionError]
-    for module, name in (("brain", "ConfigError"), ("cosim.plant", "PlantError"),
-                         ("cosim.portmap", "PlantValidationError"), ("plant_fmu.build", "BuildError"),
+    for module, name in (("brain", "ConfigError"), ("cosim.core.plant", "PlantError"),
+                         ("cosim.core.portmap", "PlantValidationError"), ("plant_fmu.build", "BuildError"),
                          ("cosim.linear.brain_model", "LinearisationError"),
-                         ("cosim.protocols", "ProtocolError"), ("cosim.loop", "CoSimulationError"),
-                         ("cosim.gain", "GainError"), ("cosim.animate", "AnimationError"),
-                         ("cosim.checkpoint", "ResultsFolderError"), ("cosim.record", "RunFileError"),
-                         ("cosim.sweep", "SeedListError")):
+                         ("cosim.core.protocols", "ProtocolError"), ("cosim.core.loop", "CoSimulationError"),
+                         ("cosim.linear.gain", "GainError"), ("cosim.views.animate", "AnimationError"),
+                         ("cosim.core.checkpoint", "ResultsFolderError"), ("cosim.core.record", "RunFileError"),
+                         ("cosim.study.sweep", "SeedListError")):
         try:
             errors.append(getattr(__import__(module, fromlist=[name]), name))
         except (ImportError, AttributeError):

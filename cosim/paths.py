@@ -12,7 +12,7 @@ brain) import it without pulling in the master.
   ``$XDG_CACHE_HOME/cosim/fmu``, else ``~/.cache/cosim/fmu`` (never inside site-packages).
 
 Environment variables are read when a module first asks (the module constants of brain.config,
-plant_fmu.build, cosim.portmap and cosim.protocols are fixed at import).
+plant_fmu.build, cosim.core.portmap and cosim.core.protocols are fixed at import).
 """
 from __future__ import annotations
 

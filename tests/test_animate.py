@@ -1,4 +1,4 @@
-"""cosim.animate on small synthetic runs with consistent arm kinematics: frame counts and
+"""cosim.views.animate on small synthetic runs with consistent arm kinematics: frame counts and
 durations of MP4 and GIF, decoding, the hand drawn where the file says it is, muscle geometry
 rebuilt from the rest pose, the fallbacks, the two clips and the one-line errors."""
 from __future__ import annotations
@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from cosim import animate
-from cosim.animate import (
+from cosim.core.record import RunWriter, load_run
+from cosim.views import animate
+from cosim.views.animate import (
     HAND_COLOR,
     AnimationError,
     ArmAnimation,
@@ -24,7 +25,6 @@ from cosim.animate import (
     muscle_attachments,
     write_run_clips,
 )
-from cosim.record import RunWriter, load_run
 
 L1 = L2 = 0.3
 # arm6's rest pose q = (0, pi/2) and insertion points (notes 1.2), and the segments carrying them

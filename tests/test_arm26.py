@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from cosim.plant import Plant, PlantError, rest_afferents, validate_plant
-from cosim.portmap import PORTMAP_DIR, default_port_map_path
-from cosim.protocols import center_out_targets, load_protocol
+from cosim.core.plant import Plant, PlantError, rest_afferents, validate_plant
+from cosim.core.portmap import PORTMAP_DIR, default_port_map_path
+from cosim.core.protocols import center_out_targets, load_protocol
 from plant_fmu import memcheck, variables
 from plant_fmu.build import ensure_fmu, variant_fmu_path
 

@@ -176,7 +176,7 @@ def test_an_overlay_may_name_a_base_file_and_add_a_table(tmp_path):
 
 
 def test_paper_variant_adds_the_as_run_rows_beside_the_text_rows():
-    from cosim.paper import config_number, with_variant
+    from cosim.study.paper import config_number, with_variant
 
     assert with_variant(("spinal", "static", "mixed"), "as-run") == (
         "spinal", "static", "static@as-run", "mixed", "mixed@as-run")

@@ -117,7 +117,7 @@ def test_a_user_error_is_one_line(build, expected, forbidden, tmp_path, capsys, 
 
 
 def test_the_hint_for_our_own_fmu_is_to_rebuild_it():
-    from cosim.plant import _fmu_hint
+    from cosim.core.plant import _fmu_hint
 
     assert "cosim build-fmu --force" in _fmu_hint(ensure_fmu())
     assert "build-fmu" not in _fmu_hint(Path("elsewhere/arm6.fmu"))

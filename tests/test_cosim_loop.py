@@ -7,11 +7,11 @@ import pytest
 
 from brain import Network, load_config
 from cosim.cli import main
-from cosim.experiment import loop_config, target_patterns
-from cosim.loop import ClosedLoop
-from cosim.plant import Plant, inverse_kinematics
-from cosim.protocols import Presentation
-from cosim.record import load_run
+from cosim.core.experiment import loop_config, target_patterns
+from cosim.core.loop import ClosedLoop
+from cosim.core.plant import Plant, inverse_kinematics
+from cosim.core.protocols import Presentation
+from cosim.core.record import load_run
 
 START = (0.0, math.pi / 2)
 
@@ -105,7 +105,7 @@ def test_broken_fmu_is_a_clear_error(tmp_path, capsys):
 
 
 def test_exchange_hold_compensation_makes_the_mean_delay_the_papers():
-    from cosim.loop import CoSimulationError, exchange_hold_compensation
+    from cosim.core.loop import CoSimulationError, exchange_hold_compensation
     assert exchange_hold_compensation(0.020, 0.010) == pytest.approx(0.015)
     cfg = loop_config(load_config("spinal"))
     assert cfg["delays"]["afferent"] == pytest.approx(0.015) and cfg["delays"]["motor"] == pytest.approx(0.015)

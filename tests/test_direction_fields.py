@@ -7,8 +7,8 @@ import pytest
 
 from brain import Network, load_config
 from brain.spec import INPUT_UNIT, isolated_cord_spec, spinal_sites
-from cosim.direction_fields import condition_name, field_conditions, grid_poses, run_condition
-from cosim.protocols import load_protocol
+from cosim.core.protocols import load_protocol
+from cosim.study.direction_fields import condition_name, field_conditions, grid_poses, run_condition
 
 # a 3 x 3 grid centred on the rest pose (0, pi/2), 1 s per run: cheap, and the centre point shows
 # the resting field at rest

@@ -1,4 +1,4 @@
-"""cosim.figures on synthetic runs: files written, panels drawn, phases absent, config-4 units."""
+"""cosim.views.figures on synthetic runs: files written, panels drawn, phases absent, config-4 units."""
 from __future__ import annotations
 
 import logging
@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-from cosim.figures import (
+from cosim.core.record import RunWriter, load_run
+from cosim.views.figures import (
     MAX_PLOT_POINTS,
     MUSCLE_NAMES,
     _envelope,
@@ -24,7 +25,6 @@ from cosim.figures import (
     reach_profiles_figure,
     training_figure,
 )
-from cosim.record import RunWriter, load_run
 
 CORE_UNITS = ([f"A{i}" for i in range(18)] + [f"S_A{i}" for i in range(6)]
               + [f"S_P{i}" for i in range(6)] + [f"S_PA{i}" for i in range(12)]
@@ -147,7 +147,7 @@ def test_config4_units_draw_the_synergy_pair(tmp_path):
 
 def test_run_without_center_out_skips_figures_3_and_4(tmp_path, caplog):
     run = synthetic_run(tmp_path / "run.h5", reps=0)
-    with caplog.at_level(logging.WARNING, logger="cosim.figures"):
+    with caplog.at_level(logging.WARNING, logger="cosim.views.figures"):
         paths = make_figures(run, tmp_path / "figs")
     assert [p.name for p in paths] == ["fig2_training.png"]
     skipped = " ".join(r.getMessage() for r in caplog.records)
@@ -156,7 +156,7 @@ def test_run_without_center_out_skips_figures_3_and_4(tmp_path, caplog):
 
 def test_run_without_training_skips_figure_2(tmp_path, caplog):
     run = synthetic_run(tmp_path / "run.h5", n_train=0, reps=1)
-    with caplog.at_level(logging.WARNING, logger="cosim.figures"):
+    with caplog.at_level(logging.WARNING, logger="cosim.views.figures"):
         paths = make_figures(run, tmp_path / "figs")
     assert [p.name for p in paths] == ["fig3_center_out.png", "fig4_reach_profiles.png"]
     assert "no training presentations" in caplog.text
@@ -239,9 +239,9 @@ def test_figures_and_animation_frames_need_no_display(config1_run, tmp_path):
     and pyplot (which would pick a GUI backend) is never imported."""
     script = textwrap.dedent(f"""
         import sys
-        from cosim.record import load_run
-        from cosim.figures import make_figures
-        from cosim.animate import ArmAnimation, arm_track
+        from cosim.core.record import load_run
+        from cosim.views.figures import make_figures
+        from cosim.views.animate import ArmAnimation, arm_track
         run = load_run({str(config1_run.path)!r})
         assert len(make_figures(run, {str(tmp_path)!r})) == 3
         assert ArmAnimation(arm_track(run, 0.0, 1.0), t_from=0.0, n_frames=2).frame(1).shape[2] == 3
@@ -255,7 +255,12 @@ def test_figures_and_animation_frames_need_no_display(config1_run, tmp_path):
 
 def _paper_figures():
     """Figs. 6-9 of `cosim paper` from small synthetic inputs (two configurations)."""
-    from cosim.paper_figures import direction_field_figure, jpca_figure, mass_change_figure, pd_distribution_figure
+    from cosim.study.paper_figures import (
+        direction_field_figure,
+        jpca_figure,
+        mass_change_figure,
+        pd_distribution_figure,
+    )
 
     rng = np.random.default_rng(3)
     pds = [("configuration 1", rng.normal(size=(12, 2)), 60.0),

@@ -1,4 +1,4 @@
-"""``--gain auto`` (cosim.gain) on a case whose answer is known: the static network on arm6, whose
+"""``--gain auto`` (cosim.linear.gain) on a case whose answer is known: the static network on arm6, whose
 oscillation onset k* = 0.873 (0.64 Hz) was validated against the co-simulation to 0.2 % and
 whose 10° disk phase margin lies at k = 0.748 (docs/linear.md §4-5).
 
@@ -13,10 +13,10 @@ import zipfile
 import numpy as np
 import pytest
 
-from cosim import gain
+from cosim.core.protocols import load_protocol
+from cosim.linear import gain
 from cosim.linear.operating import new_loop
 from cosim.linear.validation import hold
-from cosim.protocols import load_protocol
 
 SHORT = dict(training_targets=2, training_presentation_s=10.0, center_out_repetitions=1)
 KNOWN_10DEG = 0.748          # static on arm6, docs/linear.md §5
@@ -158,7 +158,7 @@ def test_gain_values_parse():
 def test_a_resume_matches_the_gain_choice_not_its_cache_hit(choice):
     """``cosim run --gain auto --resume`` reads the choice from the cache (hit) where the killed
     run computed it (no hit): the run's identity must not change with that."""
-    from cosim.experiment import gain_identity
+    from cosim.core.experiment import gain_identity
 
     first = {"multiplier": choice.multiplier, "mode": "fixed", **choice.as_dict()}
     again = {**first, "cache": {**first["cache"], "hit": True}, "seconds": 0.0}

@@ -8,9 +8,9 @@ import sys
 
 import numpy as np
 
-from cosim.figures import make_figures
-from cosim.metrics import summarize
-from cosim.record import RUN_DATASETS, RunWriter, load_run
+from cosim.core.metrics import summarize
+from cosim.core.record import RUN_DATASETS, RunWriter, load_run
+from cosim.views.figures import make_figures
 
 
 def small_run(path, n=300):

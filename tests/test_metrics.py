@@ -1,4 +1,4 @@
-"""cosim.metrics on constructed runs whose answers are known (written through RunWriter)."""
+"""cosim.core.metrics on constructed runs whose answers are known (written through RunWriter)."""
 from __future__ import annotations
 
 import json
@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from cosim.metrics import presentation_errors, reach_profiles, summarize
-from cosim.record import RunWriter, load_run
+from cosim.core.metrics import presentation_errors, reach_profiles, summarize
+from cosim.core.record import RunWriter, load_run
 
 ROWS_PER_S = 100  # 10 ms rows; times are k / 100 so presentation boundaries fall exactly on rows
 # float32 storage of positions ~0.6 m: resolution ~4e-8 m, so 1e-6 m is a safe equality tolerance

@@ -106,7 +106,7 @@ def _installed_python(site: Path, cwd: Path, code: str, **env) -> dict:
 
 
 _WHERE = """
-import json, brain, cosim, cosim.paths as p, plant_fmu.build as b, cosim.portmap as pm, cosim.protocols as pr
+import json, brain, cosim, cosim.paths as p, plant_fmu.build as b, cosim.core.portmap as pm, cosim.core.protocols as pr
 from brain import load_config
 cfg = load_config("spinal")
 print(json.dumps({"cosim": cosim.__file__, "brain": brain.__file__, "checkout": p.in_checkout(),

@@ -6,7 +6,8 @@ import os
 
 import pytest
 
-from cosim.paper import (
+from cosim.core.protocols import load_protocol
+from cosim.study.paper import (
     ABLATIONS,
     SHORT_PROTOCOL,
     PaperPlan,
@@ -17,7 +18,6 @@ from cosim.paper import (
     plan_from_args,
     run_paper,
 )
-from cosim.protocols import load_protocol
 
 PROTOCOL = load_protocol(**{**SHORT_PROTOCOL, "fields_grid_points": 2})
 

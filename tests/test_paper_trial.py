@@ -1,5 +1,5 @@
 """One trial with the stages after center-out: files per stage, the mass change taking effect
-mid-run, and the per-trial analyses (cosim.trial_analysis)."""
+mid-run, and the per-trial analyses (cosim.study.trial_analysis)."""
 import json
 
 import numpy as np
@@ -7,10 +7,10 @@ import pytest
 
 from brain import Network, load_config
 from brain.spec import MIXING_R
-from cosim.experiment import run_trial, spa_to_m_matrix
-from cosim.paper import SHORT_PROTOCOL
-from cosim.protocols import PAPER_STAGES, load_protocol
-from cosim.record import load_run
+from cosim.core.experiment import run_trial, spa_to_m_matrix
+from cosim.core.protocols import PAPER_STAGES, load_protocol
+from cosim.core.record import load_run
+from cosim.study.paper import SHORT_PROTOCOL
 
 SHORT = load_protocol(**SHORT_PROTOCOL)
 LIGHT = ("training", "center_out", "light")

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.plant import AFFERENT_NAMES, Plant, inverse_kinematics, rest_afferents
+from cosim.core.plant import AFFERENT_NAMES, Plant, inverse_kinematics, rest_afferents
 from plant_fmu.variables import names
 
 G_IA = np.array([7.5, 25, 25, 7.5, 27.5, 27.5])

@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from cosim.plant import Plant
+from cosim.core.plant import Plant
 
 ZERO = np.zeros(6)
 FREE_ARM = {"friction_shoulder": 0.0, "friction_elbow": 0.0, "joint_limits": False, "muscle_torques": False,

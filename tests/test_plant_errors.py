@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from cosim.plant import Plant, PlantError
+from cosim.core.plant import Plant, PlantError
 from plant_fmu import memcheck
 from plant_fmu.build import variant_fmu_path
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.plant import Plant, forward_kinematics, inverse_kinematics
+from cosim.core.plant import Plant, forward_kinematics, inverse_kinematics
 from plant_fmu.variables import names
 
 NOTES_REST_LENGTHS = [0.30017, 0.10050, 0.10050, 0.30017, 0.09055, 0.10050]

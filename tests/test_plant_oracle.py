@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from cosim.plant import AFFERENT_NAMES, Plant
+from cosim.core.plant import AFFERENT_NAMES, Plant
 
 L1 = L2 = 0.3
 M1 = M2 = 1.0

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim.plant import Plant, PlantError
+from cosim.core.plant import Plant, PlantError
 
 RNG = np.random.default_rng(11)
 PATTERN = RNG.uniform(0.0, 0.5, size=(60, 6))

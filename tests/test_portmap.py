@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from cosim.cli import main as cosim_main
-from cosim.plant import Plant, PlantError, PlantValidationError, PlantWarning, rest_afferents, validate_plant
-from cosim.portmap import (
+from cosim.core.plant import Plant, PlantError, PlantValidationError, PlantWarning, rest_afferents, validate_plant
+from cosim.core.portmap import (
     AFFERENT_NAMES,
     DEFAULT_PORT_MAP,
     INPUT_NAMES,

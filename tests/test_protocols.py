@@ -6,8 +6,8 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from cosim.plant import forward_kinematics, inverse_kinematics
-from cosim.protocols import (
+from cosim.core.plant import forward_kinematics, inverse_kinematics
+from cosim.core.protocols import (
     DEFAULT_STAGES,
     MASS_STAGES,
     PAPER_STAGES,

@@ -1,4 +1,4 @@
-"""cosim.record: the results file round trip, decimation, crash safety (a real SIGKILL) and errors."""
+"""cosim.core.record: the results file round trip, decimation, crash safety (a real SIGKILL) and errors."""
 from __future__ import annotations
 
 import json
@@ -13,7 +13,7 @@ import h5py
 import numpy as np
 import pytest
 
-from cosim.record import RUN_DATASETS, RunFileError, RunWriter, load_run
+from cosim.core.record import RUN_DATASETS, RunFileError, RunWriter, load_run
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
@@ -155,7 +155,7 @@ def test_run_without_plastic_weights(tmp_path):
 _KILLED_WRITER = textwrap.dedent("""
     import sys, time
     import numpy as np
-    from cosim.record import RunWriter
+    from cosim.core.record import RunWriter
     n_units, path = 8, sys.argv[1]
     def row(k):  # every value encodes its block index, so the reader can check them
         return (0.01 * k, k + np.arange(n_units) / 10, np.full(3, -k), np.full(2, 2 * k),
@@ -215,7 +215,7 @@ def test_writer_killed_with_sigkill_leaves_file_readable_up_to_last_flush(tmp_pa
 _FREE_RUNNING_WRITER = textwrap.dedent("""
     import sys
     import numpy as np
-    from cosim.record import RunWriter
+    from cosim.core.record import RunWriter
     w = RunWriter(sys.argv[1], meta={}, unit_names=[f"u{i}" for i in range(74)],
                   weight_names=[f"w{i}" for i in range(600)],
                   plant_signal_names=["hand_x", "hand_y"], chunk_rows=100)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from test_record import PLANT_NAMES, PRESENTATIONS, UNIT_NAMES, WEIGHT_NAMES, new_writer, random_rows, write_rows
 
-from cosim.record import RunWriter, load_run
+from cosim.core.record import RunWriter, load_run
 
 xr = pytest.importorskip("xarray")
 pytest.importorskip("h5netcdf")

@@ -16,7 +16,7 @@ import h5py
 import numpy as np
 import pytest
 
-from cosim.checkpoint import CHECKPOINT_FILE, ResultsFolderError, prepare_results_folder, read_checkpoint
+from cosim.core.checkpoint import CHECKPOINT_FILE, ResultsFolderError, prepare_results_folder, read_checkpoint
 from plant_fmu.build import ensure_fmu
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from brain import Network, load_config
-from cosim.loop import ClosedLoop
-from cosim.plant import Plant, rest_afferents, validate_plant
-from cosim.protocols import center_out_targets, load_protocol
+from cosim.core.loop import ClosedLoop
+from cosim.core.plant import Plant, rest_afferents, validate_plant
+from cosim.core.protocols import center_out_targets, load_protocol
 from plant_fmu import variables
 from plant_fmu.build import BuildError, build_fmu, ensure_fmu, variant_fmu_path
 

@@ -4,8 +4,8 @@ import re
 
 import pytest
 
-from cosim.protocols import load_protocol
-from cosim.sweep import DONE_FILE, SeedListError, parse_seeds, run_sweep, seed_table, trial_dir
+from cosim.core.protocols import load_protocol
+from cosim.study.sweep import DONE_FILE, SeedListError, parse_seeds, run_sweep, seed_table, trial_dir
 
 SHORT = dict(training_targets=1, training_presentation_s=2.0, center_out_repetitions=1,
              center_out_hold_s=0.5)
@@ -58,8 +58,8 @@ def test_sweep_on_local_cluster_and_resume(tmp_path, capsys):
 def test_run_tasks_keeps_going_past_a_failed_task(tmp_path):
     from dataclasses import asdict
 
-    from cosim.direction_fields import condition_task
-    from cosim.sweep import Task, run_tasks
+    from cosim.study.direction_fields import condition_task
+    from cosim.study.sweep import Task, run_tasks
 
     fields = asdict(load_protocol(fields_grid_points=2, fields_duration_s=0.1))
 
@@ -79,7 +79,7 @@ def test_run_tasks_keeps_going_past_a_failed_task(tmp_path):
 
 
 def test_workers_must_be_at_least_one(tmp_path):
-    from cosim.sweep import Task, run_tasks
+    from cosim.study.sweep import Task, run_tasks
 
     task = Task("t", dict, (), tmp_path / "t.json")
     for workers in (0, -1):

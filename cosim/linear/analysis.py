@@ -2,7 +2,7 @@
 the slope multiplier at which it loses stability, and the multiplier for a target phase margin.
 
 P: the identified plant (``plant_id``), B: the lifted brain (``brain_model``, reduced by ERA),
-z⁻¹: the plant holds the brain's output of the previous exchange (``cosim.loop``). The loop is
+z⁻¹: the plant holds the brain's output of the previous exchange (``cosim.core.loop``). The loop is
 closed with a + sign in the co-simulation (u = z⁻¹BP u), hence the minus sign for
 python-control's negative-feedback convention; the closed-loop poles are those of the
 co-simulation's linearisation at the 10 ms exchange.
@@ -122,7 +122,7 @@ class GainSearch:
 
     ``drift_hz`` > 0 restricts the search to oscillations: poles slower than ``drift_hz`` are
     left out of the radius (``LoopModel.oscillatory_radius``) and frequencies below it out of
-    the disk margin (used by ``cosim.gain`` for untrained networks, which drift).
+    the disk margin (used by ``cosim.linear.gain`` for untrained networks, which drift).
     """
     start: LoopState
     target_xy: tuple = (0.3, 0.3)

@@ -70,7 +70,7 @@ def add_linear_parser(subparsers):
 
 def main_linear(args) -> int:
     """Run the analysis described by parsed ``args`` (see :func:`add_linear_parser`)."""
-    from ..jsonsafe import json_ready
+    from ..core.jsonsafe import json_ready
     from .analysis import GainSearch, margins_report
     from .brain_model import LinearisationError
     from .operating import new_loop, slope_scales, train

@@ -28,10 +28,10 @@ import numpy as np
 
 from brain import Network, load_config
 
-from ..experiment import START_POSE, loop_config, target_patterns
-from ..loop import ClosedLoop
-from ..plant import Plant
-from ..protocols import Presentation, build_schedule, load_protocol
+from ..core.experiment import START_POSE, loop_config, target_patterns
+from ..core.loop import ClosedLoop
+from ..core.plant import Plant
+from ..core.protocols import Presentation, build_schedule, load_protocol
 from .brain_model import LinearisationError
 
 DAMPING_STEPS = (10.0, 30.0, 100.0)
@@ -74,7 +74,7 @@ class LoopPlant:
         self.steps: list[float] = []
         self.damping = 0.0
 
-    # --- the master's interface (cosim.loop.ClosedLoop)
+    # --- the master's interface (cosim.core.loop.ClosedLoop)
     def afferents(self):
         return self.plant.afferents()
 
@@ -136,7 +136,7 @@ class LoopState:
 
 def new_loop(config="static", seed: int = 1, *, pose=None, plant_path=None, port_map=None,
              force_replay: bool = False) -> LoopState:
-    """A fresh brain (``loop_config``: the exchange-hold delay compensation of ``cosim.loop``)
+    """A fresh brain (``loop_config``: the exchange-hold delay compensation of ``cosim.core.loop``)
     and plant at rest at ``pose`` (joint angles; default the start pose)."""
     cfg = loop_config(load_config(config))
     plant = LoopPlant(plant_path, port_map, start_pose=START_POSE if pose is None else tuple(pose),

@@ -1,5 +1,5 @@
 """PNG plots of a linearised loop (Agg on ``matplotlib.figure.Figure``, no pyplot, as
-``cosim.figures``): Bode and Nyquist of the loop-at-a-time gains, singular values of L, the
+``cosim.views.figures``): Bode and Nyquist of the loop-at-a-time gains, singular values of L, the
 closed-loop poles in the z-plane, and the spectral radius against the slope multiplier."""
 from __future__ import annotations
 

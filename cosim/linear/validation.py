@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..loop import ClosedLoop
+from ..core.loop import ClosedLoop
 from .operating import LoopState, prepare_hold, slope_scales
 
 

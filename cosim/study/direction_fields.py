@@ -27,10 +27,10 @@ import numpy as np
 from brain import Network, load_config
 from brain.spec import INPUT_UNIT, isolated_cord_spec, spinal_sites
 
-from .analysis import additivity, additivity_bootstrap
-from .loop import ClosedLoop
-from .plant import Plant
-from .protocols import Protocol
+from ..analysis import additivity, additivity_bootstrap
+from ..core.loop import ClosedLoop
+from ..core.plant import Plant
+from ..core.protocols import Protocol
 
 
 def grid_poses(protocol: Protocol) -> list[tuple[float, float]]:
@@ -61,7 +61,7 @@ def run_condition(config, sites, protocol: Protocol, *, seed: int = 1, plant_pat
     start and final hand positions, the displacements (n_grid, 2) and, at the end of each run,
     the activities of the α units and of the stimulated sites' CE and CI units.
     """
-    from .experiment import loop_config
+    from ..core.experiment import loop_config
 
     cfg = loop_config(load_config(config))
     ce, ci, n_sites = spinal_sites(cfg)

@@ -245,7 +245,7 @@ class RunWriter:
             "weights_every": self.weights_every, "weight_row_dt": self.weights_every * self.block_dt,
             "rows_flushed": 0, "blocks_flushed": 0, "presentations_flushed": 0,
             "weight_rows_flushed": 0, "closed": False,
-            "description": "Results of one co-simulation run; load with cosim.record.load_run(path).",
+            "description": "Results of one co-simulation run; load with cosim.core.record.load_run(path).",
         })
         columns = {"activities": self.unit_names, "weights": self.weight_names,
                    "plant": self.plant_signal_names, "target_xy": ["x", "y"], "sp": _SP_NAMES}

@@ -1,5 +1,5 @@
 """The plant FMU adapter: one :class:`Plant` is one instance of a plant FMU (default
-``models/arm6.fmu``) seen through its port map (:mod:`cosim.portmap`).
+``models/arm6.fmu``) seen through its port map (:mod:`cosim.core.portmap`).
 
 The hot path (:meth:`Plant.exchange`) calls the FMU's C functions through fmpy's ctypes bindings
 with value-reference arrays and numpy buffers built once from the port map, so one 10 ms exchange
@@ -169,7 +169,7 @@ class Plant:
 
     ``fmu_path``: the FMU (None: ``models/arm6.fmu``; ``models/arm6.fmu`` and
     ``models/arm6_alt.fmu`` are built first when missing or stale). ``port_map``: a TOML path or a
-    :class:`~cosim.portmap.PortMap` (None: ``models/portmaps/<FMU name>.toml`` if it exists, else
+    :class:`~cosim.core.portmap.PortMap` (None: ``models/portmaps/<FMU name>.toml`` if it exists, else
     the arm6 map). The FMU is validated against the map first (:func:`validate_plant`); problems
     raise :class:`PlantValidationError` listing all of them, minor ones are :class:`PlantWarning`.
 
@@ -178,7 +178,7 @@ class Plant:
     initial pose through the map's ``geometry.start_pose`` parameters (None: the FMU's own start
     values); arm6's bag fibres start at their resting steady state there, tensions and Ib at 0.
 
-    ``capabilities`` (:class:`~cosim.portmap.PlantCapabilities`) says what the FMU can do:
+    ``capabilities`` (:class:`~cosim.core.portmap.PlantCapabilities`) says what the FMU can do:
     callers pick their fallback from it (``cosim linear`` without ``can_get_and_set_state``).
     """
 

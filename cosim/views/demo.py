@@ -11,7 +11,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from cosim.plant import Plant
+from cosim.core.plant import Plant
 
 DT = 0.01
 #: (name, excitation of muscles 0..5) held for one segment each; cycled over the duration.

@@ -26,7 +26,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .metrics import LEARNED_BELOW_M, hand_target_distance, reach_profiles
+from ..core.metrics import LEARNED_BELOW_M, hand_target_distance, reach_profiles
 
 log = logging.getLogger(__name__)
 

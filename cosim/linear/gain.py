@@ -19,7 +19,7 @@ loop was stable but close to the onset of oscillations (Appendix "Gain and oscil
    k = 1, but its cycle exists from k = 1.13, docs/linear.md §4): no linearisation at rest sees
    that. So trials of the protocol (training and center-out) run with the seeds
    :data:`CALIBRATION_SEEDS`, first at the margins' k, then at :data:`STEP` times it, and so
-   on: a try passes when every seed learns (``cosim.metrics``) and the hand holds still at the
+   on: a try passes when every seed learns (``cosim.core.metrics``) and the hand holds still at the
    end of the holds of the second half of center-out (median peak-to-peak over their last 2 s
    below :data:`OSCILLATION_LIMIT_M`). The gain goes down while the tries fail, and past the
    first passing try while each one passes and reaches clearly better (mean center-out error
@@ -52,7 +52,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .jsonsafe import json_ready
+from ..core.jsonsafe import json_ready
 
 DEFAULT_MARGIN_DEG = 10.0
 """Target multiloop disk phase margin (deg). 10° is the margin at which the static network on
@@ -122,7 +122,7 @@ class GainChoice:
 def cache_dir() -> Path:
     """Where gain choices are cached: ``gain/`` in the user cache (``cosim.paths.cache_dir``:
     ``$COSIM_CACHE_DIR``, else ``$XDG_CACHE_HOME/cosim``, else ``~/.cache/cosim``)."""
-    from .paths import cache_dir as user_cache
+    from ..paths import cache_dir as user_cache
 
     return user_cache() / "gain"
 
@@ -159,10 +159,10 @@ def choose_gain(config="spinal", *, plant_path=None, port_map=None, protocol=Non
     ablations, so an ablation changes only what it removes)."""
     from brain import load_config
 
-    from .experiment import loop_config
-    from .linear.operating import OperatingPointError
-    from .plant import Plant
-    from .protocols import load_protocol
+    from ..core.experiment import loop_config
+    from ..core.plant import Plant
+    from ..core.protocols import load_protocol
+    from .operating import OperatingPointError
 
     margin_deg = DEFAULT_MARGIN_DEG if margin_deg is None else float(margin_deg)
     if not 0.0 < margin_deg < 90.0:
@@ -240,8 +240,8 @@ def choose_gain(config="spinal", *, plant_path=None, port_map=None, protocol=Non
 
 def _search(config, plant_path, port_map, center=(0.3, 0.3), seed: int = CALIBRATION_SEEDS[0]):
     """The gain search of the untrained loop at ``center`` (seed: the first calibration seed)."""
-    from .linear.analysis import GainSearch
-    from .linear.operating import new_loop
+    from .analysis import GainSearch
+    from .operating import new_loop
 
     start = new_loop(config, seed, plant_path=plant_path, port_map=port_map)
     return GainSearch(start, target_xy=tuple(center), knob="both", drift_hz=DRIFT_HZ)
@@ -256,8 +256,8 @@ def linear_gain(config, *, plant_path=None, port_map=None, margin_deg: float = D
     the target, the oscillation onset is bracketed and the multiplier with the target margin
     found below it (``GainSearch``).
     """
-    from .linear.brain_model import LinearisationError
-    from .linear.operating import OperatingPointError
+    from .brain_model import LinearisationError
+    from .operating import OperatingPointError
 
     say = report or (lambda text: None)
     warnings.simplefilter("ignore", UserWarning)     # python-control's FRD interpolation notes
@@ -315,10 +315,10 @@ def calibration_trials(config, k: float, *, plant_path=None, port_map=None, prot
     second half of center-out. The whole center-out matters: plasticity stays on during it and
     the loop gain keeps growing (the cortical network on arm6_alt holds still through its first
     round at k = 1 and circles its targets by the sixth)."""
-    from .experiment import run_trial
-    from .metrics import CENTER_OUT_PHASES
-    from .protocols import load_protocol
-    from .record import load_run
+    from ..core.experiment import run_trial
+    from ..core.metrics import CENTER_OUT_PHASES
+    from ..core.protocols import load_protocol
+    from ..core.record import load_run
 
     protocol = protocol or load_protocol()
     per_seed = []
@@ -359,7 +359,7 @@ def fixed_gain_warning(config, k: float, *, plant_path=None, port_map=None,
     """One line when the loop at slope multiplier ``k`` is predicted to oscillate at the center
     before training (oscillatory closed-loop poles outside the unit circle), with the predicted
     onset; None when it is predicted stable. Costs a few linearisations (seconds)."""
-    from .linear.brain_model import LinearisationError
+    from .brain_model import LinearisationError
 
     warnings.simplefilter("ignore", UserWarning)
     search = _search(config, plant_path, port_map, center)

@@ -15,7 +15,7 @@ a schedule of presentations, stage by stage, all in one continuous simulation:
 
 ``training`` and ``center_out`` always come first (they are what ``cosim run`` does); the other
 stages are optional and keep the order of ``STAGES``. The ``direction_fields`` section holds the
-isolated-cord experiment's grid and stimulus (``cosim.direction_fields``).
+isolated-cord experiment's grid and stimulus (``cosim.study.direction_fields``).
 """
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .paths import MODELS_DIR
+from ..paths import MODELS_DIR
 from .plant import forward_kinematics
 
 DEFAULT_PROTOCOL = MODELS_DIR / "protocols" / "paper.toml"

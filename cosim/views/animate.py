@@ -44,8 +44,8 @@ from matplotlib.colors import LinearSegmentedColormap, Normalize
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from .metrics import presentation_rows
-from .record import RunFileError, load_run
+from ..core.metrics import presentation_rows
+from ..core.record import RunFileError, load_run
 
 log = logging.getLogger(__name__)
 
@@ -333,7 +333,7 @@ def arm_track(run, t_from: float, t_to: float, color_by: str = "alpha") -> ArmTr
 
 
 def _inverse_kinematics(xy: np.ndarray, l1: float, l2: float):
-    """Elbow-up joint angles for hand positions relative to the shoulder (cosim.plant's branch)."""
+    """Elbow-up joint angles for hand positions relative to the shoulder (cosim.core.plant's branch)."""
     r2 = np.sum(xy ** 2, axis=1)
     cos_inner = np.clip((l1 * l1 + l2 * l2 - r2) / (2 * l1 * l2), -1.0, 1.0)
     q2 = np.pi - np.arccos(cos_inner)

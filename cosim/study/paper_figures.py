@@ -1,6 +1,6 @@
 """The figures of ``cosim paper``'s report: the paper's Figs. 5–9 from the per-trial analyses
 (``analysis.json``) and the direction fields (Figs. 2–4 are drawn per trial by
-``cosim.figures``).
+``cosim.views.figures``).
 
 * ``fig5_pd_polar_<config>.png``: Fig. 5 (Results "Center-out reaching 2"): A, mean rate of each M
   unit per target (wedges), its PD (red) and predicted PD (black); B, each muscle's required
@@ -14,7 +14,7 @@
 * ``fig9_direction_fields_<config>.png``: Fig. 9, the fields of two stimulation sites, both
   overlapped, the pair's field against the sum of the two, and the resting field.
 
-Agg rendering on ``Figure`` objects (no pyplot), like ``cosim.figures``, with its conventions:
+Agg rendering on ``Figure`` objects (no pyplot), like ``cosim.views.figures``, with its conventions:
 units on every axis (rates are dimensionless; polar radii are stated in the row titles), a bold
 letter on every panel, legends and colour keys in titles or outside the axes.
 """
@@ -235,8 +235,8 @@ def make_paper_figures(plan, data: dict, folder) -> list[tuple[Path, str]]:
     from brain import load_config
     from brain.spec import spinal_sites
 
+    from .configs import config_number
     from .direction_fields import load_fields
-    from .paper import config_number
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

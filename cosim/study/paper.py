@@ -1,14 +1,14 @@
 """``cosim paper``: the whole study of the paper as independent Dask tasks, then ``report.md``.
 
-Tasks (all through :func:`cosim.sweep.run_tasks`, so a rerun skips what has finished):
+Tasks (all through :func:`cosim.study.sweep.run_tasks`, so a rerun skips what has finished):
 
 * ``trials/<config>_seed<N>/``: every (configuration, seed) trial, stages training, center-out
   and PD drift (``PAPER_STAGES``), analysed in the worker (``analysis.json``,
-  ``cosim.trial_analysis``); the first seed's folder keeps the figures of Figs. 2–4.
+  ``cosim.study.trial_analysis``); the first seed's folder keeps the figures of Figs. 2–4.
 * ``mass/<config>_seed<first>/``: once per configuration, training, center-out, then the light
   and heavy arm (``MASS_STAGES``), analysed likewise.
 * ``fields/<config>/<condition>.json``: once per configuration, every condition of the
-  isolated-cord direction fields (``cosim.direction_fields``), then ``analysis.json`` (γ and its
+  isolated-cord direction fields (``cosim.study.direction_fields``), then ``analysis.json`` (γ and its
   bootstrap, computed here once all conditions are in).
 * ``ablations/<config>_no-<element>_seed<N>/``: each applicable element removed (Appendix "The
   model fails when elements are removed"), ``--ablation-seeds`` seeds, training and center-out;
@@ -17,7 +17,7 @@ Tasks (all through :func:`cosim.sweep.run_tasks`, so a rerun skips what has fini
 Each task writes ``task.json`` (or its condition file) last: its presence marks it finished.
 The ``*.h5`` results files are deleted once analysed unless ``keep_run_files``.
 Then :func:`write_report` puts our numbers beside the paper's (``report.md``) and draws the
-figures of Figs. 5–9 into ``figures/`` (``cosim.paper_figures``).
+figures of Figs. 5–9 into ``figures/`` (``cosim.study.paper_figures``).
 """
 from __future__ import annotations
 
@@ -29,20 +29,15 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from .protocols import DEFAULT_STAGES, MASS_STAGES, PAPER_STAGES, Protocol, load_protocol
+from ..core.protocols import DEFAULT_STAGES, MASS_STAGES, PAPER_STAGES, Protocol, load_protocol
+from .configs import CONFIG_NUMBERS, config_number  # noqa: F401 - part of this module's API
 from .sweep import Task, TaskRun, ensure_plant, parse_seeds, run_tasks, seed_table, trial_dir
 
 DEFAULT_OUT = Path("results") / "paper"
-CONFIG_NUMBERS = {"spinal": 1, "cortical": 2, "static": 3, "synergistic": 4, "mixed": 5}
 VARIANTS = ("text", "as-run")
 """``--variant``: "text" runs the configurations as given (the paper's text, project decision 2);
 "as-run" adds, right after each configuration that has one, its ``NAME@as-run`` variant (what the
 authors' batch actually ran, ``models/configs/as_run/``), so the report shows both rows."""
-
-
-def config_number(config) -> int | None:
-    """The paper's number of a configuration name, a variant's (``static@as-run``) included."""
-    return CONFIG_NUMBERS.get(str(config).partition("@")[0])
 
 
 def with_variant(configs, variant: str = "text") -> tuple[str, ...]:
@@ -222,8 +217,8 @@ def applicable_ablations(config) -> tuple[str, ...]:
 
 
 def _gain_label(plan: PaperPlan) -> str:
-    """The trial folders' gain suffix (``cosim.sweep.trial_dir``): "1", "auto" or the multiplier."""
-    from .gain import parse_gain
+    """The trial folders' gain suffix (``cosim.study.sweep.trial_dir``): "1", "auto" or the multiplier."""
+    from ..linear.gain import parse_gain
 
     gain = parse_gain(plan.gain)
     return gain if gain == "auto" else f"{gain:g}"
@@ -232,7 +227,7 @@ def _gain_label(plan: PaperPlan) -> str:
 def _plan_gains(plan: PaperPlan, plant, port_map, progress: bool = True) -> dict:
     """(multiplier, how it was chosen) per configuration: once per configuration, reused by
     its trials, mass-change trials and ablations (so an ablation changes only what it removes)."""
-    from .gain import choose_gain, parse_gain, stderr_report
+    from ..linear.gain import choose_gain, parse_gain, stderr_report
 
     gain = parse_gain(plan.gain)
     if gain != "auto":
@@ -256,7 +251,7 @@ def trial_task(config: str, seed: int, folder: str, protocol_fields: dict, plant
                keep_run_files: bool, gain: float = 1.0, gain_choice: dict | None = None) -> dict:
     """One trial in a worker: ``run_trial`` (analysed when ``analyse``), the ``*.h5`` files
     deleted unless kept, then ``task.json`` (the done file) with the summary's main numbers."""
-    from .experiment import run_trial
+    from ..core.experiment import run_trial
 
     summary = run_trial(config, seed, folder, plant_path=plant_path, port_map=port_map,
                         protocol=Protocol(**protocol_fields), progress=False, figures=figures,
@@ -478,7 +473,7 @@ def _fmt(x, digits: int = 3) -> str:
 
 
 def _mean_sd(values) -> tuple[float, float] | None:
-    from .analysis.stats import mean_sd
+    from ..analysis.stats import mean_sd
 
     if not values:
         return None
@@ -488,7 +483,7 @@ def _mean_sd(values) -> tuple[float, float] | None:
 
 def comparison_rows(plan: PaperPlan, data: dict) -> list[dict]:
     """One row per (measurement, configuration): paper mean/sd, ours mean/sd/n, inside ±2σ."""
-    from .analysis.stats import inside_paper_band
+    from ..analysis.stats import inside_paper_band
 
     rows = []
     for spec in PAPER_ROWS:
@@ -529,7 +524,7 @@ def _inside_cell(inside) -> str:
 
 def write_report(plan: PaperPlan, outcome: TaskRun, *, wall_s: float, field_errors=None):
     """``report.md`` and ``figures/``; returns (report path, rows outside the paper's ±2σ)."""
-    from .analysis.stats import inside_paper_band, one_sided_t_test
+    from ..analysis.stats import inside_paper_band, one_sided_t_test
     from .paper_figures import make_paper_figures
 
     out = Path(plan.out_dir)
@@ -792,7 +787,7 @@ def plan_from_args(args) -> PaperPlan:
     if "center_out_hold_s" in overrides and "drift_hold_s" not in overrides:
         overrides["drift_hold_s"] = overrides["center_out_hold_s"]
     protocol = load_protocol(args.protocol, **overrides)
-    from .gain import parse_gain
+    from ..linear.gain import parse_gain
 
     parse_gain(args.gain)                 # a bad --gain fails here, in one line
     if args.ablations.strip().lower() in ("none", ""):
@@ -817,7 +812,7 @@ def plan_from_args(args) -> PaperPlan:
 def main_paper(args) -> int:
     """``cosim paper``: run the plan, write the report; exit status 1 if a task failed, 2 for
     a bad command line (configuration, seeds, ablations or protocol)."""
-    from .checkpoint import check_folder_path
+    from ..core.checkpoint import check_folder_path
 
     try:
         check_folder_path(args.out)
@@ -838,13 +833,13 @@ def main_paper(args) -> int:
 
 
 def _count(text: str) -> int:
-    from .cli import count
+    from ..cli import count
 
     return count(text)
 
 
 def _at_least_one(text: str) -> int:
-    from .cli import at_least_one
+    from ..cli import at_least_one
 
     return at_least_one(text)
 
@@ -879,7 +874,7 @@ def add_paper_parser(subparsers) -> argparse.ArgumentParser:
     paper.add_argument("--port-map", default=None, help="port map TOML")
     paper.add_argument("--gain", default="1",
                        help="slope multiplier of M and S_A for every trial, or 'auto' (chosen once "
-                            "per configuration, cosim.gain; default 1)")
+                            "per configuration, cosim.linear.gain; default 1)")
     paper.add_argument("--gain-margin-target", type=float, default=None, metavar="DEG",
                        help="disk phase margin that --gain auto aims for (default 10 deg)")
     paper.add_argument("--variant", default="text", choices=VARIANTS,

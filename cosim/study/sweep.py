@@ -10,7 +10,7 @@ worker processes is started; ``scheduler`` connects to an existing Dask schedule
 workers must see the same file system).
 
 ``cosim sweep``: each (configuration, seed) pair is one task running
-:func:`cosim.experiment.run_trial`, writing into ``OUT/<config>_seed<N>/``; its done file
+:func:`cosim.core.experiment.run_trial`, writing into ``OUT/<config>_seed<N>/``; its done file
 ``done.json`` (the summary) is written last, atomically, after summary.json, the figures and the
 removal of run.h5 (``--no-run-files``), so a trial killed at any moment of its work is redone.
 Each call that finds earlier work reports it in one line on stderr: how many tasks were complete
@@ -26,7 +26,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from .protocols import Protocol
+from ..core.protocols import Protocol
 
 
 class SeedListError(ValueError):
@@ -71,7 +71,7 @@ def parse_seeds(text: str, option: str = "--seeds") -> list[int]:
 def write_done(path, result: dict) -> Path:
     """Write a task's done file (JSON) atomically: a temporary file, then ``os.replace``, so a
     kill never leaves a done file that is only half written."""
-    from .checkpoint import json_ready
+    from ..core.checkpoint import json_ready
 
     path = Path(path)
     temporary = path.with_name(path.name + ".tmp")
@@ -219,7 +219,7 @@ def _run_task(config: str, seed: int, out: str, protocol_fields: dict, plant_pat
               gain_choice: dict | None = None) -> dict:
     """One trial in a worker process; returns its summary. Its done file (``DONE_FILE``, the
     summary) is written last, after summary.json, figures and the run file's removal."""
-    from .experiment import run_trial
+    from ..core.experiment import run_trial
 
     protocol = Protocol(**protocol_fields)
     summary = run_trial(config, seed, out, plant_path=plant_path, port_map=port_map, protocol=protocol,
@@ -252,7 +252,7 @@ def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, p
     Finished trials (``done.json`` present, written last) are read back, not rerun. A trial
     whose folder exists without it (killed mid-way, even while drawing its figures) is started
     again from scratch. ``gain``: a fixed
-    slope multiplier, or "auto" (``cosim.gain.choose_gain``, once per configuration here, before
+    slope multiplier, or "auto" (``cosim.linear.gain.choose_gain``, once per configuration here, before
     the trials, and reused for every seed; cached on disk).
     """
     from brain import load_config
@@ -263,7 +263,7 @@ def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, p
     fields = asdict(protocol)
     plant = ensure_plant(plant_path)
     port_map = str(port_map) if port_map is not None else None
-    from .gain import choose_gain, parse_gain, stderr_report
+    from ..linear.gain import choose_gain, parse_gain, stderr_report
 
     gain = parse_gain(gain)
     tasks = []

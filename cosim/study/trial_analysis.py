@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis import (
+from ..analysis import (
     ORIGINAL_WINDOW_S,
     PAPER,
     PAPER_WINDOW_S,
@@ -48,9 +48,9 @@ from .analysis import (
     required_contraction,
     vector_sum_directions,
 )
-from .metrics import presentation_rows, reach_profiles
-from .plant import Plant, inverse_kinematics
-from .protocols import Protocol, center_out_targets
+from ..core.metrics import presentation_rows, reach_profiles
+from ..core.plant import Plant, inverse_kinematics
+from ..core.protocols import Protocol, center_out_targets
 
 PD_WINDOW_S = 4.0
 """Window of the PD rates from target onset (Methods "Preferred Direction vectors")."""
@@ -215,11 +215,11 @@ def drift_stage(run, protocol: Protocol, before: dict, *, error_cm=None) -> dict
 
 def analyse_trial(runs: dict, protocol: Protocol, *, spa_to_m: dict, seed: int, link_lengths,
                   fmu_path=None, port_map=None, plant_parameters=None, summary=None) -> dict:
-    """Every per-trial analysis of ``runs`` (stage name -> ``cosim.record.Run``; "center_out"
+    """Every per-trial analysis of ``runs`` (stage name -> ``cosim.core.record.Run``; "center_out"
     is the run holding training and center-out).
 
     ``spa_to_m``: the realised S_PA→M matrix at the end of each stage
-    (``cosim.experiment.spa_to_m_matrix``); ``summary``: the trial's summary (stage errors).
+    (``cosim.core.experiment.spa_to_m_matrix``); ``summary``: the trial's summary (stage errors).
     Random procedures use ``default_rng([seed, 0xA1])``.
     """
     if "center_out" not in runs:

@@ -1,11 +1,11 @@
 """One trial of the paper's protocol: training, then center-out, in one continuous simulation,
-optionally followed by the PD-drift and mass-change stages (``cosim.protocols.STAGES``).
+optionally followed by the PD-drift and mass-change stages (``cosim.core.protocols.STAGES``).
 
 ``run_trial`` is the main job behind ``cosim run``: it writes ``run.h5`` (incrementally),
 ``summary.json`` and the figures into the results folder. Each stage after center-out is
 recorded in a file of its own, ``<stage>.h5`` (same layout, time running on), so every results
-file holds center-out phases of one kind only and ``cosim.metrics.summarize`` applies to each.
-With ``analyse=True`` the per-trial analyses of ``cosim.trial_analysis`` are written to
+file holds center-out phases of one kind only and ``cosim.core.metrics.summarize`` applies to each.
+With ``analyse=True`` the per-trial analyses of ``cosim.study.trial_analysis`` are written to
 ``analysis.json``.
 """
 from __future__ import annotations
@@ -73,7 +73,7 @@ def loop_config(cfg, block_dt: float | None = None):
 
     ``delays.afferent`` and ``delays.motor`` in the configuration are the paper's transmission
     delays (20 ms). Across the 10 ms exchange each signal is also held for one interval, which adds
-    h/2 on average; the brain applies the rest (see ``cosim.loop``).
+    h/2 on average; the brain applies the rest (see ``cosim.core.loop``).
     """
     h = cfg["timing"]["block"] if block_dt is None else block_dt
     delays = cfg["delays"]
@@ -110,7 +110,7 @@ def spa_to_m_matrix(net) -> np.ndarray:
 
 def gain_identity(gain_record: dict) -> dict:
     """What of a run's gain record a resume must match: the multiplier, the mode and the
-    choice's cache key (``cosim.gain``) — not whether the choice was read from the cache this
+    choice's cache key (``cosim.linear.gain``) — not whether the choice was read from the cache this
     time, nor how long it took."""
     return {"multiplier": gain_record["multiplier"], "mode": gain_record["mode"],
             "key": gain_record.get("key")}
@@ -125,18 +125,18 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
 
     Default: training + center-out (``cosim run``). Later stages (``drift``, ``light``,
     ``heavy``) continue the same simulation and are recorded in ``<stage>.h5``; their summaries
-    (``cosim.metrics.summarize`` of each file) are under ``summary["stages"]``. Exploration noise
+    (``cosim.core.metrics.summarize`` of each file) are under ``summary["stages"]``. Exploration noise
     follows each presentation's ``noise`` flag and the mass change sets the plant's parameters
-    when its stage begins. With ``analyse`` the per-trial analyses (``cosim.trial_analysis``)
+    when its stage begins. With ``analyse`` the per-trial analyses (``cosim.study.trial_analysis``)
     go to ``analysis.json``.
 
     ``gain``: the slope multiplier k of M and S_A (``Network.set_gain(k, k)``, the paper's gain
     knob; S_P's target patterns follow it), 1 = the configuration's own slopes. ``gain_choice``:
-    how k was chosen (``cosim.gain.GainChoice.as_dict``), stored in the metadata and summary.
+    how k was chosen (``cosim.linear.gain.GainChoice.as_dict``), stored in the metadata and summary.
 
     Everything random (initial weights, heterogeneity, noise, targets) derives from ``seed``.
     Results go to ``out_dir`` (default ``results/<config>_seed<seed>``). A folder that already
-    holds a run is refused (``cosim.checkpoint.ResultsFolderError``) unless ``overwrite`` (it is
+    holds a run is refused (``cosim.core.checkpoint.ResultsFolderError``) unless ``overwrite`` (it is
     emptied first) or ``resume``: the run then continues from its last checkpoint
     (``checkpoint.npz``, written at every flush when the plant can serialise its state) and
     ends bit-identical to an uninterrupted run; the arguments must be those of the checkpointed
@@ -166,7 +166,7 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
 def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, progress, figures,
                ablate, plant_parameters, stages, analyse, gain, gain_choice, resume,
                wall_start) -> dict:
-    from .figures import make_figures
+    from ..views.figures import make_figures
     from .metrics import summarize
     from .record import RunFileError, RunWriter, load_run
 
@@ -315,7 +315,7 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
         summary["figures"] = [str(p) for p in make_figures(run, out_dir)]
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     if analyse:
-        from .trial_analysis import analyse_trial, write_analysis
+        from ..study.trial_analysis import analyse_trial, write_analysis
 
         analysis = analyse_trial({"center_out": run, **extra}, protocol, spa_to_m=spa_to_m,
                                  seed=seed, link_lengths=link_lengths, fmu_path=fmu_path,

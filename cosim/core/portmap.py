@@ -22,7 +22,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .paths import MODELS_DIR
+from ..paths import MODELS_DIR
 
 N_MUSCLES = 6
 PORTMAP_DIR = MODELS_DIR / "portmaps"

@@ -39,9 +39,9 @@ class CoSimulationError(RuntimeError):
 
 
 class ClosedLoop:
-    """Advance a plant (``cosim.plant.Plant``) and a brain (``brain.Network``) together.
+    """Advance a plant (``cosim.core.plant.Plant``) and a brain (``brain.Network``) together.
 
-    ``writer`` (a ``cosim.record.RunWriter`` or None) receives one row per exchange.
+    ``writer`` (a ``cosim.core.record.RunWriter`` or None) receives one row per exchange.
     """
 
     def __init__(self, plant, brain, writer=None):
