@@ -178,7 +178,7 @@ def run_tasks(tasks, *, scheduler: str | None = None, workers: int = 2, progress
 
     if scheduler is None:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+                               dashboard_address=":0")   # any free port: never 8787's clash
         client = Client(cluster)
     else:
         cluster = None
