@@ -164,12 +164,9 @@ def _add_protocol_options(cmd) -> None:
                      choices=["act", "noise", "dh", "ic", "ia_ib", "agonist_antagonist"],
                      help="remove an element of the model (repeatable)")
     cmd.add_argument("--no-progress", action="store_true", help="no progress bar")
-    cmd.add_argument("--gain", default="1",
-                     help="slope multiplier K of M and S_A (default 1: the configuration's own "
-                          "slopes), or 'auto': chosen from the loop's margins and calibration "
-                          "trials (cosim.linear.gain; cached per configuration, plant and port map)")
-    cmd.add_argument("--gain-margin-target", type=float, default=None, metavar="DEG",
-                     help="disk phase margin that --gain auto aims for (default 10 deg)")
+    from .linear.gain import add_gain_arguments
+
+    add_gain_arguments(cmd, "every trial")
 
 
 class OneLineParser(argparse.ArgumentParser):

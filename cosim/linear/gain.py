@@ -391,6 +391,19 @@ def stderr_report(enabled: bool = True):
     return lambda text: print(text, file=sys.stderr, flush=True)
 
 
+def add_gain_arguments(parser, what: str = "the run") -> None:
+    """``--gain`` and ``--gain-margin-target`` on a command line that runs trials (``cosim run``,
+    ``sweep``, ``paper``); ``what`` says what the gain applies to in the help text."""
+    parser.add_argument("--gain", default="1",
+                        help=f"slope multiplier K of M and S_A for {what} (default 1: the "
+                             "configuration's own slopes), or 'auto': chosen once per "
+                             "configuration, plant and port map from the loop's margins and "
+                             "calibration trials (docs/gain.md; cached)")
+    parser.add_argument("--gain-margin-target", type=float, default=None, metavar="DEG",
+                        help=f"disk phase margin that --gain auto aims for "
+                             f"(default {DEFAULT_MARGIN_DEG:g} deg)")
+
+
 def parse_gain(text: str):
     """``--gain`` value: "auto" or a positive finite multiplier."""
     if str(text).strip().lower() == "auto":

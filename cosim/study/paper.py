@@ -872,11 +872,9 @@ def add_paper_parser(subparsers) -> argparse.ArgumentParser:
     paper.add_argument("--protocol", default=None, help="protocol TOML (default paper.toml)")
     paper.add_argument("--plant", default=None, help="plant FMU (default models/arm6.fmu)")
     paper.add_argument("--port-map", default=None, help="port map TOML")
-    paper.add_argument("--gain", default="1",
-                       help="slope multiplier of M and S_A for every trial, or 'auto' (chosen once "
-                            "per configuration, cosim.linear.gain; default 1)")
-    paper.add_argument("--gain-margin-target", type=float, default=None, metavar="DEG",
-                       help="disk phase margin that --gain auto aims for (default 10 deg)")
+    from ..linear.gain import add_gain_arguments
+
+    add_gain_arguments(paper, "every trial of the study")
     paper.add_argument("--variant", default="text", choices=VARIANTS,
                        help="'as-run': also run each configuration's as-run variant (what the "
                             "authors' batch ran: static@as-run, mixed@as-run), reported beside "
