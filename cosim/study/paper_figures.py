@@ -40,6 +40,15 @@ def _letter(ax, index: int) -> None:
     ax.set_title(_LETTERS[index % len(_LETTERS)], loc="left", fontweight="bold")
 
 
+def _lettered_row(n: int) -> tuple[Figure, np.ndarray]:
+    """A figure with one row of ``n`` lettered panels (A, B, ...), at least 7 inches wide."""
+    fig = Figure(figsize=(max(4 * n, 7), 4.6), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, n))
+    for index, ax in enumerate(axes):
+        _letter(ax, index)
+    return fig, axes
+
+
 def _save(fig: Figure, path: Path) -> Path:
     FigureCanvasAgg(fig)
     fig.savefig(path, dpi=DPI)
@@ -101,10 +110,8 @@ def pd_polar_figure(analysis: dict, label: str) -> Figure:
 
 def pd_distribution_figure(panels) -> Figure:
     """Fig. 6: ``panels`` = [(label, pds (12, 2), main axis in degrees)]."""
-    fig = Figure(figsize=(max(4 * len(panels), 7), 4.6), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(1, len(panels)))
-    for index, (ax, (label, pds, axis_deg)) in enumerate(zip(axes, panels)):
-        _letter(ax, index)
+    fig, axes = _lettered_row(len(panels))
+    for ax, (label, pds, axis_deg) in zip(axes, panels):
         pds = np.asarray(pds, dtype=float)
         scale = max(float(np.max(np.linalg.norm(pds, axis=1))), 1e-12)
         for vector in pds / scale:
@@ -125,10 +132,8 @@ def pd_distribution_figure(panels) -> Figure:
 
 def jpca_figure(panels) -> Figure:
     """Fig. 7: ``panels`` = [(label, projections (K, T, 2), window text)]."""
-    fig = Figure(figsize=(max(4 * len(panels), 7), 4.6), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(1, len(panels)))
-    for index, (ax, (label, projections, window)) in enumerate(zip(axes, panels)):
-        _letter(ax, index)
+    fig, axes = _lettered_row(len(panels))
+    for ax, (label, projections, window) in zip(axes, panels):
         proj = np.asarray(projections, dtype=float)
         first = proj[:, 0, 0]
         span = np.ptp(first) or 1.0
