@@ -1,4 +1,4 @@
-"""JSON-ready copies of result dicts: numpy scalars and arrays to Python numbers and lists, paths
+"""JSON-ready copies of result dicts, and reading them back: numpy scalars and arrays to Python numbers and lists, paths
 to strings, non-finite floats to the strings "inf", "-inf", "nan" (JSON has no such numbers, and
 a margin of "inf" — no crossover — is information, not a missing value)."""
 from __future__ import annotations
@@ -24,3 +24,12 @@ def json_ready(obj):
     if isinstance(obj, Path):
         return str(obj)
     return obj
+
+
+def nested_get(d, *keys):
+    """``d[k1][k2]...`` of a JSON-read result, or None where a level is missing or not a dict."""
+    for k in keys:
+        if not isinstance(d, dict) or k not in d:
+            return None
+        d = d[k]
+    return d

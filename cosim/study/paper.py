@@ -29,6 +29,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from ..core.jsonsafe import nested_get
 from ..core.protocols import DEFAULT_STAGES, MASS_STAGES, PAPER_STAGES, Protocol, load_protocol
 from .configs import CONFIG_NUMBERS, config_number  # noqa: F401 - part of this module's API
 from .sweep import Task, TaskRun, ensure_plant, parse_seeds, run_tasks, seed_table, trial_dir
@@ -379,14 +380,6 @@ def _read_json(path: Path):
         return None
 
 
-def _get(d, *keys):
-    for k in keys:
-        if not isinstance(d, dict) or k not in d:
-            return None
-        d = d[k]
-    return d
-
-
 def _ours(kind: str, trial: dict, mass: dict | None):
     """Our value(s) of one measurement from one trial's task and analysis (None: not available);
     lists for the per-unit measurements."""
@@ -398,24 +391,24 @@ def _ours(kind: str, trial: dict, mass: dict | None):
     table = {
         "failed_reaches": lambda: task.get("failed_reaches"),
         "center_out_error": lambda: task.get("center_out_error_cm"),
-        "n_tuned": lambda: _get(co, "tuning", "n_tuned"),
-        "r2_original": lambda: _get(co, "tuning", "r2_original"),
-        "r2_paper": lambda: _get(co, "tuning", "r2_paper"),
-        "main_axis_original": lambda: _get(co, "tuning", "main_axis_original_deg"),
-        "main_axis_paper": lambda: _get(co, "tuning", "main_axis_paper_deg"),
+        "n_tuned": lambda: nested_get(co, "tuning", "n_tuned"),
+        "r2_original": lambda: nested_get(co, "tuning", "r2_original"),
+        "r2_paper": lambda: nested_get(co, "tuning", "r2_paper"),
+        "main_axis_original": lambda: nested_get(co, "tuning", "main_axis_original_deg"),
+        "main_axis_paper": lambda: nested_get(co, "tuning", "main_axis_paper_deg"),
         "pd_drift": lambda: drift.get("m_drift_deg"),
         "muscle_pd_drift": lambda: drift.get("tension_drift_deg"),
         "alpha_pd_drift": lambda: drift.get("alpha_drift_deg"),
         "drift_error": lambda: drift.get("error_cm"),
-        "jpca_share_original": lambda: _get(co, "jpca", "original", "eigenvalue_share_original"),
-        "jpca_share_paper_window": lambda: _get(co, "jpca", "paper", "eigenvalue_share_original"),
-        "jpca_variance_paper": lambda: _get(co, "jpca", "paper", "variance_fraction"),
-        "jpca_variance_original_window": lambda: _get(co, "jpca", "original", "variance_fraction"),
-        "jpca_frequency": lambda: _get(co, "jpca", "paper", "rotation_frequency_hz"),
+        "jpca_share_original": lambda: nested_get(co, "jpca", "original", "eigenvalue_share_original"),
+        "jpca_share_paper_window": lambda: nested_get(co, "jpca", "paper", "eigenvalue_share_original"),
+        "jpca_variance_paper": lambda: nested_get(co, "jpca", "paper", "variance_fraction"),
+        "jpca_variance_original_window": lambda: nested_get(co, "jpca", "original", "variance_fraction"),
+        "jpca_frequency": lambda: nested_get(co, "jpca", "paper", "rotation_frequency_hz"),
         "error_last4": lambda: cm(task.get("error_last4_m")),
         "final_1s_error": lambda: task.get("center_out_target_final_1s_error_cm"),
-        "light_error": lambda: _get(mass, "analysis", "light", "error_cm") if mass else None,
-        "heavy_error": lambda: _get(mass, "analysis", "heavy", "error_cm") if mass else None,
+        "light_error": lambda: nested_get(mass, "analysis", "light", "error_cm") if mass else None,
+        "heavy_error": lambda: nested_get(mass, "analysis", "heavy", "error_cm") if mass else None,
     }
     return table[kind]()
 
@@ -574,8 +567,8 @@ def write_report(plan: PaperPlan, outcome: TaskRun, *, wall_s: float, field_erro
     for config in plan.configs:
         trials = data["trials"][config]
         learned = sum(bool(t["task"].get("learned")) for t in trials)
-        bim = [_get(t["analysis"], "center_out", "tuning", "bimodality_paper", "bimodal") for t in trials]
-        bio = [_get(t["analysis"], "center_out", "tuning", "bimodality_original", "bimodal") for t in trials]
+        bim = [nested_get(t["analysis"], "center_out", "tuning", "bimodality_paper", "bimodal") for t in trials]
+        bio = [nested_get(t["analysis"], "center_out", "tuning", "bimodality_original", "bimodal") for t in trials]
         lines.append(f"| {config_number(config)} {config} | "
                      f"{'19/20' if config == 'spinal' else '20/20'} | {learned}/{len(trials)} | "
                      f"{sum(bool(b) for b in bim)}/{sum(b is not None for b in bim)} | "
@@ -687,9 +680,9 @@ def _mass_section(plan: PaperPlan, data: dict) -> list[str]:
             lines.append(
                 f"| {config_number(config)} {config} | {stage} | {_fmt(a.get('error_cm'))} | "
                 f"{_fmt(paper[ref].get(config_number(config), (None,))[0])} | "
-                f"{_fmt(_get(a, 'tuning', 'n_tuned'))} | {_fmt(_get(a, 'tuning', 'r2_original'))} | "
-                f"{_fmt(_get(a, 'tuning', 'main_axis_original_deg'))} | "
-                f"{_fmt(_get(a, 'jpca', 'original', 'eigenvalue_share_original'))} |")
+                f"{_fmt(nested_get(a, 'tuning', 'n_tuned'))} | {_fmt(nested_get(a, 'tuning', 'r2_original'))} | "
+                f"{_fmt(nested_get(a, 'tuning', 'main_axis_original_deg'))} | "
+                f"{_fmt(nested_get(a, 'jpca', 'original', 'eigenvalue_share_original'))} |")
     return lines
 
 

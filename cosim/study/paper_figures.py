@@ -29,6 +29,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import LinearSegmentedColormap
 from matplotlib.figure import Figure
 
+from ..core.jsonsafe import nested_get
+
 log = logging.getLogger(__name__)
 DPI = 100
 _LETTERS = "ABCDEFGHIJKLMNOPQRSTUVWXYZ"
@@ -279,7 +281,7 @@ def make_paper_figures(plan, data: dict, folder) -> list[tuple[Path, str]]:
     for config in plan.configs:
         mass = data["mass"].get(config)
         for stage in mass_panels:
-            paths = _nested(mass, "analysis", stage, "paths")
+            paths = nested_get(mass, "analysis", stage, "paths")
             if paths:
                 mass_panels[stage].append((label(config), paths))
     if any(mass_panels.values()):
@@ -297,9 +299,3 @@ def make_paper_figures(plan, data: dict, folder) -> list[tuple[Path, str]]:
     return written
 
 
-def _nested(d, *keys):
-    for k in keys:
-        if not isinstance(d, dict) or k not in d:
-            return None
-        d = d[k]
-    return d
