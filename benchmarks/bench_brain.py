@@ -1,11 +1,12 @@
 """Cost of the brain per simulated second, for every configuration (plasticity and noise on).
 
-    python benchmarks/bench_brain.py [--seconds 20] [--repeats 3] [--original-timing]
+    python benchmarks/bench_brain.py [--seconds 20] [--repeats 3] [--ten-ms]
 
 Drives each network with the recorded afferent table of the fidelity test data, one
 ``step_block`` per 10 ms as the co-simulation master does, and prints the best of
-``--repeats`` runs in ms of wall time per simulated second (single core). The issue's target
-for configuration 1 is 2 ms per simulated second (500x real time).
+``--repeats`` runs in ms of wall time per simulated second (single core). The default timing is
+the original's (0.625 ms substeps, 5 ms plasticity interval); ``--ten-ms`` also times the cheaper
+10 ms plasticity interval (docs/brain.md, "Timing").
 """
 from __future__ import annotations
 
@@ -45,13 +46,12 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=20.0, help="simulated s per run")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--original-timing", action="store_true",
-                        help="also time the original's 0.625 ms / 5 ms stepping")
+    parser.add_argument("--ten-ms", action="store_true",
+                        help="also time the 10 ms plasticity interval option")
     args = parser.parse_args(argv)
     timings = [("default", {})]
-    if args.original_timing:
-        timings.append(("original", dict(timing__substep=0.000625,
-                                         timing__plasticity_interval=0.005)))
+    if args.ten_ms:
+        timings.append(("10ms", dict(timing__plasticity_interval=0.010)))
     print(f"{'configuration':<14} {'timing':<9} {'substep':>8} {'plasticity':>10} "
           f"{'ms per simulated s':>19}")
     for name in CONFIG_NAMES:

@@ -16,7 +16,8 @@ from brain.config import with_overrides
 from brain.open_loop import run_open_loop
 
 DATA = np.load(Path(__file__).parent / "data" / "original_open_loop.npz")
-ORIGINAL_TIMING = dict(timing__substep=0.000625, timing__plasticity_interval=0.005)
+ORIGINAL_TIMING = (0.000625, 0.005)                        # substep, plasticity interval (s)
+TEN_MS_OPTION = dict(timing__plasticity_interval=0.010)    # the cheaper documented option
 
 
 def run_fixture(tag, name, duration, **timing):
@@ -42,28 +43,35 @@ def _by_population(err):
     return {p: float(err[:, pops == p].max()) for p in dict.fromkeys(pops)}
 
 
-def test_b1_static_network_at_the_original_timing():
-    _, ours, ref = run_fixture("B1", "static", 5.0, **ORIGINAL_TIMING)
-    worst = _by_population(np.abs(ours - ref))
-    for pop, e in worst.items():
-        assert e < (1e-2 if pop in ("ACT", "CHG") else 1e-3), (pop, e)
+def test_the_shipped_configurations_run_at_the_original_timing():
+    for name in ("spinal", "cortical", "static", "synergistic", "mixed"):
+        timing = load_config(name)["timing"]
+        assert (timing["substep"], timing["plasticity_interval"]) == ORIGINAL_TIMING, name
 
 
 def test_b1_static_network_at_the_default_timing():
-    cfg = load_config("static")
-    assert (cfg["timing"]["substep"], cfg["timing"]["plasticity_interval"]) != (0.000625, 0.005)
+    # The fixture holds float32 activities (resolution 6e-8 below 1): nothing else may differ.
     _, ours, ref = run_fixture("B1", "static", 5.0)
-    assert np.abs(ours - ref).max() < 2e-2
+    assert np.abs(ours - ref).max() < 1e-6
+
+
+def test_b1_static_network_at_the_10_ms_option():
+    # A threshold-triggered event (ACT's adaptation trigger) may move by tens of ms (docs/brain.md).
+    _, ours, ref = run_fixture("B1", "static", 5.0, **TEN_MS_OPTION)
+    worst = _by_population(np.abs(ours - ref))
+    assert max(worst.values()) < 2e-2
+    assert all(e < 1e-3 for pop, e in worst.items() if pop not in ("ACT", "CHG")), worst
 
 
 @pytest.fixture(scope="module")
 def b2():
-    return run_fixture("B2", "spinal", 10.0, **ORIGINAL_TIMING)
+    return run_fixture("B2", "spinal", 10.0)
 
 
 def test_b2_spinal_learning_activities_up_to_10_s(b2):
+    # 5.5e-4 measured: the original's one-interval DH read delay (docs/brain.md, item 1).
     _, ours, ref = b2
-    assert np.abs(ours - ref).max() < 2e-2
+    assert np.abs(ours - ref).max() < 2e-3
 
 
 @pytest.mark.parametrize("rule,sources", [("dh", ("M",)), ("ic", ("A",))])
