@@ -2,6 +2,7 @@
 import json
 import math
 
+import h5py
 import numpy as np
 import pytest
 
@@ -11,7 +12,7 @@ from cosim.core.experiment import loop_config, target_patterns
 from cosim.core.loop import ClosedLoop
 from cosim.core.plant import Plant, inverse_kinematics
 from cosim.core.protocols import Presentation
-from cosim.core.record import load_run
+from cosim.core.record import RUN_DATASETS, load_run
 
 START = (0.0, math.pi / 2)
 
@@ -85,6 +86,10 @@ def test_cosim_run_smoke(tmp_path):
     assert run.meta["seed"] == 2 and run.meta["config"] == "spinal"
     assert run.t.size == round(22 / 0.01)
     assert len(run.presentations) == 18
+    assert run.weights_every == 50                        # the protocol's 500 ms
+    with h5py.File(out / "run.h5", "r") as f:             # the protocol's gzip level 1, everywhere
+        assert {f[name].compression for name in RUN_DATASETS} == {"gzip"}
+        assert {f[name].compression_opts for name in RUN_DATASETS} == {1}
 
 
 def test_missing_fmu_is_a_clear_error(tmp_path, capsys):

@@ -83,6 +83,9 @@ def test_unreachable_target_is_an_error():
     ("[mass_change]\nheavy = 1.2\n", "key 'mass_change.heavy': invalid value 1.2"),
     ("[direction_fields]\nbootstrap_level = 1.5\n", "key 'direction_fields.bootstrap_level'"),
     ("[direction_fields]\ngrid_points = 1\n", "key 'direction_fields.grid_points'"),
+    ("[record]\ncompression = 'zstd'\n", "key 'record.compression': invalid value 'zstd'"),
+    ("[record]\ncompression = 1\n", "key 'record.compression': invalid value 1"),
+    ("[record]\ncompression_level = 10\n", "key 'record.compression_level': invalid value 10"),
 ])
 def test_bad_protocol_files_name_the_key_and_value(tmp_path, text, message):
     path = tmp_path / "bad.toml"

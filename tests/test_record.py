@@ -350,6 +350,16 @@ def test_compressed_files_hold_the_same_data(tmp_path, compression):
         assert f["weights"].compression == (compression if isinstance(compression, str) else "gzip")
 
 
+def test_columns_of_compressed_data_sets_read_the_data_once(tmp_path):
+    rows = random_rows(40, seed=6)
+    with new_writer(tmp_path / "packed.h5", chunk_rows=8, compression="gzip") as writer:
+        write_rows(writer, rows, range(40))
+    run = load_run(tmp_path / "packed.h5")
+    np.testing.assert_array_equal(run.unit(UNIT_NAMES[1]), rows["activities"][:, 1].astype(np.float32))
+    assert "activities" in run.loaded()      # one decompression of every chunk, then from memory
+    np.testing.assert_array_equal(run.unit(UNIT_NAMES[2]), rows["activities"][:, 2].astype(np.float32))
+
+
 def test_compression_names_are_checked(tmp_path):
     with pytest.raises(ValueError, match="unknown data sets"):
         new_writer(tmp_path / "x.h5", compression={"weigths": "gzip"})

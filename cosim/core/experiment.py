@@ -267,7 +267,7 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
                                                      for pre, post, *_ in net.plastic_synapses],
                                        plant_signal_names=list(plant.RECORDED_OUTPUT_NAMES),
                                        sample_every=protocol.sample_every, block_dt=net.block_dt,
-                                       weights_every=weights_every)
+                                       weights_every=weights_every, **_compression(protocol))
                 with writer:
                     loop.writer = writer
                     for stage in file_stages:
@@ -411,3 +411,11 @@ def _progress_bar(n_blocks: int, block_dt: float, enabled: bool, done: int = 0):
     return tqdm(total=n_blocks * block_dt, initial=done * block_dt, dynamic_ncols=True, desc="starting",
                 bar_format="{desc} | {n:.0f}/{total:.0f} s simulated |{bar}| "
                            "[{elapsed}<{remaining}]")
+
+
+def _compression(protocol) -> dict:
+    """RunWriter's filter arguments from the protocol's ``[record] compression`` and level."""
+    if protocol.compression == "none":
+        return {"compression": None}
+    level = protocol.compression_level if protocol.compression == "gzip" else None
+    return {"compression": protocol.compression, "compression_level": level}

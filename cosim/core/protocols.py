@@ -41,6 +41,10 @@ MASS_STAGES = ("training", "center_out", "light", "heavy")
 """The mass-change trial of ``cosim paper`` (one per configuration)."""
 
 
+COMPRESSIONS = ("none", "gzip", "lzf")
+"""``[record] compression``: the HDF5 filter of run.h5's data sets (with shuffle)."""
+
+
 class ProtocolError(ValueError):
     """A protocol file or override is malformed; the message names the file, key and value."""
 
@@ -75,8 +79,10 @@ class Protocol:
     fields_bootstrap_iterations: int = 400
     fields_bootstrap_level: float = 0.01
     sample_every: int = 1
-    weights_every_s: float = 0.1
+    weights_every_s: float = 0.5
     flush_every_s: float = 20.0
+    compression: str = "gzip"
+    compression_level: int = 1
     source: str = field(default="", compare=False)
 
     @property
@@ -137,6 +143,10 @@ _SCHEMA = {
     ("record", "sample_every"): ("sample_every", int, lambda v: v >= 1, "an integer >= 1"),
     ("record", "weights_every_s"): ("weights_every_s", float, lambda v: v > 0, "> 0"),
     ("record", "flush_every_s"): ("flush_every_s", float, lambda v: v > 0, "> 0"),
+    ("record", "compression"): ("compression", str, lambda v: v in COMPRESSIONS,
+                                " or ".join(repr(c) for c in COMPRESSIONS)),
+    ("record", "compression_level"): ("compression_level", int, lambda v: 0 <= v <= 9,
+                                      "an integer from 0 to 9 (gzip's level)"),
 }
 
 
@@ -148,6 +158,8 @@ def _coerce(where: str, value, kind, check, hint):
         value = float(value) if ok else value
     elif kind is bool:
         ok = isinstance(value, bool)
+    elif kind is str:
+        ok = isinstance(value, str)
     elif kind == "parameters":  # FMU parameter name -> positive finite number
         items = list(value.items()) if isinstance(value, dict) else (
             list(value) if isinstance(value, (list, tuple)) else None)

@@ -38,7 +38,7 @@ Sampling rate: the loop calls :meth:`RunWriter.append_block` once per exchange b
 (``block_dt``, 10 ms); one row in every ``sample_every`` blocks is kept (blocks 0, N, 2N, ...), so the
 row period is ``sample_every * block_dt`` (default 1 × 10 ms = 10 ms; the original analyses
 sampled every 5 ms, notes §4). The plastic weights have their own period, ``weights_every`` blocks
-(``cosim run``: the protocol's ``[record] weights_every_s``, 100 ms): they change over seconds,
+(``cosim run``: the protocol's ``[record] weights_every_s``, 500 ms): they change over seconds,
 and at every 10 ms they were 85 % of a full run's file.
 
 Crash safety: rows are copied into preallocated in-memory chunks; HDF5 is touched only when a
@@ -50,8 +50,11 @@ writer that never stops writing all left readable files holding a consistent pre
 Flushing does not fsync, so an operating-system crash may lose more.
 
 Storage type: ``t`` and ``weights_t`` are float64; the other data sets are float32 by default
-(``dtype``), which halves file size and recording time (a full 1,120 s run of configuration 1:
-309 MB with its 582 weights every 10 ms, 75 MB with them every 100 ms).
+(``dtype``), which halves file size and recording time. Size of a full 1,120 s run of
+configuration 1: 309 MB with its 582 weights every 10 ms, 75 MB every 100 ms, 54 MB every 500 ms,
+36 MB at ``cosim run``'s defaults (500 ms and gzip level 1 with shuffle on every data set, the
+protocol's ``[record] compression``): activities 33 -> 22 MB, plant 11 -> 8 MB, weights 5 -> 4 MB,
+the piecewise-constant ``sp``, ``target_xy`` and ``t`` to almost nothing.
 """
 from __future__ import annotations
 
@@ -112,10 +115,11 @@ class RunWriter:
     compression : HDF5 filter (with shuffle) for every data set (``None``, ``"gzip"`` or ``"lzf"``),
         or a mapping from data set names (``t``, ``weights_t``, ``activities``, ``weights``,
         ``plant``, ``target_xy``, ``sp``) to those; ``compression_level`` is gzip's level (default 4).
-        Off by default: it does not pay. A full run at the defaults (75 MB, 5.3 s wall with its
-        figures) takes 50 MB and 6.9 s with gzip level 1 on everything, 53 MB and 5.8 s with
-        lzf (which tools outside h5py need a plugin to read); the activities' noise leaves
-        float32 mantissas that no lossless filter shrinks much (33 MB -> 22 MB with gzip).
+        Off by default here; ``cosim run`` takes the protocol's ``[record] compression`` (gzip
+        level 1). A full run with weights every 500 ms: 54 MB unfiltered, 36 MB with gzip level 1
+        (about 1 s more wall time on this 2-core machine, writing and reading back), 38 MB with
+        lzf (no faster here, and tools outside h5py need a plugin to read it); the activities'
+        noise leaves float32 mantissas that no lossless filter shrinks much (33 MB -> 22 MB).
     """
 
     def __init__(self, path, *, meta: dict, unit_names: list[str], weight_names: list[str],
@@ -518,7 +522,13 @@ class Run:
         column = self._columns[name].get(index)
         if column is None:
             with self._open() as f:
-                column = f[name][:self._rows[name], index]
+                ds = f[name]
+                if ds.compression is not None:
+                    # A column of a filtered data set decompresses every chunk: read them once.
+                    array = self._arrays[name] = ds[:self._rows[name]]
+                    self._columns[name].clear()
+                    return array[:, index]
+                column = ds[:self._rows[name], index]
             self._columns[name][index] = column
         return column
 
