@@ -9,6 +9,7 @@
     cosim info --config NAME [--json]                                     network summary
     cosim build-fmu [--force] [--out FMU]                                 build the plant FMU
     cosim demo [--out DIR]                                                open-loop plant demo
+    cosim export-brain --config NAME --seed N [--out FILE.fmu] [--ssp DIR]   the brain as an FMU
 
 Errors a user can cause (bad configuration, missing FMU, malformed protocol) are reported in
 one line on stderr with exit status 2, without a traceback.
@@ -56,6 +57,34 @@ def _cmd_demo(args) -> int:
     out = check_folder_path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print(run_open_loop_demo(out))
+    return 0
+
+
+def positive(text: str) -> float:
+    """A finite number > 0 (``export-brain --gain``)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be finite and > 0, got {text}")
+    return value
+
+
+def _cmd_export_brain(args) -> int:
+    from .fmi_export.exporter import ExportError, export_brain, write_ssp
+
+    out = Path(args.out) if args.out else None
+    if args.target is not None and args.ssp is None:
+        raise ExportError("--target sets the S_P pattern of the SSP system: give --ssp too")
+    for path in (out, Path(args.ssp) if args.ssp else None):
+        if path is not None and path.exists() and not args.overwrite:
+            raise FileExistsError(f"{path} exists; use --overwrite to replace it")
+    fmu = export_brain(args.config, args.seed, out, gain=args.gain, overwrite=args.overwrite)
+    print(fmu)
+    if args.ssp:
+        print(write_ssp(args.ssp, fmu, plant_fmu=args.plant, port_map=args.port_map, target_xy=args.target,
+                        overwrite=args.overwrite))
     return 0
 
 
@@ -245,6 +274,28 @@ def build_parser() -> argparse.ArgumentParser:
                        help="which plant to build (default arm6)")
     build.set_defaults(func=_cmd_build_fmu)
 
+    export = sub.add_parser("export-brain", help="the brain as an FMI 2.0 Co-Simulation FMU (pythonfmu)")
+    export.add_argument("--config", default="spinal",
+                        help="spinal|cortical|static|synergistic|mixed, 1-5, or a TOML path")
+    export.add_argument("--seed", type=count, default=1,
+                        help="seed of everything random in the network (default 1)")
+    export.add_argument("--out", default=None, help="FMU file (default brain_CONFIG_seedN.fmu)")
+    export.add_argument("--gain", type=positive, default=1.0,
+                        help="slope multiplier k of M and S_A (default 1: the configuration's own)")
+    export.add_argument("--ssp", default=None,
+                        help="also write an SSP system wiring the brain to the plant: a folder, or a "
+                             "zipped FILE.ssp (libcosim reads either)")
+    export.add_argument("--target", type=float, nargs=2, metavar=("X", "Y"), default=None,
+                        help="hand target (m) whose S_P pattern the SSP system's brain holds "
+                             "(default: the protocol's center-out center)")
+    export.add_argument("--plant", default=None,
+                        help="plant FMU of the SSP system (default: models/arm6.fmu, built if stale)")
+    export.add_argument("--port-map", default=None,
+                        help="port map TOML of --plant (default: models/portmaps/<FMU name>.toml, else arm6.toml)")
+    export.add_argument("--overwrite", action="store_true",
+                        help="replace --out and --ssp if they exist (without it they are refused)")
+    export.set_defaults(func=_cmd_export_brain)
+
     demo = sub.add_parser("demo", help="drive the plant open loop and plot it")
     demo.add_argument("--out", default="results/demo",
                       help="folder of the demo plot (default results/demo)")
@@ -263,7 +314,7 @@ def _user_errors() -> tuple[type[BaseException], ...]:
                          ("cosim.core.protocols", "ProtocolError"), ("cosim.core.loop", "CoSimulationError"),
                          ("cosim.linear.gain", "GainError"), ("cosim.views.animate", "AnimationError"),
                          ("cosim.core.checkpoint", "ResultsFolderError"), ("cosim.core.record", "RunFileError"),
-                         ("cosim.study.sweep", "SeedListError")):
+                         ("cosim.study.sweep", "SeedListError"), ("cosim.fmi_export.exporter", "ExportError")):
         try:
             errors.append(getattr(__import__(module, fromlist=[name]), name))
         except (ImportError, AttributeError):

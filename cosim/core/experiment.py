@@ -61,11 +61,17 @@ def target_patterns(net, schedule, plant, plant_parameters=None) -> dict:
     for pres in schedule:
         key = pres.target_xy
         if key not in patterns:
-            pose = plant.inverse_kinematics(*key)
-            afferents = rest_afferents(pose, plant.fmu_path, parameters=plant_parameters,
-                                       port_map=plant.port_map)
-            patterns[key] = np.asarray(net.sp_pattern_from_II(afferents[12:18]), dtype=float)
+            patterns[key] = target_pattern(net, plant, key, plant_parameters)
     return patterns
+
+
+def target_pattern(net, plant, target_xy, plant_parameters=None) -> np.ndarray:
+    """S_P pattern of one hand target (x, y): ``net.sp_pattern_from_II`` of the II afferents of
+    the plant at rest with the hand on the target (see ``target_patterns``)."""
+    pose = plant.inverse_kinematics(*target_xy)
+    afferents = rest_afferents(pose, plant.fmu_path, parameters=plant_parameters,
+                               port_map=plant.port_map)
+    return np.asarray(net.sp_pattern_from_II(afferents[12:18]), dtype=float)
 
 
 def loop_config(cfg, block_dt: float | None = None):
@@ -79,6 +85,14 @@ def loop_config(cfg, block_dt: float | None = None):
     delays = cfg["delays"]
     return with_overrides(cfg, delays__afferent=exchange_hold_compensation(delays["afferent"], h),
                           delays__motor=exchange_hold_compensation(delays["motor"], h))
+
+
+def trial_network(cfg, seed: int, *, ablate=frozenset(), gain: float = 1.0) -> Network:
+    """The brain of a trial: ``Network(cfg, seed)`` with the slope multiplier k of M and S_A
+    (``Network.set_gain(k, k)``). ``cfg`` is the ``loop_config`` of the configuration."""
+    net = Network(cfg, seed=seed, ablate=ablate)
+    net.set_gain(gain, gain)
+    return net
 
 
 def default_out_dir(config_name: str, seed: int) -> Path:
@@ -174,8 +188,7 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
     try:
         fmu_path = plant.fmu_path
         link_lengths = plant.require_link_lengths()
-        net = Network(cfg, seed=seed, ablate=ablate)
-        net.set_gain(gain, gain)
+        net = trial_network(cfg, seed, ablate=ablate, gain=gain)
         gain_record = {"multiplier": float(gain), "mode": "fixed", **(gain_choice or {})}
         rng = np.random.default_rng([seed, 0x7A46E7])  # protocol stream, independent of the brain's
         schedule = build_schedule(protocol, rng, link_lengths=link_lengths, stages=stages)

@@ -38,6 +38,23 @@ class CoSimulationError(RuntimeError):
     """The closed loop cannot continue (non-finite brain output, plant failure)."""
 
 
+def initial_alpha(brain) -> np.ndarray:
+    """The α the plant holds over the first exchange [0, h): before t = 0 the α history equals
+    the α units' initial activity (a new float array)."""
+    return np.array(brain.activities[brain.populations["alpha"]], dtype=float)
+
+
+def brain_exchange(brain, afferents, t: float) -> np.ndarray:
+    """The brain's side of one exchange: advance one block from t_k = ``t`` with the afferents the
+    plant output at t_k; return the α the plant holds over the next exchange. Raises
+    ``CoSimulationError`` on a non-finite α (``t`` names the exchange in the message)."""
+    alpha_next = brain.step_block(afferents)
+    if not math.isfinite(float(alpha_next.sum())):
+        raise CoSimulationError(
+            f"brain produced non-finite motoneuron output {alpha_next} at t = {t:.3f} s")
+    return alpha_next
+
+
 class ClosedLoop:
     """Advance a plant (``cosim.core.plant.Plant``) and a brain (``brain.Network``) together.
 
@@ -49,9 +66,7 @@ class ClosedLoop:
         self.brain = brain
         self.writer = writer
         self.h = brain.block_dt
-        alpha_idx = brain.populations["alpha"]
-        # Before t = 0 the α history equals its initial activity.
-        self._alpha = np.array(brain.activities[alpha_idx], dtype=float)
+        self._alpha = initial_alpha(brain)
         self._afferents = np.array(plant.afferents(), dtype=float)
         self._plant_row = np.empty(len(plant.RECORDED_OUTPUT_NAMES))
         self.t = 0.0
@@ -69,10 +84,7 @@ class ClosedLoop:
         afferents = self._afferents
         plant_row = self._plant_row
         for _ in range(n_blocks):
-            alpha_next = brain.step_block(afferents)
-            if not math.isfinite(float(alpha_next.sum())):
-                raise CoSimulationError(
-                    f"brain produced non-finite motoneuron output {alpha_next} at t = {self.t:.3f} s")
+            alpha_next = brain_exchange(brain, afferents, self.t)
             afferents = plant.exchange(alpha, h)
             alpha = np.array(alpha_next, dtype=float)
             self.blocks += 1
