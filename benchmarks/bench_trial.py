@@ -1,13 +1,17 @@
 """Benchmark: one full trial of the paper's protocol (1,120 simulated s) for one configuration.
 
-Prints the wall time, the real-time factor and the split between plant + exchange (FMU calls
-through fmpy), brain (``Network.step_block``), recording (``RunWriter``) and the rest (master
-loop, S_P switching, flushes). The split is measured by timing each component's calls inside the
-same run, so the parts add up to the total.
+Prints the wall time, the real-time factor and the split per 10 ms exchange: the compiled loop
+(``cosim.core.loop._exchange_blocks``: brain kernel and FMU calls together), the noise draws
+(``Network.noise_blocks``), recording (``RunWriter.append_blocks`` and the flushes; rows and
+weights sampled as the protocol's ``[record]`` says, as ``cosim run`` does, without compression) and the rest
+(the Python around the compiled calls, S_P switching). The compiled loop's share is then split by
+timing its two halves alone in the same process: the brain kernel (``kernel.step_block`` over the
+same number of blocks, noise on) and the plant (``fmi_exchange`` + ``fmi_record``, the α walking).
 
     python benchmarks/bench_trial.py [--config spinal] [--seed 1] [--seconds 1120]
+                                     [--plasticity-interval 0.010]
 
-Target (issue 4): >= 100x real time on one core for configuration 1 (<= 11.2 s wall).
+Target (issue 15): >= 450x real time on one core for configuration 1 (<= 2.49 s wall).
 """
 from __future__ import annotations
 
@@ -18,28 +22,20 @@ import time
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
-from brain import Network, load_config
+import cosim.core.loop as loop_module
+from brain import Network, kernel, load_config
+from brain.config import with_overrides
 from cosim.core.experiment import START_POSE, loop_config, target_patterns
 from cosim.core.loop import ClosedLoop
-from cosim.core.plant import Plant
+from cosim.core.plant import Plant, fmi_exchange, fmi_record
 from cosim.core.protocols import build_schedule, load_protocol
 from cosim.core.record import RunWriter
 
 
-class TimedPlant:
-    """The plant as the loop sees it, with ``exchange`` timed (Plant has __slots__, so its bound
-    methods cannot be replaced on the instance); everything else is delegated."""
-
-    def __init__(self, plant, timer):
-        self._plant, self.exchange = plant, timer
-
-    def __getattr__(self, name):
-        return getattr(self._plant, name)
-
-
 class Timed:
-    """Wrap a bound method, accumulating its wall time."""
+    """Wrap a callable, accumulating its wall time."""
 
     def __init__(self, method):
         self.method, self.seconds = method, 0.0
@@ -51,35 +47,82 @@ class Timed:
         return result
 
 
+@njit(cache=True)
+def _brain_alone(ints, floats, ih, fh, noise, afferents, n):
+    for k in range(n):
+        kernel.step_block(ints, floats, ih, fh, noise[k % noise.shape[0]], afferents)
+
+
+@njit(cache=True)
+def _plant_alone(fmi_ints, fmi_vrs, fmi_floats, alphas, h):
+    t = 0.0
+    for k in range(alphas.shape[0]):
+        if fmi_exchange(fmi_ints, fmi_vrs, fmi_floats, alphas[k], t, h) or fmi_record(fmi_ints, fmi_vrs, fmi_floats):
+            return -1.0
+        t += h
+    return t
+
+
+def split_of_the_compiled_loop(cfg, seed: int, n: int, plant_parameters) -> tuple[float, float]:
+    """Seconds per exchange of the brain kernel alone and of the plant alone (best of 3)."""
+    net = Network(cfg, seed=seed)
+    noise = np.random.default_rng(seed).standard_normal((100, *net.noise_blocks()[0].shape[1:]))
+    afferents = np.full(18, 0.2)
+    _brain_alone(*net.kernel_arrays(), noise, afferents, 10)
+    brain = math.inf
+    for _ in range(3):
+        start = time.perf_counter()
+        _brain_alone(*net.kernel_arrays(), noise, afferents, n)
+        brain = min(brain, (time.perf_counter() - start) / n)
+    rng = np.random.default_rng(seed)
+    alphas = np.clip(0.15 + 0.01 * np.cumsum(rng.normal(0.0, 1.0, (n, 6)), axis=0), 0.0, 0.5)
+    plant = math.inf
+    for _ in range(3):
+        with Plant(start_pose=START_POSE, parameters=plant_parameters) as p:
+            start = time.perf_counter()
+            _plant_alone(*p.fmi_arrays, alphas, 0.01)
+            plant = min(plant, (time.perf_counter() - start) / n)
+    return brain, plant
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", default="spinal")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--seconds", type=float, default=None,
                         help="simulate only this long (default: the whole protocol)")
+    parser.add_argument("--plasticity-interval", type=float, default=None,
+                        help="override the configuration's timing.plasticity_interval [s] (e.g. 0.010)")
     args = parser.parse_args()
+    overrides = ({} if args.plasticity_interval is None
+                 else {"timing__plasticity_interval": args.plasticity_interval})
 
     protocol = load_protocol()
-    cfg = loop_config(load_config(args.config))
-    plant = Plant(start_pose=START_POSE, parameters=cfg.values.get("plant", {}))
+    cfg = loop_config(with_overrides(load_config(args.config), **overrides))
+    parameters = cfg.values.get("plant", {})
+    plant = Plant(start_pose=START_POSE, parameters=parameters)
     net = Network(cfg, seed=args.seed)
     schedule = build_schedule(protocol, np.random.default_rng([args.seed, 0x7A46E7]))
     patterns = target_patterns(net, schedule, plant)
-    # warm the JIT outside the timed region (numba caches it on disk after the first run anyway)
-    state = net.get_state()
-    net.step_block(plant.afferents())
+    # compile (or load from numba's cache) outside the timed region: one exchange, then undone
+    state, plant_state = net.get_state(), plant.get_state()
+    ClosedLoop(plant, net).run(1)
     net.set_state(state)
+    plant.set_state(plant_state)
 
     budget = args.seconds if args.seconds is not None else protocol.duration_s
     with tempfile.TemporaryDirectory() as tmp:
         writer = RunWriter(Path(tmp) / "run.h5", meta={"bench": True},
                            unit_names=list(net.unit_names),
                            weight_names=[f"w{i}" for i in range(net.plastic_weights.size)],
-                           plant_signal_names=list(plant.RECORDED_OUTPUT_NAMES))
-        timers = {"plant + exchange": Timed(plant.exchange), "brain": Timed(net.step_block),
-                  "recording": Timed(writer.append_block)}
-        net.step_block, writer.append_block = timers["brain"], timers["recording"]
-        loop = ClosedLoop(TimedPlant(plant, timers["plant + exchange"]), net, writer)
+                           plant_signal_names=list(plant.RECORDED_OUTPUT_NAMES),
+                           sample_every=protocol.sample_every, block_dt=net.block_dt,
+                           weights_every=max(1, round(protocol.weights_every_s / net.block_dt)))
+        timers = {"compiled loop": Timed(loop_module._exchange_blocks), "noise": Timed(net.noise_blocks),
+                  "recording": Timed(writer.append_blocks)}
+        loop_module._exchange_blocks = timers["compiled loop"]
+        net.noise_blocks, writer.append_blocks = timers["noise"], timers["recording"]
+        loop = ClosedLoop(plant, net, writer)
         flush = Timed(writer.flush)
         simulated = 0.0
         start = time.perf_counter()
@@ -98,21 +141,28 @@ def main() -> None:
                 flush()
             simulated += seconds
         wall = time.perf_counter() - start
+        loop_module._exchange_blocks = timers["compiled loop"].method
         writer.close()
     plant.close()
 
+    exchanges = simulated / net.block_dt
     timers["recording"].seconds += flush.seconds
-    print(f"configuration {args.config}, seed {args.seed}: {simulated:.0f} simulated s "
-          f"in {wall:.2f} s wall = {simulated / wall:.0f}x real time "
+    interval = cfg.values["timing"]["plasticity_interval"]
+    print(f"configuration {args.config}, seed {args.seed}, plasticity interval {1e3 * interval:g} ms: "
+          f"{simulated:.0f} simulated s in {wall:.2f} s wall = {simulated / wall:.0f}x real time "
           f"({1e3 * wall / simulated:.2f} ms per simulated s)")
     accounted = 0.0
     for name, timer in timers.items():
         accounted += timer.seconds
-        print(f"  {name:<18s} {timer.seconds:6.2f} s  {1e6 * timer.seconds / (simulated / 0.01):6.1f} us/exchange"
+        print(f"  {name:<18s} {timer.seconds:6.2f} s  {1e6 * timer.seconds / exchanges:6.1f} us/exchange"
               f"  {100 * timer.seconds / wall:5.1f} %")
     rest = wall - accounted
-    print(f"  {'master loop, rest':<18s} {rest:6.2f} s  {1e6 * rest / (simulated / 0.01):6.1f} us/exchange"
+    print(f"  {'master loop, rest':<18s} {rest:6.2f} s  {1e6 * rest / exchanges:6.1f} us/exchange"
           f"  {100 * rest / wall:5.1f} %")
+    brain, plant_alone = split_of_the_compiled_loop(cfg, args.seed, 20000, parameters)
+    compiled = timers["compiled loop"].seconds / exchanges
+    print(f"  compiled loop alone, in parts: brain kernel {1e6 * brain:.1f} us, plant (set, doStep, get, "
+          f"record) {1e6 * plant_alone:.1f} us, the rest of it {1e6 * (compiled - brain - plant_alone):.1f} us")
 
 
 if __name__ == "__main__":

@@ -18,19 +18,14 @@ Hot loops index with unsigned integers: numba then skips negative-index wraparou
 from __future__ import annotations
 
 import math
-import os
 from enum import IntEnum
 
 from numba import njit, uint64
-from numba.core import config as numba_config
 
-from cosim.paths import cache_dir  # standard library only: brain/ stays free of FMI and the master
+from cosim.paths import use_numba_cache  # standard library only: brain/ stays free of FMI and the master
 
-# Compiled kernels are cached across processes in the user cache, not in the source tree or
-# site-packages; an explicit NUMBA_CACHE_DIR wins. Set in the environment (numba re-reads it)
-# and in numba's config, which it read when first imported, maybe before this module.
-os.environ.setdefault("NUMBA_CACHE_DIR", str(cache_dir() / "numba"))
-numba_config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
+# Compiled kernels are cached across processes in the user cache (an explicit NUMBA_CACHE_DIR wins).
+use_numba_cache()
 
 N_PORTS = 4
 
@@ -178,6 +173,21 @@ def _back(now, steps, ring_len):
 def sigmoid(x):
     """sigma(x) = 1/(1 + exp(-x)): eq:sig with the sign the paper drops (notes §3.2)."""
     return 1.0 / (1.0 + math.exp(-x))
+
+
+@njit(cache=True)
+def step_block(ints, floats, ih, fh, noise, afferents):
+    """One block as the master runs it: keep ``afferents`` (the plant's sample at the block's
+    start, in the slot of this block) and advance (``run_block``). ``alpha_out`` then holds the
+    α the plant holds during the next block."""
+    si = _seg(ints, ih, IntSeg.SCALARS)
+    samples = _seg(floats, fh, FloatSeg.AFF_SAMPLES)
+    n_aff = _seg(ints, ih, IntSeg.AFF_UNITS).size
+    if n_aff:
+        row = (si[IntScalar.BLOCK] % si[IntScalar.AFF_SLOTS]) * n_aff
+        for a in range(n_aff):
+            samples[row + a] = afferents[a]
+    run_block(ints, floats, ih, fh, noise)
 
 
 @njit(cache=True)

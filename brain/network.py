@@ -12,6 +12,7 @@ delays are configuration values, ``delays.afferent`` and ``delays.motor``):
 from __future__ import annotations
 
 import copy
+import sys
 
 import numpy as np
 
@@ -337,22 +338,39 @@ class Network:
         """Advance one block; ``afferents`` (18,): Ib0-5, Ia0-5, II0-5 sampled at its start.
 
         Returns the alpha activities the plant must hold during the next block (a new array).
+        The closed loop (``cosim.core.loop``) makes the same step (``kernel.step_block`` with the
+        noise of ``noise_blocks``) from its compiled loop.
         """
-        slots = self._aff.shape[0]
-        if self._aff.shape[1]:
-            self._aff[int(self._si[IS.BLOCK]) % slots] = afferents
-        if self._si[IS.NOISE_ON]:
-            if self._noise_next == _NOISE_BATCH:
-                # one generator call per batch of blocks: the per-call cost dominates otherwise
-                self._noise = self._noise_rng.standard_normal(
-                    (_NOISE_BATCH, self._n_noisy, self._block_sub))
-                self._noise_next = 0
-            noise = self._noise[self._noise_next]
-            self._noise_next += 1
-        else:
-            noise = _NO_NOISE
-        kernel.run_block(self._ints, self._floats, self._ih, self._fh, noise)
+        afferents = np.asarray(afferents, dtype=np.float64)
+        if afferents.shape != (self._aff.shape[1],):
+            afferents = np.ascontiguousarray(np.broadcast_to(afferents, (self._aff.shape[1],)))
+        noise, first, _ = self.noise_blocks()
+        kernel.step_block(self._ints, self._floats, self._ih, self._fh, noise[first], afferents)
+        self.noise_used(1)
         return self._alpha_out.copy()
+
+    def kernel_arrays(self) -> tuple:
+        """(ints, floats, int header, float header): the kernel's state and parameters, for a
+        compiled master that calls ``kernel.step_block`` itself (re-made by ``set_state``)."""
+        return self._ints, self._floats, self._ih, self._fh
+
+    def noise_blocks(self) -> tuple:
+        """(noise, first, count): the N(0, 1) noise of the next ``count`` blocks is
+        ``noise[first:first + count]`` (one batch, drawn now if the last one is used up); with
+        the noise off, ``noise[0]`` is an empty block and ``count`` is unlimited. Report the blocks
+        run with ``noise_used``."""
+        if not self._si[IS.NOISE_ON]:
+            return _NO_NOISE, 0, sys.maxsize
+        if self._noise_next == _NOISE_BATCH:
+            # one generator call per batch of blocks: the per-call cost dominates otherwise
+            self._noise = self._noise_rng.standard_normal((_NOISE_BATCH, self._n_noisy, self._block_sub))
+            self._noise_next = 0
+        return self._noise, self._noise_next, _NOISE_BATCH - self._noise_next
+
+    def noise_used(self, blocks: int) -> None:
+        """``blocks`` blocks of ``noise_blocks``'s noise have been run."""
+        if self._si[IS.NOISE_ON]:
+            self._noise_next += blocks
 
     def set_sp_target(self, sp) -> None:
         """Set the S_P source values (they switch at the next substep).
@@ -397,6 +415,16 @@ class Network:
     def plastic_weights(self) -> np.ndarray:
         """Weights of every non-static synapse (DH, IC, CHG), in ``plastic_synapses`` order."""
         return self._w[self._plastic]
+
+    @property
+    def plastic_indices(self) -> np.ndarray:
+        """Synapse indices of ``plastic_weights`` (into ``weights``)."""
+        return self._plastic
+
+    @property
+    def alpha_out(self) -> np.ndarray:
+        """The α the last block returned (``step_block``'s value; a copy)."""
+        return self._alpha_out.copy()
 
     @property
     def plastic_synapses(self) -> list:
@@ -543,6 +571,6 @@ class Network:
         return count
 
 
-_NO_NOISE = np.zeros((0, 0))
+_NO_NOISE = np.zeros((1, 0, 0))
 _NOISE_BATCH = 100
 """Blocks of noise drawn per generator call."""

@@ -41,6 +41,17 @@ def cache_dir() -> Path:
     return Path(base) / "cosim"
 
 
+def use_numba_cache() -> None:
+    """Let numba cache compiled functions across processes in the user cache
+    (``cache_dir() / "numba"``), not in the source tree or site-packages; an explicit
+    ``NUMBA_CACHE_DIR`` wins. Call before a module's first ``@njit(cache=True)``. Set in the
+    environment (numba re-reads it) and in numba's config, which it read when first imported."""
+    os.environ.setdefault("NUMBA_CACHE_DIR", str(cache_dir() / "numba"))
+    from numba.core import config  # only when asked: this module stays standard library only
+
+    config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
+
+
 def models_dir() -> Path:
     """The folder with ``configs/``, ``protocols/`` and ``portmaps/``."""
     given = os.environ.get("COSIM_MODELS_DIR")

@@ -19,6 +19,20 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
+
+from brain import kernel
+
+from .plant import (
+    FI_N_AFFERENTS,
+    FI_N_INPUTS,
+    FI_N_RECORDED,
+    GET_REAL_FAILED,
+    Plant,
+    PlantError,
+    fmi_exchange,
+    fmi_record,
+)
 
 
 def exchange_hold_compensation(delay: float, block_dt: float) -> float:
@@ -50,14 +64,93 @@ def brain_exchange(brain, afferents, t: float) -> np.ndarray:
     ``CoSimulationError`` on a non-finite α (``t`` names the exchange in the message)."""
     alpha_next = brain.step_block(afferents)
     if not math.isfinite(float(alpha_next.sum())):
-        raise CoSimulationError(
-            f"brain produced non-finite motoneuron output {alpha_next} at t = {t:.3f} s")
+        raise _non_finite_alpha(alpha_next, t)
     return alpha_next
 
 
-class ClosedLoop:
-    """Advance a plant (``cosim.core.plant.Plant``) and a brain (``brain.Network``) together.
+def _non_finite_alpha(alpha, t: float) -> CoSimulationError:
+    return CoSimulationError(f"brain produced non-finite motoneuron output {alpha} at t = {t:.3f} s")
 
+
+# Result codes of _exchange_blocks besides the plant's (cosim.core.plant.fmi_exchange's)
+_NON_FINITE_ALPHA = 1
+_NO_VELOCITIES = 2
+#: Exchanges per compiled call at most (the rows it returns are buffered for this many).
+CHUNK_BLOCKS = 100
+
+
+@njit(cache=True)
+def _exchange_blocks(n, ints, floats, ih, fh, noise, noise_first, plastic, fmi_ints, fmi_vrs, fmi_floats,
+                     t_plant, h, alpha, afferents, damping, record, act_rows, weight_rows, plant_rows, input_rows):
+    """Run ``n`` exchanges of the closed loop in one compiled call; returns (exchanges done,
+    result code, plant time).
+
+    Per exchange k (Jacobi, see the module text): the brain (its ``Network.kernel_arrays``)
+    advances one block with ``afferents`` (the plant's output at t_k) and the noise
+    ``noise[noise_first + k]``; the plant (``Plant.fmi_arrays``) steps from ``t_plant`` by ``h``
+    holding ``alpha``, the brain's α of one exchange earlier (with a virtual damper, ``damping``
+    not 0 (cosim.linear): max(α + damping · muscle velocities, 0)); then ``alpha`` and
+    ``afferents`` take the new values. Row k of ``input_rows`` gets the α sent to the plant, and
+    with ``record`` rows k of ``act_rows``, ``weight_rows`` (the ``plastic`` weights) and
+    ``plant_rows`` (the recorded outputs) get the state at t_{k+1}. A failure stops at the
+    exchange where it happened (not counted as done): code ``_NON_FINITE_ALPHA`` (the brain's new
+    α, in its ``alpha_out``, is not finite), ``_NO_VELOCITIES`` or the code of fmi_exchange /
+    fmi_record.
+    """
+    alpha_out = kernel._seg(floats, fh, kernel.FloatSeg.ALPHA_OUT)
+    act = kernel._seg(floats, fh, kernel.FloatSeg.ACT)
+    w = kernel._seg(floats, fh, kernel.FloatSeg.W)
+    n_in, n_aff, n_rec = fmi_ints[FI_N_INPUTS], fmi_ints[FI_N_AFFERENTS], fmi_ints[FI_N_RECORDED]
+    plant_afferents = fmi_floats[3 * n_in:3 * n_in + n_aff]
+    plant_row = fmi_floats[3 * (n_in + n_aff + n_rec):]
+    noisy = noise.shape[1] > 0
+    sent = np.empty(alpha.size)
+    for k in range(n):
+        kernel.step_block(ints, floats, ih, fh, noise[noise_first + k if noisy else 0], afferents)
+        total = 0.0
+        for i in range(alpha_out.size):
+            total += alpha_out[i]
+        if not math.isfinite(total):
+            return k, _NON_FINITE_ALPHA, t_plant
+        if damping != 0.0:
+            code = fmi_record(fmi_ints, fmi_vrs, fmi_floats)
+            if code:
+                return k, code, t_plant
+            for i in range(sent.size):
+                v = plant_row[12 + i]
+                if not math.isfinite(v):
+                    return k, _NO_VELOCITIES, t_plant
+                sent[i] = max(alpha[i] + damping * v, 0.0)
+        else:
+            sent[:] = alpha
+        code = fmi_exchange(fmi_ints, fmi_vrs, fmi_floats, sent, t_plant, h)
+        if code == 0 or code >= GET_REAL_FAILED:  # the step was made
+            t_plant += h
+        if code:
+            return k, code, t_plant
+        afferents[:] = plant_afferents
+        alpha[:] = alpha_out
+        input_rows[k] = sent
+        if record:
+            code = fmi_record(fmi_ints, fmi_vrs, fmi_floats)
+            if code:
+                return k, code, t_plant
+            act_rows[k] = act
+            for i in range(plastic.size):
+                weight_rows[k, i] = w[plastic[i]]
+            plant_rows[k] = plant_row
+    return n, 0, t_plant
+
+
+class ClosedLoop:
+    """Advance a plant and a brain (``brain.Network``) together, in compiled calls of up to
+    ``CHUNK_BLOCKS`` exchanges (``_exchange_blocks``: the FMU's own functions and the brain's
+    kernel in one loop).
+
+    ``plant``: a ``cosim.core.plant.Plant``, or an object whose ``plant`` is one (the master's
+    interface of ``cosim.linear``: ``afferents()``, ``record()``, ``RECORDED_OUTPUT_NAMES`` and
+    optionally ``damping``, a virtual damper's gain on the muscle velocities, and
+    ``log_inputs(rows, h)``, which receives the α sent to the plant, one row per exchange).
     ``writer`` (a ``cosim.core.record.RunWriter`` or None) receives one row per exchange.
     """
 
@@ -68,34 +161,49 @@ class ClosedLoop:
         self.h = brain.block_dt
         self._alpha = initial_alpha(brain)
         self._afferents = np.array(plant.afferents(), dtype=float)
-        self._plant_row = np.empty(len(plant.RECORDED_OUTPUT_NAMES))
+        # one compiled call's rows (the writer may be attached later)
+        self._rows = tuple(np.empty((CHUNK_BLOCKS, width)) for width in (
+            brain.n_units, brain.plastic_weights.size, len(plant.RECORDED_OUTPUT_NAMES), self._alpha.size))
         self.t = 0.0
         self.blocks = 0
 
-    def run(self, n_blocks: int, *, target_xy=(math.nan, math.nan), sp=None, on_block=None):
-        """Run ``n_blocks`` exchanges with the current S_P target; record each one.
-
-        ``on_block(loop)`` is called after every exchange (progress bars use it sparsely).
-        """
+    def run(self, n_blocks: int, *, target_xy=(math.nan, math.nan), sp=None):
+        """Run ``n_blocks`` exchanges with the current S_P target; record each one."""
         plant, brain, writer, h = self.plant, self.brain, self.writer, self.h
+        fmu = plant if isinstance(plant, Plant) else plant.plant
+        if fmu._closed:
+            raise PlantError("the plant has been closed")
+        fmu.check_step(h)
+        damping = float(getattr(plant, "damping", 0.0))
+        log_inputs = getattr(plant, "log_inputs", None)
         target = np.asarray(target_xy, dtype=float)
         sp_row = np.full(6, np.nan) if sp is None else np.asarray(sp, dtype=float)
-        alpha = self._alpha
-        afferents = self._afferents
-        plant_row = self._plant_row
-        for _ in range(n_blocks):
-            alpha_next = brain_exchange(brain, afferents, self.t)
-            afferents = plant.exchange(alpha, h)
-            alpha = np.array(alpha_next, dtype=float)
-            self.blocks += 1
+        act_rows, weight_rows, plant_rows, input_rows = self._rows
+        arrays, plastic = brain.kernel_arrays(), brain.plastic_indices
+        fmi_arrays = fmu.fmi_arrays
+        left = n_blocks
+        while left > 0:
+            noise, first, available = brain.noise_blocks()
+            n = min(left, available, CHUNK_BLOCKS)
+            done, code, fmu._time = _exchange_blocks(
+                n, *arrays, noise, first, plastic, *fmi_arrays, fmu._time, h, self._alpha, self._afferents,
+                damping, writer is not None, act_rows, weight_rows, plant_rows, input_rows)
+            brain.noise_used(done + (code != 0))  # a failed exchange has stepped the brain
+            if writer is not None and done:
+                t = (self.blocks + np.arange(1, done + 1)) * h
+                writer.append_blocks(t, act_rows[:done], weight_rows[:done], plant_rows[:done], target, sp_row)
+            if log_inputs is not None and done:
+                log_inputs(input_rows[:done], h)
+            self.blocks += done
             self.t = self.blocks * h
-            if writer is not None:
-                writer.append_block(self.t, brain.activities, brain.plastic_weights,
-                                    plant.record(plant_row), target, sp_row)
-            if on_block is not None:
-                on_block(self)
-        self._alpha = alpha
-        self._afferents = np.array(afferents, dtype=float)
+            left -= done
+            if code == _NON_FINITE_ALPHA:
+                raise _non_finite_alpha(brain.alpha_out, self.t)
+            if code == _NO_VELOCITIES:
+                raise CoSimulationError("virtual damping needs the muscle velocities, which the "
+                                        "plant's port map does not provide")
+            if code:
+                fmu.raise_exchange_error(code, h)
 
     def signals(self) -> dict:
         """The signals the loop holds between two exchanges (for a checkpoint): the α the plant

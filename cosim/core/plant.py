@@ -1,10 +1,13 @@
 """The plant FMU adapter: one :class:`Plant` is one instance of a plant FMU (default
 ``models/arm6.fmu``) seen through its port map (:mod:`cosim.core.portmap`).
 
-The hot path (:meth:`Plant.exchange`) calls the FMU's C functions through fmpy's ctypes bindings
-with value-reference arrays and numpy buffers built once from the port map, so one 10 ms exchange
-costs a few microseconds besides the plant's own integration; a map's scale and offset are applied
-(vectorised) only when they are not 1 and 0. Nothing here knows the brain.
+The hot path is compiled: :func:`fmi_exchange` (fmi2SetReal, fmi2DoStep, fmi2GetReal through the
+FMU's own function pointers, the map's scale and offset, the non-finite check) and
+:func:`fmi_record` are numba functions that take :attr:`Plant.fmi_arrays`: the function addresses,
+the instance, the value references and the buffers, scales and offsets built once from the port map.
+:meth:`Plant.exchange` calls it for one exchange; the master (:mod:`cosim.core.loop`) calls it from
+its own compiled loop, with the brain, for many. fmpy loads the FMU and reads its model description;
+everything outside the exchange goes through its ctypes bindings. Nothing here knows the brain.
 """
 from __future__ import annotations
 
@@ -28,9 +31,12 @@ from fmpy.fmi2 import (
     fmi2FMUstate,
     fmi2LastSuccessfulTime,
     fmi2Real,
-    fmi2True,
 )
+from llvmlite import ir
+from numba import int32, njit, types, uint64
+from numba.extending import intrinsic
 
+from cosim.paths import use_numba_cache
 from plant_fmu.build import built_variant, ensure_fmu
 
 from .portmap import (  # noqa: F401 - the names are part of this module's API
@@ -53,6 +59,119 @@ from .portmap import (  # noqa: F401 - the names are part of this module's API
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 DEFAULT_START_POSE = (0.0, math.pi / 2)
+
+use_numba_cache()  # before the first @njit(cache=True) below
+
+
+# --- the compiled exchange ---------------------------------------------------------------------
+# A plant's compiled side is three flat arrays (Plant.fmi_arrays), so that numba's dispatcher types
+# them as fast as any array: ``ints`` (int64) holds the FMU's fmi2SetReal, fmi2DoStep and fmi2GetReal
+# addresses and its instance, the signal counts, which channels have a scale and offset, and the
+# record row's index of each recorded output; ``vrs`` (uint32) the value references of the inputs,
+# afferents and recorded outputs; ``floats`` (float64) per channel its buffer, scale and offset,
+# then the record row (RECORDED_OUTPUT_NAMES order, NaN where the map maps none).
+FI_SET_REAL, FI_DO_STEP, FI_GET_REAL, FI_INSTANCE = 0, 1, 2, 3
+FI_N_INPUTS, FI_N_AFFERENTS, FI_N_RECORDED = 4, 5, 6
+FI_AFFINE = 7            # + 0, 1, 2: inputs, afferents, recorded outputs have a scale or offset
+FI_RECORD_INDEX = 10     # n_recorded entries
+
+# Exchange result codes of fmi_exchange and fmi_record: 0 done; otherwise the failing call plus
+# its fmi2Status (Plant.raise_exchange_error turns a code into the PlantError of that failure).
+SET_REAL_FAILED, DO_STEP_FAILED, GET_REAL_FAILED, NON_FINITE_AFFERENTS = 10, 20, 30, 40
+
+
+@intrinsic
+def _get_set_real(typingctx, address, instance, vr, n, values):
+    """Call fmi2SetReal or fmi2GetReal at ``address`` (pointers passed as 64-bit integers, the
+    same registers in the x86-64 and AArch64 C calling conventions); returns its fmi2Status."""
+    sig = types.int32(types.uint64, types.uint64, types.uint64, types.uint64, types.uint64)
+
+    def codegen(context, builder, signature, args):
+        i64 = ir.IntType(64)
+        function = builder.inttoptr(args[0], ir.FunctionType(ir.IntType(32), [i64] * 4).as_pointer())
+        return builder.call(function, args[1:])
+    return sig, codegen
+
+
+@intrinsic
+def _do_step(typingctx, address, instance, t, h, no_prior_state):
+    """Call fmi2DoStep at ``address``; returns its fmi2Status."""
+    sig = types.int32(types.uint64, types.uint64, types.float64, types.float64, types.int32)
+
+    def codegen(context, builder, signature, args):
+        fnty = ir.FunctionType(ir.IntType(32), [ir.IntType(64), ir.DoubleType(), ir.DoubleType(), ir.IntType(32)])
+        function = builder.inttoptr(args[0], fnty.as_pointer())
+        return builder.call(function, args[1:])
+    return sig, codegen
+
+
+@njit(cache=True)
+def _affine(values, scale, offset):
+    """values = scale * values + offset in place."""
+    for i in range(values.size):
+        values[i] *= scale[i]
+    for i in range(values.size):
+        values[i] += offset[i]
+
+
+@njit(cache=True)
+def _read(ints, vrs, floats, first_vr, first_value, n):
+    """fmi2GetReal of ``n`` values: references ``vrs[first_vr:]`` into ``floats[first_value:]``."""
+    return _get_set_real(uint64(ints[FI_GET_REAL]), uint64(ints[FI_INSTANCE]), vrs[first_vr:].ctypes.data,
+                         uint64(n), floats[first_value:].ctypes.data)
+
+
+@njit(cache=True)
+def fmi_exchange(ints, vrs, floats, alpha, t, dt):
+    """One exchange of a plant (``Plant.fmi_arrays``): the 6 motor inputs ``alpha`` through the port
+    map (fmi2SetReal), fmi2DoStep from ``t`` by ``dt``, the 18 afferents through the map into the
+    afferent buffer (fmi2GetReal). Returns 0, or the code of the call that failed
+    (``SET_REAL_FAILED + status``, ...; ``NON_FINITE_AFFERENTS``); from ``GET_REAL_FAILED`` on, the
+    step itself was done."""
+    n_in, n_aff = ints[FI_N_INPUTS], ints[FI_N_AFFERENTS]
+    inputs = floats[:n_in]
+    for i in range(n_in):
+        inputs[i] = alpha[i]
+    if ints[FI_AFFINE]:
+        _affine(inputs, floats[n_in:2 * n_in], floats[2 * n_in:3 * n_in])
+    status = _get_set_real(uint64(ints[FI_SET_REAL]), uint64(ints[FI_INSTANCE]), vrs.ctypes.data,
+                           uint64(n_in), inputs.ctypes.data)
+    if status > 1:
+        return SET_REAL_FAILED + status
+    # noSetFMUStatePriorToCurrentPoint = fmi2True
+    status = _do_step(uint64(ints[FI_DO_STEP]), uint64(ints[FI_INSTANCE]), t, dt, int32(1))
+    if status > 1:
+        return DO_STEP_FAILED + status
+    a = 3 * n_in
+    status = _read(ints, vrs, floats, n_in, a, n_aff)
+    if status > 1:
+        return GET_REAL_FAILED + status
+    afferents = floats[a:a + n_aff]
+    if ints[FI_AFFINE + 1]:
+        _affine(afferents, floats[a + n_aff:a + 2 * n_aff], floats[a + 2 * n_aff:a + 3 * n_aff])
+    for i in range(n_aff):
+        if not math.isfinite(afferents[i]):
+            return NON_FINITE_AFFERENTS
+    return 0
+
+
+@njit(cache=True)
+def fmi_record(ints, vrs, floats):
+    """Read the recorded outputs of a plant (``Plant.fmi_arrays``) through its map into its record
+    row. Returns 0 or ``GET_REAL_FAILED + status``."""
+    n_in, n_aff, n_rec = ints[FI_N_INPUTS], ints[FI_N_AFFERENTS], ints[FI_N_RECORDED]
+    if n_rec:
+        a = 3 * (n_in + n_aff)
+        status = _read(ints, vrs, floats, n_in + n_aff, a, n_rec)
+        if status > 1:
+            return GET_REAL_FAILED + status
+        values = floats[a:a + n_rec]
+        if ints[FI_AFFINE + 2]:
+            _affine(values, floats[a + n_rec:a + 2 * n_rec], floats[a + 2 * n_rec:a + 3 * n_rec])
+        row = floats[a + 3 * n_rec:]
+        for i in range(n_rec):
+            row[ints[FI_RECORD_INDEX + i]] = values[i]
+    return 0
 
 
 # --- extraction, cached by FMU path and modification time ---------------------------------------
@@ -145,10 +264,11 @@ class PlantState:
 
 
 class _Channel:
-    """Mapped signals as the hot path uses them: value references, one float64 buffer with its
-    ctypes pointer, and scale/offset arrays (None when every signal is 1 * x + 0)."""
+    """Mapped signals as the hot path uses them: value references (a ctypes array and a uint32
+    view of it), one float64 buffer with its ctypes pointer, and scale/offset arrays (None when
+    every signal is 1 * x + 0)."""
 
-    __slots__ = ("signals", "labels", "count", "vr", "values", "pointer", "scale", "offset")
+    __slots__ = ("signals", "labels", "count", "vr", "vr_array", "values", "pointer", "scale", "offset")
 
     def __init__(self, plant: Plant, signals: Sequence[Signal]):
         self.signals = tuple(signals)
@@ -161,6 +281,7 @@ class _Channel:
         affine = not all(s.is_identity for s in signals)
         self.scale = np.array([s.scale for s in signals]) if affine else None
         self.offset = np.array([s.offset for s in signals]) if affine else None
+        self.vr_array = np.frombuffer(self.vr, dtype=np.uint32)
 
 
 class Plant:
@@ -190,11 +311,11 @@ class Plant:
     __slots__ = (
         "fmu_path", "report", "port_map", "capabilities", "model_description", "link_lengths",
         "_closed", "_states", "_variables", "_fixed_step", "_messages", "_fmu", "_logger", "_callbacks",
-        "_dll", "_c", "_set_real", "_get_real", "_do_step", "_time", "_plain_exchange",
-        "_input_channel", "_inputs_vr", "_inputs", "_inputs_ptr",
+        "_dll", "_c", "_get_real", "_time",
+        "_input_channel", "_inputs",
         "_afferent_channel", "_afferent_vr", "_afferent_values", "_afferent_ptr",
-        "_record_channel", "_record_index", "_record_row", "_record_direct", "_record_vr", "_record_ptr",
-        "_drawing_channel", "__weakref__",
+        "_record_channel", "_record_row",
+        "_drawing_channel", "fmi_arrays", "__weakref__",
     )
 
     def __init__(self, fmu_path: str | Path | None = None, port_map: str | Path | PortMap | None = None, *,
@@ -256,27 +377,35 @@ class Plant:
         # so errors can carry the FMU's logged message
         dll = self._dll = self._fmu.dll
         self._c = self._fmu.component
-        self._set_real = dll.fmi2SetReal
         self._get_real = dll.fmi2GetReal
-        self._do_step = dll.fmi2DoStep
         pm = self.port_map
         inputs = self._input_channel = _Channel(self, pm.inputs)
-        self._inputs_vr, self._inputs, self._inputs_ptr = inputs.vr, inputs.values, inputs.pointer
         afferents = self._afferent_channel = _Channel(self, pm.afferents)
+        record = self._record_channel = _Channel(self, pm.kinematics)
+        self._drawing_channel = _Channel(self, pm.drawing)
+        # the compiled exchange's arrays (see FI_SET_REAL); the channels' buffers become views into
+        # ``floats``, so that the Python side (afferents(), error messages) reads the same values
+        channels = (inputs, afferents, record)
+        address = [ctypes.cast(f, ctypes.c_void_p).value for f in (dll.fmi2SetReal, dll.fmi2DoStep, dll.fmi2GetReal)]
+        header = [*address, int(self._c), *(c.count for c in channels), *(c.scale is not None for c in channels)]
+        index = [RECORDED_OUTPUT_NAMES.index(s.name) for s in pm.kinematics]  # unmapped ones stay NaN
+        ints = np.array(header + [0] * (FI_RECORD_INDEX - len(header)) + index, dtype=np.int64)
+        vrs = np.concatenate([c.vr_array[:c.count] for c in channels]).astype(np.uint32)
+        parts = []
+        for c in channels:
+            parts += [c.values, np.ones(c.count) if c.scale is None else c.scale,
+                      np.zeros(c.count) if c.offset is None else c.offset]
+        floats = np.concatenate(parts + [np.full(len(RECORDED_OUTPUT_NAMES), np.nan)])
+        at = 0
+        for c in channels:
+            c.values = floats[at:at + c.count]
+            c.pointer = c.values.ctypes.data_as(ctypes.POINTER(fmi2Real))
+            at += 3 * c.count
+        self._record_row = floats[at:]
+        self.fmi_arrays = (ints, vrs, floats)
+        self._inputs = inputs.values
         self._afferent_vr, self._afferent_values, self._afferent_ptr = afferents.vr, afferents.values, \
             afferents.pointer
-        self._record_channel = _Channel(self, pm.kinematics)
-        mapped = [s.name for s in pm.kinematics]
-        # unmapped recorded signals stay NaN; a complete map reads straight into the row
-        self._record_index = (None if mapped == list(RECORDED_OUTPUT_NAMES)
-                              else np.array([RECORDED_OUTPUT_NAMES.index(n) for n in mapped], dtype=np.intp))
-        self._record_row = (self._record_channel.values if self._record_index is None
-                            else np.full(len(RECORDED_OUTPUT_NAMES), np.nan))
-        self._drawing_channel = _Channel(self, pm.drawing)
-        record = self._record_channel
-        self._record_direct = self._record_index is None and record.scale is None
-        self._record_vr, self._record_ptr = record.vr, record.pointer
-        self._plain_exchange = (self._fixed_step is None and inputs.scale is None and afferents.scale is None)
 
     def _read_link_lengths(self) -> tuple[float, float] | None:
         pair = self.port_map.link_lengths
@@ -367,48 +496,46 @@ class Plant:
 
     def exchange(self, alpha: np.ndarray, dt: float) -> np.ndarray:
         """Set the 6 motor inputs (alpha_0..5, through the port map), advance by ``dt`` seconds
-        (fmi2DoStep), return the 18 afferents in :data:`AFFERENT_NAMES` order.
+        (fmi2DoStep), return the 18 afferents in :data:`AFFERENT_NAMES` order (one compiled
+        :func:`fmi_exchange`, as the master's loop makes them).
 
         The returned array is a view on a buffer that the next call overwrites: copy it to keep it.
         """
         if self._closed:
             raise PlantError("the plant has been closed")
-        inputs = self._inputs
-        if self._plain_exchange:  # one flag on the hot path; the map's extras live below
-            inputs[:] = alpha
-        else:
-            self._map_inputs(alpha, dt)
-        status = self._set_real(self._c, self._inputs_vr, N_MUSCLES, self._inputs_ptr)
-        if status > 1:
-            bad = [self._input_channel.labels[i] for i in np.flatnonzero(~np.isfinite(inputs))]
-            self._check(status, f"fmi2SetReal({', '.join(bad) or 'alpha'})")
-        status = self._do_step(self._c, self._time, dt, fmi2True)
-        if status > 1:
-            self._check(status, f"fmi2DoStep(t = {self._time}, dt = {dt})")
-        self._time += dt
-        values = self._afferent_values
-        self._read(self._afferent_vr, 18, self._afferent_ptr)
-        if not self._plain_exchange and self._afferent_channel.scale is not None:
-            values *= self._afferent_channel.scale
-            values += self._afferent_channel.offset
-        if not math.isfinite(values.sum()):  # one reduction: cheaper than np.isfinite(...).all()
-            self._raise_on_nan(values, self._afferent_channel.labels)
-        return values
+        self.check_step(dt)
+        alpha = np.asarray(alpha, dtype=np.float64)
+        if alpha.shape != (N_MUSCLES,):
+            alpha = np.ascontiguousarray(np.broadcast_to(alpha, (N_MUSCLES,)))
+        code = fmi_exchange(*self.fmi_arrays, alpha, self._time, dt)
+        if code == 0 or code >= GET_REAL_FAILED:  # the step was made
+            self._time += dt
+        if code:
+            self.raise_exchange_error(code, dt)
+        return self._afferent_values
 
-    def _map_inputs(self, alpha: np.ndarray, dt: float) -> None:
-        """The exchange's input side for a map with scale/offset or an FMU with a fixed step."""
+    def check_step(self, dt: float) -> None:
+        """Refuse a communication step ``dt`` that an FMU with a fixed step cannot make
+        (canHandleVariableCommunicationStepSize=false: the first exchange fixes it)."""
         if self._fixed_step is not None and dt != self._fixed_step:
             if not math.isnan(self._fixed_step):
                 raise PlantError(f"{self.fmu_path} cannot change its communication step "
                                  f"(canHandleVariableCommunicationStepSize=false): the exchanges so far used "
                                  f"{self._fixed_step} s, this one {dt} s")
             self._fixed_step = dt  # the first exchange fixes the step
-        inputs = self._inputs
-        inputs[:] = alpha
-        channel = self._input_channel
-        if channel.scale is not None:
-            inputs *= channel.scale
-            inputs += channel.offset
+
+    def raise_exchange_error(self, code: int, dt: float) -> None:
+        """Raise the PlantError of a failed compiled exchange (a code of :func:`fmi_exchange` or
+        :func:`fmi_record`; the plant's time is already that of the failure)."""
+        status = code % 10
+        if code >= NON_FINITE_AFFERENTS:
+            self._raise_on_nan(self._afferent_values, self._afferent_channel.labels)
+        if code >= GET_REAL_FAILED:
+            self._check(status, "fmi2GetReal")
+        if code >= DO_STEP_FAILED:
+            self._check(status, f"fmi2DoStep(t = {self._time}, dt = {dt})")
+        bad = [self._input_channel.labels[i] for i in np.flatnonzero(~np.isfinite(self._inputs))]
+        self._check(status, f"fmi2SetReal({', '.join(bad) or 'alpha'})")
 
     def afferents(self) -> np.ndarray:
         """The 18 afferents at the current time (a new array), without stepping."""
@@ -429,10 +556,9 @@ class Plant:
         else returns a new array."""
         if self._closed:
             raise PlantError("the plant has been closed")
-        if self._record_direct:  # all 24 mapped as they are: read straight into the row
-            self._read(self._record_vr, 24, self._record_ptr)
-        else:
-            self._read_mapped_record()
+        code = fmi_record(*self.fmi_arrays)
+        if code:
+            self.raise_exchange_error(code, 0.0)
         if out is None:
             return self._record_row.copy()
         out[:] = self._record_row
@@ -444,13 +570,6 @@ class Plant:
         if channel.scale is not None:
             channel.values *= channel.scale
             channel.values += channel.offset
-
-    def _read_mapped_record(self) -> None:
-        channel = self._record_channel
-        if channel.count:
-            self._read_channel(channel)
-            if self._record_index is not None:
-                self._record_row[self._record_index] = channel.values
 
     def kinematics(self) -> dict[str, np.ndarray]:
         """hand (x, y), q (2), qd (2), length (6), velocity (6), tension (6) at the current time."""

@@ -340,6 +340,49 @@ class RunWriter:
         if self.chunk_rows in (self._pending_rows, self._pending_weight_rows):
             self._write_pending()
 
+    def append_blocks(self, t, activities, weights, plant, target_xy, sp) -> None:
+        """Record ``len(t)`` consecutive exchange blocks at once, the same as one
+        :meth:`append_block` per block: ``t`` (n,), ``activities``, ``weights`` and ``plant`` with
+        one row per block, ``target_xy`` and ``sp`` the same for all of them (the closed loop's
+        compiled chunks)."""
+        if self._closed:
+            raise RuntimeError(f"RunWriter for {self.path} is closed; cannot append")
+        n = len(t)
+        if n == 0:
+            return
+        first = self._blocks
+        if first == 0:
+            self._check_row_shapes(activities[0], weights[0], plant[0], target_xy, sp)
+        offsets = np.arange(n)
+        rows = offsets[(first + offsets) % self.sample_every == 0]
+        weight_rows = offsets[(first + offsets) % self.weights_every == 0]
+        sources = {"t": t, "activities": activities, "plant": plant}
+        start, r, wr = 0, 0, 0
+        while start < n:
+            # up to the block that fills a buffer (then written, as append_block does) or the last
+            end = n
+            space, weight_space = self.chunk_rows - self._pending_rows, self.chunk_rows - self._pending_weight_rows
+            if rows.size - r >= space:
+                end = min(end, int(rows[r + space - 1]) + 1)
+            if weight_rows.size - wr >= weight_space:
+                end = min(end, int(weight_rows[wr + weight_space - 1]) + 1)
+            take = rows[r:r + int(np.searchsorted(rows[r:], end))]
+            weight_take = weight_rows[wr:wr + int(np.searchsorted(weight_rows[wr:], end))]
+            at, b = self._pending_rows, self._buffers
+            for name, values in sources.items():
+                b[name][at:at + take.size] = values[take]
+            b["target_xy"][at:at + take.size] = target_xy
+            b["sp"][at:at + take.size] = sp
+            at, wb = self._pending_weight_rows, self._weight_buffers
+            wb["weights_t"][at:at + weight_take.size] = t[weight_take]
+            wb["weights"][at:at + weight_take.size] = weights[weight_take]
+            self._pending_rows += take.size
+            self._pending_weight_rows += weight_take.size
+            r, wr, start = r + take.size, wr + weight_take.size, end
+            self._blocks = first + end
+            if self.chunk_rows in (self._pending_rows, self._pending_weight_rows):
+                self._write_pending()
+
     def _check_row_shapes(self, activities, weights, plant, target_xy, sp):
         expected = {"activities": len(self.unit_names), "weights": len(self.weight_names),
                     "plant": len(self.plant_signal_names), "target_xy": 2, "sp": 6}

@@ -72,7 +72,7 @@ class LoopPlant:
         self.can_save = bool(self.plant.capabilities.can_get_and_set_state) and not force_replay
         self.inputs: list[np.ndarray] = []
         self.steps: list[float] = []
-        self.damping = 0.0
+        self._damping = 0.0
 
     # --- the master's interface (cosim.core.loop.ClosedLoop)
     def afferents(self):
@@ -81,17 +81,22 @@ class LoopPlant:
     def record(self, out=None):
         return self.plant.record(out)
 
-    def exchange(self, alpha, h):
-        alpha = np.asarray(alpha, dtype=float)
-        if self.damping:
-            velocity = self.plant.record()[12:18]
-            if not np.all(np.isfinite(velocity)):
-                raise OperatingPointError("virtual damping needs the muscle velocities, which the "
-                                          "plant's port map does not provide")
-            alpha = np.maximum(alpha + self.damping * velocity, 0.0)
-        self.inputs.append(alpha.copy())
-        self.steps.append(h)
-        return self.plant.exchange(alpha, h)
+    @property
+    def damping(self) -> float:
+        """Virtual damping gain: ClosedLoop sends max(α + damping · muscle velocities, 0) to the plant."""
+        return self._damping
+
+    @damping.setter
+    def damping(self, gain: float) -> None:
+        if gain and not np.all(np.isfinite(self.plant.record()[12:18])):
+            raise OperatingPointError("virtual damping needs the muscle velocities, which the "
+                                      "plant's port map does not provide")
+        self._damping = float(gain)
+
+    def log_inputs(self, rows, h):
+        """The α rows the loop sent to the plant, one per exchange of ``h`` s (kept for replay)."""
+        self.inputs.extend(np.array(rows, dtype=float))
+        self.steps.extend([h] * len(rows))
 
     # --- returning to a point
     def mark(self):
