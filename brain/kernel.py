@@ -170,6 +170,13 @@ def _back(now, steps, ring_len):
 
 
 @njit(cache=True)
+def _back_u(now, steps, ring_len):
+    """``_back`` with unsigned slots (``now``, ``ring_len`` uint64; 0 <= steps < ring_len), no branch."""
+    r = now + ring_len - uint64(steps)
+    return r - ring_len if r >= ring_len else r
+
+
+@njit(cache=True)
 def sigmoid(x):
     """sigma(x) = 1/(1 + exp(-x)): eq:sig with the sign the paper drops (notes §3.2)."""
     return 1.0 / (1.0 + math.exp(-x))
@@ -437,11 +444,15 @@ def _update_filters(ints, floats, ih, fh):
 
 @njit(cache=True)
 def _update_synapses(ints, floats, ih, fh):
-    """One update of every plastic synapse, all from the same (pre-update) weight sums."""
+    """One update of every plastic synapse, all from the same (pre-update) weight sums.
+
+    Indices are unsigned (no negative-index wraparound checks) and ring slots are found without
+    a branch (``_back_u``): the synapse loops are most of the work of an interval's update.
+    """
     si = _seg(ints, ih, IntSeg.SCALARS)
     sf = _seg(floats, fh, FloatSeg.SCALARS)
-    ring_len = si[IntScalar.RING_LEN]
-    now = (si[IntScalar.INTERVAL] + 1) % ring_len
+    ring_len = uint64(si[IntScalar.RING_LEN])
+    now = uint64((si[IntScalar.INTERVAL] + 1) % si[IntScalar.RING_LEN])
     pre = _seg(ints, ih, IntSeg.PRE)
     post = _seg(ints, ih, IntSeg.POST)
     delay_step = _seg(ints, ih, IntSeg.DELAY_STEP)
@@ -450,6 +461,7 @@ def _update_synapses(ints, floats, ih, fh):
     w = _seg(floats, fh, FloatSeg.W)
     ring_fast = _seg(floats, fh, FloatSeg.RING_FAST)
     ring_deriv = _seg(floats, fh, FloatSeg.RING_DERIV)
+    n_ports = uint64(N_PORTS)
 
     dh_list = _seg(ints, ih, IntSeg.DH_LIST)
     if dh_list.size > 0:
@@ -471,42 +483,39 @@ def _update_synapses(ints, floats, ih, fh):
         cip = _seg(floats, fh, FloatSeg.CIP)
         d2 = sf[FloatScalar.D2_STEP]
         # weight sums of eq:w_norm: every outgoing |w| of each DH presynaptic unit ...
-        for i in range(dh_pres.size):
-            out_norm[dh_pres[i]] = 0.0
+        for i in range(uint64(dh_pres.size)):
+            out_norm[uint64(dh_pres[i])] = 0.0
         for i in range(uint64(out_list.size)):
             s = uint64(out_list[i])
             out_norm[uint64(pre[s])] += abs(w[s])
-        for i in range(dh_pres.size):
-            j = dh_pres[i]
+        for i in range(uint64(dh_pres.size)):
+            j = uint64(dh_pres[i])
             out_norm[j] = des_out[j] / out_norm[j]
         # ... and, per postsynaptic unit, |w| at the error port, <e'>, <c'(t - Delta t)>, c_i'
-        for i in range(dh_posts.size):
-            u = dh_posts[i]
-            pe, pl, back = dh_err_port[u], dh_lat_port[u], dh_delay[u]
+        for i in range(uint64(dh_posts.size)):
+            u = uint64(dh_posts[i])
+            pe, pl = uint64(dh_err_port[u]), uint64(dh_lat_port[u])
             total, mean_e = 0.0, 0.0
-            a, b = port_start[u * N_PORTS + pe], port_start[u * N_PORTS + pe + 1]
+            a, b = uint64(port_start[u * n_ports + pe]), uint64(port_start[u * n_ports + pe + uint64(1)])
             for s in range(a, b):
                 total += abs(w[s])
-                r = pre[s] * ring_len + _back(now, delay_step[s], ring_len)
-                mean_e += ring_deriv[r]
+                mean_e += ring_deriv[uint64(pre[s]) * ring_len + _back_u(now, delay_step[s], ring_len)]
             inv_in[u] = 1.0 / total
             mean_e = mean_e / (b - a) if b > a else 0.0
             # <e''> ~ <e'> - LPF(<e'>), the filter updated first
             eavg_slow[u] += d2 * (mean_e - eavg_slow[u])
             ep[u] = mean_e - eavg_slow[u]
-            r_back = _back(now, back, ring_len)
-            a, b = port_start[u * N_PORTS + pl], port_start[u * N_PORTS + pl + 1]
+            r_back = _back_u(now, dh_delay[u], ring_len)
+            a, b = uint64(port_start[u * n_ports + pl]), uint64(port_start[u * n_ports + pl + uint64(1)])
             mean_c = 0.0
             for s in range(a, b):
-                r = pre[s] * ring_len + r_back
-                mean_c += ring_deriv[r]
+                mean_c += ring_deriv[uint64(pre[s]) * ring_len + r_back]
             cp[u] = mean_c / (b - a) if b > a else 0.0
             cip[u] = ring_deriv[u * ring_len + r_back]
         for i in range(uint64(dh_list.size)):
             s = uint64(dh_list[i])
             j, u = uint64(pre[s]), uint64(post[s])
-            r = j * uint64(ring_len) + uint64(_back(now, delay_step[s], ring_len))
-            ej = ring_deriv[r]
+            ej = ring_deriv[j * ring_len + _back_u(now, delay_step[s], ring_len)]
             ej_slow[s] += d2 * (ej - ej_slow[s])
             zeta = 0.5 * w_sum[s] * (inv_in[u] + out_norm[j])
             ws = w[s]
@@ -516,7 +525,6 @@ def _update_synapses(ints, floats, ih, fh):
 
     ic_list = _seg(ints, ih, IntSeg.IC_LIST)
     if ic_list.size > 0:
-        port_start = _seg(ints, ih, IntSeg.PORT_START)
         ic_posts = _seg(ints, ih, IntSeg.IC_POSTS)
         ic_err_row = _seg(ints, ih, IntSeg.IC_ERR_ROW)
         w_max = _seg(floats, fh, FloatSeg.W_MAX)
@@ -525,18 +533,18 @@ def _update_synapses(ints, floats, ih, fh):
         mon_fast = _seg(floats, fh, FloatSeg.MON_FAST)
         mon_mid = _seg(floats, fh, FloatSeg.MON_MID)
         # the renormalisation divides by the sum the previous update left (AFF_SUM)
-        for i in range(ic_posts.size):
-            u = ic_posts[i]
+        for i in range(uint64(ic_posts.size)):
+            u = uint64(ic_posts[i])
             aff_norm[u] = 1.0 / aff_sum[u]
             aff_sum[u] = 0.0
         for i in range(uint64(ic_list.size)):
             s = uint64(ic_list[i])
             u = uint64(post[s])
-            row = uint64(ic_err_row[u])
-            err_diff = mon_fast[row] - mon_mid[row]
-            r = uint64(pre[s]) * uint64(ring_len) + uint64(_back(now, delay_step[s], ring_len))
             ws = w[s]
             if rate[s] != 0.0:  # a rate of 0 freezes the weight, renormalisation included
+                row = uint64(ic_err_row[u])
+                err_diff = mon_fast[row] - mon_mid[row]
+                r = uint64(pre[s]) * ring_len + _back_u(now, delay_step[s], ring_len)
                 ws *= w_sum[s] * aff_norm[u]                                  # renormalise
                 ws *= 1.0 + rate[s] * ring_fast[r] * err_diff                 # eq:inp_corr
                 ws = min(ws, w_max[s])
@@ -544,7 +552,7 @@ def _update_synapses(ints, floats, ih, fh):
             aff_sum[u] += abs(ws)
 
     chg_list = _seg(ints, ih, IntSeg.CHG_LIST)
-    for i in range(chg_list.size):
-        s = chg_list[i]
-        r = pre[s] * ring_len + _back(now, delay_step[s], ring_len)
+    for i in range(uint64(chg_list.size)):
+        s = uint64(chg_list[i])
+        r = uint64(pre[s]) * ring_len + _back_u(now, delay_step[s], ring_len)
         w[s] += rate[s] * (abs(ring_deriv[r]) - w[s])                      # eq:chg_syn
