@@ -7,12 +7,17 @@ import os
 import pytest
 
 from cosim.core.protocols import load_protocol
+from cosim.study.configs import config_number, config_source
+from cosim.study.findings import FINDINGS, explanation
 from cosim.study.paper import (
     ABLATIONS,
+    PAPER_ROWS,
     SHORT_PROTOCOL,
     PaperPlan,
+    _outside_section,
     add_paper_parser,
     applicable_ablations,
+    collect,
     comparison_rows,
     main_paper,
     plan_from_args,
@@ -93,6 +98,45 @@ def test_which_ablations_apply():
     assert applicable_ablations("static") == ("ia_ib", "agonist_antagonist")
     assert applicable_ablations("spinal") == ABLATIONS
     assert set(applicable_ablations("cortical")) == set(ABLATIONS)   # DH S_PA->M, noise in M
+
+
+def test_a_configuration_file_takes_its_base_number_and_a_folder_of_its_own(tmp_path):
+    overlay = tmp_path / "legacy.toml"
+    overlay.write_text('base = "cortical"\nname = "cortical_legacy"\n[plant]\nlegacy_forearm_velocity = true\n')
+    plan = plan_from_args(_parse("--configs", f"{overlay},static", "--seeds", "1", "--short",
+                                 "--ablations", "none", "--no-mass", "--no-fields", "--out", str(tmp_path / "p")))
+    assert plan.configs == ("cortical_legacy", "static")
+    assert config_number("cortical_legacy") == 2 and config_source("cortical_legacy") == str(overlay)
+    outcome = run_paper(plan, workers=2, progress=False)
+    assert outcome.tasks.failed == {}
+    task = json.loads((tmp_path / "p" / "trials" / "cortical_legacy_seed1" / "task.json").read_text())
+    assert task["config"] == "cortical_legacy"
+    rows = [r for r in comparison_rows(plan, collect(plan)) if r["config"] == "cortical_legacy"]
+    assert rows and {r["number"] for r in rows} == {2}          # compared with the paper's column 2
+
+
+def test_outside_cells_carry_their_explanation_and_rescaled_sigmas_are_flagged():
+    def row(key, config, inside, sd_scale=1.0):
+        return {"key": key, "label": key, "config": config, "number": 2, "paper_mean": 1.0,
+                "paper_sd": 0.1, "ours": (2.0, 0.1), "n": 20, "inside": inside, "sd_scale": sd_scale}
+    known_key, known_config = next(iter(FINDINGS))
+    rows = [row(known_key, known_config, False), row("r2", "cortical", False), row("jpca", "cortical", True),
+            row("center_out_error", "cortical", False, sd_scale=100.0)]
+    outside = [r for r in rows if r["inside"] is False and r["sd_scale"] == 1.0]
+    text = "\n".join(_outside_section(rows, outside))
+    assert "4 cells with a paper σ; **2 outside ±2σ**, 1 of them with a measured explanation" in text
+    assert "1 more outside only under a reinterpreted σ" in text
+    assert explanation(known_key, known_config) in text and "| r2 | 2 cortical |" in text
+    assert "**none yet**" in text and "center_out_error, configuration 2 (cortical)" in text
+
+
+def test_every_finding_names_a_paper_row_and_a_shipped_configuration():
+    from brain.config import CONFIG_NAMES, config_variants
+
+    keys = {row.key for row in PAPER_ROWS}
+    for (key, config), text in FINDINGS.items():
+        assert key in keys and config in (*CONFIG_NAMES, *config_variants()), (key, config)
+        assert "\n" not in text and len(text) > 40
 
 
 def test_command_line_plan(tmp_path):

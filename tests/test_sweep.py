@@ -55,6 +55,20 @@ def test_sweep_on_local_cluster_and_resume(tmp_path, capsys):
     assert "| spinal | 2 |" in table and "| static | 2 |" in table
 
 
+def test_a_configuration_given_as_a_file_runs_under_its_own_name(tmp_path):
+    overlay = tmp_path / "mine.toml"
+    overlay.write_text('base = "static"\nname = "static_mine"\n[plant]\nlegacy_forearm_velocity = true\n')
+    summaries = run_sweep([str(overlay)], [1], tmp_path / "sweep", protocol=load_protocol(**SHORT),
+                          workers=1, figures=False, progress=False)
+    assert [(s["config"], s["seed"]) for s in summaries] == [("static_mine", 1)]
+    assert (trial_dir(tmp_path / "sweep", "static_mine", 1) / DONE_FILE).is_file()
+    clash = tmp_path / "clash.toml"
+    clash.write_text('base = "static"\nname = "static"\n')
+    with pytest.raises(ValueError, match="named 'static', like a shipped one"):
+        run_sweep([str(clash)], [1], tmp_path / "sweep2", protocol=load_protocol(**SHORT), workers=1,
+                  figures=False, progress=False)
+
+
 def test_run_tasks_keeps_going_past_a_failed_task(tmp_path):
     from dataclasses import asdict
 

@@ -31,7 +31,7 @@ from pathlib import Path
 
 from ..core.jsonsafe import nested_get
 from ..core.protocols import DEFAULT_STAGES, MASS_STAGES, PAPER_STAGES, Protocol, load_protocol
-from .configs import CONFIG_NUMBERS, config_number  # noqa: F401 - part of this module's API
+from .configs import CONFIG_NUMBERS, config_number, config_source, study_config  # noqa: F401 - part of this module's API
 from .sweep import Task, TaskRun, ensure_plant, parse_seeds, run_tasks, seed_table, trial_dir
 
 DEFAULT_OUT = Path("results") / "paper"
@@ -203,7 +203,7 @@ def applicable_ablations(config) -> tuple[str, ...]:
     from brain import load_config
     from brain.spec import DH, IC, build_spec
 
-    spec = build_spec(load_config(config))
+    spec = build_spec(load_config(config_source(config)))
     rules = {p.rule for p in spec.projections}
     found = []
     if DH in rules:
@@ -235,7 +235,7 @@ def _plan_gains(plan: PaperPlan, plant, port_map, progress: bool = True) -> dict
         return {config: (gain, None) for config in plan.configs}
     gains = {}
     for config in plan.configs:
-        choice = choose_gain(config, plant_path=plant, port_map=port_map, protocol=plan.protocol,
+        choice = choose_gain(config_source(config), plant_path=plant, port_map=port_map, protocol=plan.protocol,
                              margin_deg=plan.margin_deg, report=stderr_report(progress))
         gains[config] = (choice.multiplier, choice.as_dict())
     return gains
@@ -293,7 +293,7 @@ def plan_tasks(plan: PaperPlan, progress: bool = True) -> list[Task]:
         for config in plan.configs:
             folder = trial_dir(dirs["mass"], config, plan.mass_seed, gain=label)
             tasks.append(Task(f"mass-{folder.name}", trial_task,
-                              (config, plan.mass_seed, str(folder), fields, plant, port_map,
+                              (config_source(config), plan.mass_seed, str(folder), fields, plant, port_map,
                                MASS_STAGES, (), False, True, plan.keep_run_files, *gains[config]),
                               folder / "task.json", folder))
     intact = sorted(set(plan.seeds) | (set(plan.ablation_seeds) if plan.ablations else set()))
@@ -301,7 +301,7 @@ def plan_tasks(plan: PaperPlan, progress: bool = True) -> list[Task]:
         for seed in intact:
             folder = trial_dir(dirs["trials"], config, seed, gain=label)
             tasks.append(Task(f"trial-{folder.name}", trial_task,
-                              (config, seed, str(folder), fields, plant, port_map, PAPER_STAGES,
+                              (config_source(config), seed, str(folder), fields, plant, port_map, PAPER_STAGES,
                                (), seed == plan.seeds[0], True, plan.keep_run_files,
                                *gains[config]),
                               folder / "task.json", folder))
@@ -310,17 +310,17 @@ def plan_tasks(plan: PaperPlan, progress: bool = True) -> list[Task]:
             for seed in plan.ablation_seeds:
                 folder = trial_dir(dirs["ablations"], config, seed, (ablation,), gain=label)
                 tasks.append(Task(f"ablation-{folder.name}", trial_task,
-                                  (config, seed, str(folder), fields, plant, port_map,
+                                  (config_source(config), seed, str(folder), fields, plant, port_map,
                                    DEFAULT_STAGES, (ablation,), False, False,
                                    plan.keep_run_files, *gains[config]),
                                   folder / "task.json", folder))
     if plan.fields:
         for config in plan.configs:
-            _, _, n_sites = spinal_sites(load_config(config))
+            _, _, n_sites = spinal_sites(load_config(config_source(config)))
             for sites in field_conditions(n_sites):
                 out_file = dirs["fields"] / config / f"{condition_name(sites)}.json"
                 tasks.append(Task(f"field-{config}-{condition_name(sites)}", condition_task,
-                                  (config, sites, str(out_file), fields, plant, port_map,
+                                  (config_source(config), sites, str(out_file), fields, plant, port_map,
                                    plan.seeds[0]), out_file, None))
     return tasks
 
@@ -523,7 +523,7 @@ def write_report(plan: PaperPlan, outcome: TaskRun, *, wall_s: float, field_erro
     out = Path(plan.out_dir)
     data = collect(plan)
     rows = comparison_rows(plan, data)
-    outside = [r for r in rows if r["inside"] is False]
+    outside = [r for r in rows if r["inside"] is False and r["sd_scale"] == 1.0]
     figures = make_paper_figures(plan, data, _folders(plan)["figures"])
     task_wall = sum(float(r.get("wall_s") or 0.0) for r in outcome.results.values()
                     if isinstance(r, dict))
@@ -581,13 +581,7 @@ def write_report(plan: PaperPlan, outcome: TaskRun, *, wall_s: float, field_erro
         cells = [_ours_cell(_mean_sd(_values(key, data["trials"][c]))) for c in plan.configs]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
 
-    lines += ["", "## 3. Outside the paper's ±2σ", ""]
-    if outside:
-        for r in outside:
-            lines.append(f"- {r['label']}, configuration {r['number']} ({r['config']}): paper "
-                         f"{_paper_cell(r)}, ours {_ours_cell(r['ours'])} (n = {r['n']}).")
-    else:
-        lines.append("None of the cells with a paper σ.")
+    lines += ["", "## 3. Outside the paper's ±2σ", "", *_outside_section(rows, outside)]
 
     lines += _mass_section(plan, data)
     lines += _fields_section(plan, data, field_errors or {})
@@ -616,6 +610,37 @@ def write_report(plan: PaperPlan, outcome: TaskRun, *, wall_s: float, field_erro
     report = out / "report.md"
     report.write_text("\n".join(lines) + "\n")
     return report, outside
+
+
+def _outside_section(rows, outside) -> list[str]:
+    """Section 3: every cell outside ±2σ with its measured explanation (``findings.FINDINGS``);
+    cells of rows whose paper σ had to be reinterpreted (``sd_scale`` ≠ 1) are flagged apart and
+    not counted as misses (issue 13 §3)."""
+    from .findings import explanation
+
+    with_sd = [r for r in rows if r["inside"] is not None]
+    flagged = [r for r in rows if r["inside"] is False and r["sd_scale"] != 1.0]
+    explained = [r for r in outside if explanation(r["key"], r["config"])]
+    lines = [f"{len(with_sd)} cells with a paper σ; **{len(outside)} outside ±2σ**, "
+             f"{len(explained)} of them with a measured explanation (docs/paper.md, \"Cells "
+             f"outside ±2σ\"); {len(flagged)} more outside only under a reinterpreted σ (flagged "
+             "below, not counted).", ""]
+    if outside:
+        lines += ["| measurement | config | paper | ours | n | measured explanation |",
+                  "|---|---|---|---|---|---|"]
+        for r in outside:
+            why = explanation(r["key"], r["config"]) or "**none yet**"
+            lines.append(f"| {r['label']} | {r['number']} {r['config']} | {_paper_cell(r)} | "
+                         f"{_ours_cell(r['ours'])} | {r['n']} | {why} |")
+    if flagged:
+        lines += ["", "Flagged, σ in other units (the band uses σ × the row's scale; see the "
+                  "notes under section 1):", ""]
+        for r in flagged:
+            why = explanation(r["key"], r["config"])
+            lines.append(f"- {r['label']}, configuration {r['number']} ({r['config']}): paper "
+                         f"{_paper_cell(r)} (band σ × {r['sd_scale']:g}), ours {_ours_cell(r['ours'])}"
+                         f" (n = {r['n']})" + (f": {why}" if why else "") + ".")
+    return lines
 
 
 def _variant_note(configs) -> list[str]:
@@ -763,9 +788,7 @@ def _ablation_section(plan: PaperPlan, data: dict, t_test, band) -> list[str]:
 
 def plan_from_args(args) -> PaperPlan:
     """The plan of a ``cosim paper`` command line (see :func:`add_paper_parser`)."""
-    from brain import load_config
-
-    configs = tuple(load_config(c.strip()).name for c in args.configs.split(",") if c.strip())
+    configs = tuple(study_config(c.strip()) for c in args.configs.split(",") if c.strip())
     if not configs:
         raise ValueError("--configs names no configuration")
     configs = with_variant(configs, getattr(args, "variant", "text"))

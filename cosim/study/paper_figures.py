@@ -242,7 +242,7 @@ def make_paper_figures(plan, data: dict, folder) -> list[tuple[Path, str]]:
     from brain import load_config
     from brain.spec import spinal_sites
 
-    from .configs import config_number
+    from .configs import config_number, config_source
     from .direction_fields import load_fields
 
     folder = Path(folder)
@@ -290,7 +290,7 @@ def make_paper_figures(plan, data: dict, folder) -> list[tuple[Path, str]]:
     for config in plan.configs:
         if data["fields"].get(config) is None:
             continue
-        _, _, n_sites = spinal_sites(load_config(config))
+        _, _, n_sites = spinal_sites(load_config(config_source(config)))
         fields = load_fields(Path(plan.out_dir) / "fields" / config, n_sites)
         sites = (0, 3) if n_sites > 3 else (0, 1)
         path = folder / f"fig9_direction_fields_{config}.png"

@@ -255,11 +255,11 @@ def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, p
     slope multiplier, or "auto" (``cosim.linear.gain.choose_gain``, once per configuration here, before
     the trials, and reused for every seed; cached on disk).
     """
-    from brain import load_config
-
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    names = [load_config(c).name for c in configs]  # validate every configuration up front
+    from .configs import config_source, study_config
+
+    names = [study_config(c) for c in configs]  # validate every configuration up front
     fields = asdict(protocol)
     plant = ensure_plant(plant_path)
     port_map = str(port_map) if port_map is not None else None
@@ -267,17 +267,17 @@ def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, p
 
     gain = parse_gain(gain)
     tasks = []
-    for config, name in zip(configs, names):
+    for name in names:
         multiplier, choice = (gain, None) if gain != "auto" else (None, None)
         for seed in seeds:
             folder = trial_dir(out_dir, name, seed, ablate, "auto" if gain == "auto" else f"{gain:g}")
             if multiplier is None and not (folder / DONE_FILE).is_file():
-                picked = choose_gain(config, plant_path=plant, port_map=port_map, protocol=protocol,
+                picked = choose_gain(config_source(name), plant_path=plant, port_map=port_map, protocol=protocol,
                                      margin_deg=margin_deg, ablate=tuple(ablate),
                                      report=stderr_report(progress))
                 multiplier, choice = picked.multiplier, picked.as_dict()
             tasks.append(Task(f"trial-{folder.name}", _run_task,
-                              (name, seed, str(folder), fields, plant, port_map, tuple(ablate),
+                              (config_source(name), seed, str(folder), fields, plant, port_map, tuple(ablate),
                                keep_run_files, figures, multiplier or 1.0, choice),
                               folder / DONE_FILE, folder))
     outcome = run_tasks(tasks, scheduler=scheduler, workers=workers, progress=progress,
