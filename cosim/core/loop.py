@@ -23,6 +23,7 @@ from numba import njit
 
 from brain import kernel
 
+from .fmi_compiled import fmi_exchange, fmi_record
 from .plant import (
     FI_N_AFFERENTS,
     FI_N_INPUTS,
@@ -30,8 +31,6 @@ from .plant import (
     GET_REAL_FAILED,
     Plant,
     PlantError,
-    fmi_exchange,
-    fmi_record,
 )
 
 

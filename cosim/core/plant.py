@@ -1,9 +1,9 @@
 """The plant FMU adapter: one :class:`Plant` is one instance of a plant FMU (default
 ``models/arm6.fmu``) seen through its port map (:mod:`cosim.core.portmap`).
 
-The hot path is compiled: :func:`fmi_exchange` (fmi2SetReal, fmi2DoStep, fmi2GetReal through the
-FMU's own function pointers, the map's scale and offset, the non-finite check) and
-:func:`fmi_record` are numba functions that take :attr:`Plant.fmi_arrays`: the function addresses,
+The hot path is compiled: ``cosim.core.fmi_compiled.fmi_exchange`` (fmi2SetReal, fmi2DoStep,
+fmi2GetReal through the FMU's own function pointers, the map's scale and offset, the non-finite
+check) and ``fmi_record`` are numba functions that take :attr:`Plant.fmi_arrays`: the function addresses,
 the instance, the value references and the buffers, scales and offsets built once from the port map.
 :meth:`Plant.exchange` calls it for one exchange; the master (:mod:`cosim.core.loop`) calls it from
 its own compiled loop, with the brain, for many. fmpy loads the FMU and reads its model description;
@@ -32,11 +32,7 @@ from fmpy.fmi2 import (
     fmi2LastSuccessfulTime,
     fmi2Real,
 )
-from llvmlite import ir
-from numba import int32, njit, types, uint64
-from numba.extending import intrinsic
 
-from cosim.paths import use_numba_cache
 from plant_fmu.build import built_variant, ensure_fmu
 
 from .portmap import (  # noqa: F401 - the names are part of this module's API
@@ -60,10 +56,7 @@ from .portmap import (  # noqa: F401 - the names are part of this module's API
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 DEFAULT_START_POSE = (0.0, math.pi / 2)
 
-use_numba_cache()  # before the first @njit(cache=True) below
-
-
-# --- the compiled exchange ---------------------------------------------------------------------
+# --- the compiled exchange (cosim.core.fmi_compiled: fmi_exchange, fmi_record) ------------------
 # A plant's compiled side is three flat arrays (Plant.fmi_arrays), so that numba's dispatcher types
 # them as fast as any array: ``ints`` (int64) holds the FMU's fmi2SetReal, fmi2DoStep and fmi2GetReal
 # addresses and its instance, the signal counts, which channels have a scale and offset, and the
@@ -78,100 +71,6 @@ FI_RECORD_INDEX = 10     # n_recorded entries
 # Exchange result codes of fmi_exchange and fmi_record: 0 done; otherwise the failing call plus
 # its fmi2Status (Plant.raise_exchange_error turns a code into the PlantError of that failure).
 SET_REAL_FAILED, DO_STEP_FAILED, GET_REAL_FAILED, NON_FINITE_AFFERENTS = 10, 20, 30, 40
-
-
-@intrinsic
-def _get_set_real(typingctx, address, instance, vr, n, values):
-    """Call fmi2SetReal or fmi2GetReal at ``address`` (pointers passed as 64-bit integers, the
-    same registers in the x86-64 and AArch64 C calling conventions); returns its fmi2Status."""
-    sig = types.int32(types.uint64, types.uint64, types.uint64, types.uint64, types.uint64)
-
-    def codegen(context, builder, signature, args):
-        i64 = ir.IntType(64)
-        function = builder.inttoptr(args[0], ir.FunctionType(ir.IntType(32), [i64] * 4).as_pointer())
-        return builder.call(function, args[1:])
-    return sig, codegen
-
-
-@intrinsic
-def _do_step(typingctx, address, instance, t, h, no_prior_state):
-    """Call fmi2DoStep at ``address``; returns its fmi2Status."""
-    sig = types.int32(types.uint64, types.uint64, types.float64, types.float64, types.int32)
-
-    def codegen(context, builder, signature, args):
-        fnty = ir.FunctionType(ir.IntType(32), [ir.IntType(64), ir.DoubleType(), ir.DoubleType(), ir.IntType(32)])
-        function = builder.inttoptr(args[0], fnty.as_pointer())
-        return builder.call(function, args[1:])
-    return sig, codegen
-
-
-@njit(cache=True)
-def _affine(values, scale, offset):
-    """values = scale * values + offset in place."""
-    for i in range(values.size):
-        values[i] *= scale[i]
-    for i in range(values.size):
-        values[i] += offset[i]
-
-
-@njit(cache=True)
-def _read(ints, vrs, floats, first_vr, first_value, n):
-    """fmi2GetReal of ``n`` values: references ``vrs[first_vr:]`` into ``floats[first_value:]``."""
-    return _get_set_real(uint64(ints[FI_GET_REAL]), uint64(ints[FI_INSTANCE]), vrs[first_vr:].ctypes.data,
-                         uint64(n), floats[first_value:].ctypes.data)
-
-
-@njit(cache=True)
-def fmi_exchange(ints, vrs, floats, alpha, t, dt):
-    """One exchange of a plant (``Plant.fmi_arrays``): the 6 motor inputs ``alpha`` through the port
-    map (fmi2SetReal), fmi2DoStep from ``t`` by ``dt``, the 18 afferents through the map into the
-    afferent buffer (fmi2GetReal). Returns 0, or the code of the call that failed
-    (``SET_REAL_FAILED + status``, ...; ``NON_FINITE_AFFERENTS``); from ``GET_REAL_FAILED`` on, the
-    step itself was done."""
-    n_in, n_aff = ints[FI_N_INPUTS], ints[FI_N_AFFERENTS]
-    inputs = floats[:n_in]
-    for i in range(n_in):
-        inputs[i] = alpha[i]
-    if ints[FI_AFFINE]:
-        _affine(inputs, floats[n_in:2 * n_in], floats[2 * n_in:3 * n_in])
-    status = _get_set_real(uint64(ints[FI_SET_REAL]), uint64(ints[FI_INSTANCE]), vrs.ctypes.data,
-                           uint64(n_in), inputs.ctypes.data)
-    if status > 1:
-        return SET_REAL_FAILED + status
-    # noSetFMUStatePriorToCurrentPoint = fmi2True
-    status = _do_step(uint64(ints[FI_DO_STEP]), uint64(ints[FI_INSTANCE]), t, dt, int32(1))
-    if status > 1:
-        return DO_STEP_FAILED + status
-    a = 3 * n_in
-    status = _read(ints, vrs, floats, n_in, a, n_aff)
-    if status > 1:
-        return GET_REAL_FAILED + status
-    afferents = floats[a:a + n_aff]
-    if ints[FI_AFFINE + 1]:
-        _affine(afferents, floats[a + n_aff:a + 2 * n_aff], floats[a + 2 * n_aff:a + 3 * n_aff])
-    for i in range(n_aff):
-        if not math.isfinite(afferents[i]):
-            return NON_FINITE_AFFERENTS
-    return 0
-
-
-@njit(cache=True)
-def fmi_record(ints, vrs, floats):
-    """Read the recorded outputs of a plant (``Plant.fmi_arrays``) through its map into its record
-    row. Returns 0 or ``GET_REAL_FAILED + status``."""
-    n_in, n_aff, n_rec = ints[FI_N_INPUTS], ints[FI_N_AFFERENTS], ints[FI_N_RECORDED]
-    if n_rec:
-        a = 3 * (n_in + n_aff)
-        status = _read(ints, vrs, floats, n_in + n_aff, a, n_rec)
-        if status > 1:
-            return GET_REAL_FAILED + status
-        values = floats[a:a + n_rec]
-        if ints[FI_AFFINE + 2]:
-            _affine(values, floats[a + n_rec:a + 2 * n_rec], floats[a + 2 * n_rec:a + 3 * n_rec])
-        row = floats[a + 3 * n_rec:]
-        for i in range(n_rec):
-            row[ints[FI_RECORD_INDEX + i]] = values[i]
-    return 0
 
 
 # --- extraction, cached by FMU path and modification time ---------------------------------------
@@ -315,7 +214,7 @@ class Plant:
         "_input_channel", "_inputs",
         "_afferent_channel", "_afferent_vr", "_afferent_values", "_afferent_ptr",
         "_record_channel", "_record_row",
-        "_drawing_channel", "fmi_arrays", "__weakref__",
+        "_drawing_channel", "fmi_arrays", "_fmi_exchange", "_fmi_record", "__weakref__",
     )
 
     def __init__(self, fmu_path: str | Path | None = None, port_map: str | Path | PortMap | None = None, *,
@@ -403,6 +302,9 @@ class Plant:
             at += 3 * c.count
         self._record_row = floats[at:]
         self.fmi_arrays = (ints, vrs, floats)
+        from .fmi_compiled import fmi_exchange, fmi_record  # numba: loaded with the first plant
+
+        self._fmi_exchange, self._fmi_record = fmi_exchange, fmi_record
         self._inputs = inputs.values
         self._afferent_vr, self._afferent_values, self._afferent_ptr = afferents.vr, afferents.values, \
             afferents.pointer
@@ -497,7 +399,7 @@ class Plant:
     def exchange(self, alpha: np.ndarray, dt: float) -> np.ndarray:
         """Set the 6 motor inputs (alpha_0..5, through the port map), advance by ``dt`` seconds
         (fmi2DoStep), return the 18 afferents in :data:`AFFERENT_NAMES` order (one compiled
-        :func:`fmi_exchange`, as the master's loop makes them).
+        ``fmi_exchange``, as the master's loop makes them).
 
         The returned array is a view on a buffer that the next call overwrites: copy it to keep it.
         """
@@ -507,7 +409,7 @@ class Plant:
         alpha = np.asarray(alpha, dtype=np.float64)
         if alpha.shape != (N_MUSCLES,):
             alpha = np.ascontiguousarray(np.broadcast_to(alpha, (N_MUSCLES,)))
-        code = fmi_exchange(*self.fmi_arrays, alpha, self._time, dt)
+        code = self._fmi_exchange(*self.fmi_arrays, alpha, self._time, dt)
         if code == 0 or code >= GET_REAL_FAILED:  # the step was made
             self._time += dt
         if code:
@@ -525,8 +427,8 @@ class Plant:
             self._fixed_step = dt  # the first exchange fixes the step
 
     def raise_exchange_error(self, code: int, dt: float) -> None:
-        """Raise the PlantError of a failed compiled exchange (a code of :func:`fmi_exchange` or
-        :func:`fmi_record`; the plant's time is already that of the failure)."""
+        """Raise the PlantError of a failed compiled exchange (a code of ``fmi_exchange`` or
+        ``fmi_record``; the plant's time is already that of the failure)."""
         status = code % 10
         if code >= NON_FINITE_AFFERENTS:
             self._raise_on_nan(self._afferent_values, self._afferent_channel.labels)
@@ -556,7 +458,7 @@ class Plant:
         else returns a new array."""
         if self._closed:
             raise PlantError("the plant has been closed")
-        code = fmi_record(*self.fmi_arrays)
+        code = self._fmi_record(*self.fmi_arrays)
         if code:
             self.raise_exchange_error(code, 0.0)
         if out is None:
