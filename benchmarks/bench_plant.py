@@ -3,7 +3,7 @@
 Two paths are timed with prebuilt value-reference arrays and preallocated buffers:
   * fmpy   - fmpy's low-level FMU2Slave methods (fmi2SetReal, fmi2DoStep, fmi2GetReal), getting every
              Real output of the FMU;
-  * adapter - cosim.core.plant.Plant.exchange (raw ctypes functions, 18 afferents) plus Plant.record.
+  * adapter - cosim.core.plant.Plant.exchange (the compiled fmi_exchange, 18 afferents) plus Plant.record.
 The inputs change every exchange (a walk of excitations), so the integrator works as in a closed
 loop. Prints the median over repeats of microseconds per exchange and per simulated second.
 
@@ -74,6 +74,8 @@ def main(argv: list[str] | None = None) -> None:
     parameters = {} if args.rel_tol is None else {"rel_tol": args.rel_tol, "abs_tol": args.rel_tol}
     alpha = excitations(args.exchanges)
     results = {"fmpy": [], "adapter": []}
+    with Plant(fmu, parameters=parameters) as plant:  # load the compiled exchange (numba's cache) first
+        time_adapter_path(plant, alpha[:2])
     for _ in range(args.repeats):
         with Plant(fmu, parameters=parameters) as plant:
             results["fmpy"].append(time_fmpy_path(plant, alpha))
