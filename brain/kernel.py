@@ -315,8 +315,13 @@ def _units(ints, floats, ih, fh, noise, k):
                 tgt[j * n_units + u] = value
         elif kind == Model.SIGMOID:
             b, shift = beta[u], adapt_amp[u] * adapt[u]
+            last, value = math.nan, 0.0
             for j in range(n_sub):
-                tgt[j * n_units + u] = sigmoid(b * (drv[row + j] - shift - e))   # eq:unit, eq:sig
+                d = drv[row + j]
+                if d != last:  # most sigmoid units' input is constant over an interval
+                    value = sigmoid(b * (d - shift - e))                         # eq:unit, eq:sig
+                    last = d
+                tgt[j * n_units + u] = value
         else:
             for j in range(n_sub):
                 tgt[j * n_units + u] = 0.0
