@@ -48,13 +48,14 @@ class Timed:
         return result
 
 
-@njit(cache=True)
+# not cached: numba's cache would not see a change in the kernel or FMI calls they inline
+@njit
 def _brain_alone(ints, floats, ih, fh, noise, afferents, n):
     for k in range(n):
         kernel.step_block(ints, floats, ih, fh, noise[k % noise.shape[0]], afferents)
 
 
-@njit(cache=True)
+@njit
 def _plant_alone(fmi_ints, fmi_vrs, fmi_floats, alphas, h):
     t = 0.0
     for k in range(alphas.shape[0]):

@@ -16,13 +16,16 @@ paper's 20 ms on each path (with a ±h/2 jitter that a 10 ms exchange cannot avo
 """
 from __future__ import annotations
 
+import hashlib
 import math
+from pathlib import Path
 
 import numpy as np
 from numba import njit
 
 from brain import kernel
 
+from . import fmi_compiled
 from .fmi_compiled import fmi_exchange, fmi_record
 from .plant import (
     FI_N_AFFERENTS,
@@ -71,74 +74,94 @@ def _non_finite_alpha(alpha, t: float) -> CoSimulationError:
     return CoSimulationError(f"brain produced non-finite motoneuron output {alpha} at t = {t:.3f} s")
 
 
-# Result codes of _exchange_blocks besides the plant's (cosim.core.plant.fmi_exchange's)
+# Result codes of _exchange_blocks besides the plant's (cosim.core.fmi_compiled.fmi_exchange's)
 _NON_FINITE_ALPHA = 1
 _NO_VELOCITIES = 2
 #: Exchanges per compiled call at most (the rows it returns are buffered for this many).
 CHUNK_BLOCKS = 100
 
 
-@njit(cache=True)
-def _exchange_blocks(n, ints, floats, ih, fh, noise, noise_first, plastic, fmi_ints, fmi_vrs, fmi_floats,
-                     t_plant, h, alpha, afferents, damping, record, act_rows, weight_rows, plant_rows, input_rows):
-    """Run ``n`` exchanges of the closed loop in one compiled call; returns (exchanges done,
-    result code, plant time).
+def _exchange_blocks_for(sources: int):
+    """The compiled loop, a closure over ``sources`` (``_inlined_sources``): numba keys its cache on
+    the function's own file and its closure's contents, so a change in the kernel or the FMI calls
+    it inlines compiles it again instead of loading a stale copy."""
 
-    Per exchange k (Jacobi, see the module text): the brain (its ``Network.kernel_arrays``)
-    advances one block with ``afferents`` (the plant's output at t_k) and the noise
-    ``noise[noise_first + k]``; the plant (``Plant.fmi_arrays``) steps from ``t_plant`` by ``h``
-    holding ``alpha``, the brain's α of one exchange earlier (with a virtual damper, ``damping``
-    not 0 (cosim.linear): max(α + damping · muscle velocities, 0)); then ``alpha`` and
-    ``afferents`` take the new values. Row k of ``input_rows`` gets the α sent to the plant, and
-    with ``record`` rows k of ``act_rows``, ``weight_rows`` (the ``plastic`` weights) and
-    ``plant_rows`` (the recorded outputs) get the state at t_{k+1}. A failure stops at the
-    exchange where it happened (not counted as done): code ``_NON_FINITE_ALPHA`` (the brain's new
-    α, in its ``alpha_out``, is not finite), ``_NO_VELOCITIES`` or the code of fmi_exchange /
-    fmi_record.
-    """
-    alpha_out = kernel._seg(floats, fh, kernel.FloatSeg.ALPHA_OUT)
-    act = kernel._seg(floats, fh, kernel.FloatSeg.ACT)
-    w = kernel._seg(floats, fh, kernel.FloatSeg.W)
-    n_in, n_aff, n_rec = fmi_ints[FI_N_INPUTS], fmi_ints[FI_N_AFFERENTS], fmi_ints[FI_N_RECORDED]
-    plant_afferents = fmi_floats[3 * n_in:3 * n_in + n_aff]
-    plant_row = fmi_floats[3 * (n_in + n_aff + n_rec):]
-    noisy = noise.shape[1] > 0
-    sent = np.empty(alpha.size)
-    for k in range(n):
-        kernel.step_block(ints, floats, ih, fh, noise[noise_first + k if noisy else 0], afferents)
-        total = 0.0
-        for i in range(alpha_out.size):
-            total += alpha_out[i]
-        if not math.isfinite(total):
-            return k, _NON_FINITE_ALPHA, t_plant
-        if damping != 0.0:
-            code = fmi_record(fmi_ints, fmi_vrs, fmi_floats)
+    @njit(cache=True)
+    def _exchange_blocks(n, ints, floats, ih, fh, noise, noise_first, plastic, fmi_ints, fmi_vrs, fmi_floats,
+                         t_plant, h, alpha, afferents, damping, record, act_rows, weight_rows, plant_rows, input_rows):
+        """Run ``n`` exchanges of the closed loop in one compiled call; returns (exchanges done,
+        result code, plant time).
+
+        Per exchange k (Jacobi, see the module text): the brain (its ``Network.kernel_arrays``)
+        advances one block with ``afferents`` (the plant's output at t_k) and the noise
+        ``noise[noise_first + k]``; the plant (``Plant.fmi_arrays``) steps from ``t_plant`` by ``h``
+        holding ``alpha``, the brain's α of one exchange earlier (with a virtual damper, ``damping``
+        not 0 (cosim.linear): max(α + damping · muscle velocities, 0)); then ``alpha`` and
+        ``afferents`` take the new values. Row k of ``input_rows`` gets the α sent to the plant, and
+        with ``record`` rows k of ``act_rows``, ``weight_rows`` (the ``plastic`` weights) and
+        ``plant_rows`` (the recorded outputs) get the state at t_{k+1}. A failure stops at the
+        exchange where it happened (not counted as done): code ``_NON_FINITE_ALPHA`` (the brain's new
+        α, in its ``alpha_out``, is not finite), ``_NO_VELOCITIES`` or the code of fmi_exchange /
+        fmi_record.
+        """
+        if sources < 0:  # never; its use keeps ``sources`` in the closure, so in the cache key
+            return 0, 0, t_plant
+        alpha_out = kernel._seg(floats, fh, kernel.FloatSeg.ALPHA_OUT)
+        act = kernel._seg(floats, fh, kernel.FloatSeg.ACT)
+        w = kernel._seg(floats, fh, kernel.FloatSeg.W)
+        n_in, n_aff, n_rec = fmi_ints[FI_N_INPUTS], fmi_ints[FI_N_AFFERENTS], fmi_ints[FI_N_RECORDED]
+        plant_afferents = fmi_floats[3 * n_in:3 * n_in + n_aff]
+        plant_row = fmi_floats[3 * (n_in + n_aff + n_rec):]
+        noisy = noise.shape[1] > 0
+        sent = np.empty(alpha.size)
+        for k in range(n):
+            kernel.step_block(ints, floats, ih, fh, noise[noise_first + k if noisy else 0], afferents)
+            total = 0.0
+            for i in range(alpha_out.size):
+                total += alpha_out[i]
+            if not math.isfinite(total):
+                return k, _NON_FINITE_ALPHA, t_plant
+            if damping != 0.0:
+                code = fmi_record(fmi_ints, fmi_vrs, fmi_floats)
+                if code:
+                    return k, code, t_plant
+                for i in range(sent.size):
+                    v = plant_row[12 + i]
+                    if not math.isfinite(v):
+                        return k, _NO_VELOCITIES, t_plant
+                    sent[i] = max(alpha[i] + damping * v, 0.0)
+            else:
+                sent[:] = alpha
+            code = fmi_exchange(fmi_ints, fmi_vrs, fmi_floats, sent, t_plant, h)
+            if code == 0 or code >= GET_REAL_FAILED:  # the step was made
+                t_plant += h
             if code:
                 return k, code, t_plant
-            for i in range(sent.size):
-                v = plant_row[12 + i]
-                if not math.isfinite(v):
-                    return k, _NO_VELOCITIES, t_plant
-                sent[i] = max(alpha[i] + damping * v, 0.0)
-        else:
-            sent[:] = alpha
-        code = fmi_exchange(fmi_ints, fmi_vrs, fmi_floats, sent, t_plant, h)
-        if code == 0 or code >= GET_REAL_FAILED:  # the step was made
-            t_plant += h
-        if code:
-            return k, code, t_plant
-        afferents[:] = plant_afferents
-        alpha[:] = alpha_out
-        input_rows[k] = sent
-        if record:
-            code = fmi_record(fmi_ints, fmi_vrs, fmi_floats)
-            if code:
-                return k, code, t_plant
-            act_rows[k] = act
-            for i in range(plastic.size):
-                weight_rows[k, i] = w[plastic[i]]
-            plant_rows[k] = plant_row
-    return n, 0, t_plant
+            afferents[:] = plant_afferents
+            alpha[:] = alpha_out
+            input_rows[k] = sent
+            if record:
+                code = fmi_record(fmi_ints, fmi_vrs, fmi_floats)
+                if code:
+                    return k, code, t_plant
+                act_rows[k] = act
+                for i in range(plastic.size):
+                    weight_rows[k, i] = w[plastic[i]]
+                plant_rows[k] = plant_row
+        return n, 0, t_plant
+
+    return _exchange_blocks
+
+
+def _inlined_sources() -> int:
+    """A hash of the sources the compiled loop inlines: brain.kernel and cosim.core.fmi_compiled."""
+    digest = hashlib.sha256()
+    for module in (kernel, fmi_compiled):
+        digest.update(Path(module.__file__).read_bytes())
+    return int.from_bytes(digest.digest()[:7], "little")
+
+
+_exchange_blocks = _exchange_blocks_for(_inlined_sources())
 
 
 class ClosedLoop:
