@@ -317,6 +317,40 @@ def test_reopen_continues_a_file_as_if_never_stopped(tmp_path):
         RunWriter.reopen(tmp_path / "cut.h5", **{**counts, "rows": 10_000})
 
 
+def test_filters_apply_once_the_run_is_complete_also_after_a_resume(tmp_path):
+    # A run being written is never filtered (a kill then leaves every chunk readable); close packs it.
+    rows = random_rows(60, seed=4)
+    with new_writer(tmp_path / "plain.h5", chunk_rows=5) as writer:
+        write_rows(writer, rows, range(60))
+    writer = new_writer(tmp_path / "cut.h5", chunk_rows=5, compression="gzip", compression_level=1)
+    write_rows(writer, rows, range(33))
+    writer.flush()
+    counts = writer.counts()
+    with h5py.File(tmp_path / "cut.h5", "r") as f:
+        assert f["activities"].compression is None and not f.attrs["closed"]
+    writer._file.close()                       # a "kill"
+    with RunWriter.reopen(tmp_path / "cut.h5", **counts) as resumed:
+        write_rows(resumed, rows, range(33, 60))
+    with h5py.File(tmp_path / "cut.h5", "r") as f:
+        assert {f[name].compression for name in RUN_DATASETS} == {"gzip"} and f.attrs["closed"]
+        assert [f["activities"].dims[i][0].name for i in (0, 1)] == ["/t", "/unit"]   # scales kept
+    plain, packed = (load_run(tmp_path / name, datasets=RUN_DATASETS) for name in ("plain.h5", "cut.h5"))
+    for name in ("t", "weights_t", *RUN_DATASETS):
+        np.testing.assert_array_equal(getattr(packed, name), getattr(plain, name), err_msg=name)
+    assert packed.closed and packed.blocks == 60 and not (tmp_path / "cut.h5.packing").exists()
+
+
+def test_a_run_that_failed_is_left_unfiltered(tmp_path):
+    with pytest.raises(RuntimeError, match="plant failed"):
+        with new_writer(tmp_path / "failed.h5", chunk_rows=5, compression="gzip") as writer:
+            write_rows(writer, random_rows(12), range(12))
+            raise RuntimeError("plant failed")
+    run = load_run(tmp_path / "failed.h5")
+    assert run.error == "RuntimeError: plant failed" and run.t.size == 12
+    with h5py.File(tmp_path / "failed.h5", "r") as f:
+        assert f["activities"].compression is None
+
+
 def test_a_version_1_file_is_still_read(tmp_path):
     rows = random_rows(12)
     with new_writer(tmp_path / "old.h5", sample_every=3) as writer:

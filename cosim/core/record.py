@@ -52,8 +52,9 @@ Flushing does not fsync, so an operating-system crash may lose more.
 Storage type: ``t`` and ``weights_t`` are float64; the other data sets are float32 by default
 (``dtype``), which halves file size and recording time. Size of a full 1,120 s run of
 configuration 1: 309 MB with its 582 weights every 10 ms, 75 MB every 100 ms, 54 MB every 500 ms,
-36 MB at ``cosim run``'s defaults (500 ms and gzip level 1 with shuffle on every data set, the
-protocol's ``[record] compression``): activities 33 -> 22 MB, plant 11 -> 8 MB, weights 5 -> 4 MB,
+34 MB at ``cosim run``'s defaults (500 ms and gzip level 1 with shuffle on every data set, the
+protocol's ``[record] compression``, applied when the run is complete: see ``RunWriter``):
+activities 33 -> 22 MB, plant 11 -> 8 MB, weights 5 -> 4 MB,
 the piecewise-constant ``sp``, ``target_xy`` and ``t`` to almost nothing.
 """
 from __future__ import annotations
@@ -115,11 +116,13 @@ class RunWriter:
     compression : HDF5 filter (with shuffle) for every data set (``None``, ``"gzip"`` or ``"lzf"``),
         or a mapping from data set names (``t``, ``weights_t``, ``activities``, ``weights``,
         ``plant``, ``target_xy``, ``sp``) to those; ``compression_level`` is gzip's level (default 4).
+        Applied once the run is complete (:meth:`close` rewrites the file with them; while it
+        runs the file is unfiltered, so a kill never leaves chunks that do not decompress).
         Off by default here; ``cosim run`` takes the protocol's ``[record] compression`` (gzip
-        level 1). A full run with weights every 500 ms: 54 MB unfiltered, 36 MB with gzip level 1
-        (about 1 s more wall time on this 2-core machine, writing and reading back), 38 MB with
-        lzf (no faster here, and tools outside h5py need a plugin to read it); the activities'
-        noise leaves float32 mantissas that no lossless filter shrinks much (33 MB -> 22 MB).
+        level 1). A full run with weights every 500 ms: 54 MB unfiltered, 34 MB with gzip level 1
+        (1-2 s more wall time on this 2-core machine, packing and reading back), 38 MB with lzf
+        (tools outside h5py need a plugin to read it); the activities' noise leaves float32
+        mantissas that no lossless filter shrinks much (33 MB -> 22 MB).
     """
 
     def __init__(self, path, *, meta: dict, unit_names: list[str], weight_names: list[str],
@@ -216,6 +219,7 @@ class RunWriter:
             self.sample_every = int(f.attrs["sample_every"])
             self.weights_every = int(f.attrs["weights_every"])
             self.block_dt = float(f.attrs["block_dt"])
+            self._filters = json.loads(f.attrs.get("filters_json", "{}"))
             self.unit_names = [str(s) for s in f["activities"].attrs["columns"]]
             self.weight_names = [str(s) for s in f["weights"].attrs["columns"]]
             self.plant_signal_names = [str(s) for s in f["plant"].attrs["columns"]]
@@ -240,8 +244,11 @@ class RunWriter:
                        weight_rows=weight_rows)
         return self
 
-    def _create_layout(self, meta_json, widths, dtype):
+    def _create_layout(self, meta_json, widths, dtype, filters=None):
+        """The data sets, scales and attributes of an empty file, with ``filters`` (h5py filter
+        arguments per data set; none while a run writes, see :meth:`_pack`)."""
         f = self._file
+        filters = filters or {}
         f.attrs.update({
             "format": FORMAT_NAME, "format_version": FORMAT_VERSION, "meta_json": meta_json,
             "block_dt": self.block_dt, "sample_every": self.sample_every,
@@ -249,6 +256,7 @@ class RunWriter:
             "weights_every": self.weights_every, "weight_row_dt": self.weights_every * self.block_dt,
             "rows_flushed": 0, "blocks_flushed": 0, "presentations_flushed": 0,
             "weight_rows_flushed": 0, "closed": False,
+            "filters_json": json.dumps(self._filters),   # applied when the run is complete
             "description": "Results of one co-simulation run; load with cosim.core.record.load_run(path).",
         })
         columns = {"activities": self.unit_names, "weights": self.weight_names,
@@ -260,7 +268,6 @@ class RunWriter:
             "target_xy": ("hand target of the current presentation", "m"),
             "sp": ("desired S_P pattern of the current presentation", "1"),
         }
-        filters = self._filters
         t = f.create_dataset("t", shape=(0,), maxshape=(None,), chunks=(self.chunk_rows,),
                              dtype=np.float64, **filters.get("t", {}))
         t.attrs.update(units="s", columns=_string_array(["t"]),
@@ -456,15 +463,44 @@ class RunWriter:
         f.flush()
 
     def close(self) -> None:
-        """Write what is pending, mark the file complete and close it (idempotent)."""
+        """Write what is pending, mark the file complete and close it (idempotent); then, when
+        filters were asked for and the run ended without an error, write it compressed
+        (:meth:`_pack`)."""
         if self._closed:
             return
+        pack = False
         try:
             self._write_pending()
             self._file.attrs["closed"] = True
+            pack = bool(self._filters) and "error" not in self._file.attrs
         finally:
             self._closed = True
             self._file.close()
+        if pack:
+            self._pack()
+
+    def _pack(self) -> None:
+        """Rewrite the complete file with the filters: same layout, names, scales and attributes.
+
+        The filters are applied only here, never while the run writes: rewriting a compressed
+        chunk moves it in the file, and a kill between that and the next metadata flush left a
+        file whose older chunks no longer decompress (resume failed with "filter returned
+        failure during read"). Written beside the file, then renamed over it (atomic): a kill
+        while packing leaves the complete, unfiltered file.
+        """
+        packing = self.path.with_name(self.path.name + ".packing")
+        packing.unlink(missing_ok=True)
+        with h5py.File(self.path, "r") as src:
+            dtype = src["activities"].dtype
+            with h5py.File(packing, "w", libver=_LIBVER) as dst:
+                self._file = dst
+                self._create_layout(src.attrs["meta_json"], self._widths(), dtype, self._filters)
+                for name in (*_FILTERED, "presentations", "presentation"):
+                    if name in src:
+                        dst[name].resize(src[name].shape[0], axis=0)
+                        dst[name][...] = src[name][...]
+                dst.attrs.update(dict(src.attrs))
+        packing.replace(self.path)
 
     def __enter__(self):
         return self
