@@ -133,7 +133,7 @@ def test_outside_cells_carry_their_explanation_and_rescaled_sigmas_are_flagged()
 def test_every_finding_names_a_paper_row_and_a_shipped_configuration():
     from brain.config import CONFIG_NAMES, config_variants
 
-    keys = {row.key for row in PAPER_ROWS}
+    keys = {row.key for row in PAPER_ROWS} | {"learned"}
     for (key, config), text in FINDINGS.items():
         assert key in keys and config in (*CONFIG_NAMES, *config_variants()), (key, config)
         assert "\n" not in text and len(text) > 40

@@ -574,6 +574,12 @@ def write_report(plan: PaperPlan, outcome: TaskRun, *, wall_s: float, field_erro
                      f"{sum(bool(b) for b in bim)}/{sum(b is not None for b in bim)} | "
                      f"{sum(bool(b) for b in bio)}/{sum(b is not None for b in bio)} |")
 
+    from .findings import explanation
+
+    own_slopes = str(plan.gain) in ("1", "1.0")
+    learned_notes = [f"- {config}: {explanation('learned', config)}." for config in plan.configs
+                     if own_slopes and explanation("learned", config)]
+    lines += [""] + learned_notes if learned_notes else []
     lines += ["", "## 2. Our numbers in the paper's own definitions and other measures", "",
               "| measurement | " + " | ".join(f"{config_number(c)} {c}" for c in plan.configs) + " |",
               "|---|" + "---|" * len(plan.configs)]
@@ -581,7 +587,8 @@ def write_report(plan: PaperPlan, outcome: TaskRun, *, wall_s: float, field_erro
         cells = [_ours_cell(_mean_sd(_values(key, data["trials"][c]))) for c in plan.configs]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
 
-    lines += ["", "## 3. Outside the paper's ±2σ", "", *_outside_section(rows, outside)]
+    lines += ["", "## 3. Outside the paper's ±2σ", "",
+              *_outside_section(rows, outside, own_slopes=own_slopes)]
 
     lines += _mass_section(plan, data)
     lines += _fields_section(plan, data, field_errors or {})
@@ -612,11 +619,15 @@ def write_report(plan: PaperPlan, outcome: TaskRun, *, wall_s: float, field_erro
     return report, outside
 
 
-def _outside_section(rows, outside) -> list[str]:
-    """Section 3: every cell outside ±2σ with its measured explanation (``findings.FINDINGS``);
-    cells of rows whose paper σ had to be reinterpreted (``sd_scale`` ≠ 1) are flagged apart and
-    not counted as misses (issue 13 §3)."""
-    from .findings import explanation
+def _outside_section(rows, outside, own_slopes: bool = True) -> list[str]:
+    """Section 3: every cell outside ±2σ with its measured explanation (``findings.FINDINGS``,
+    measured at the configurations' own slopes, so given only when ``own_slopes``); cells of rows
+    whose paper σ had to be reinterpreted (``sd_scale`` ≠ 1) are flagged apart and not counted as
+    misses (issue 13 §3)."""
+    from .findings import explanation as finding
+
+    def explanation(key, config):
+        return finding(key, config) if own_slopes else None
 
     with_sd = [r for r in rows if r["inside"] is not None]
     flagged = [r for r in rows if r["inside"] is False and r["sd_scale"] != 1.0]
