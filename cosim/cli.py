@@ -206,12 +206,28 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+#: The subcommands, in the order of ``cosim --help``.
+COMMANDS = ("run", "sweep", "paper", "linear", "animate", "validate-plant", "info", "build-fmu",
+            "export-brain", "demo")
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``cosim`` argument parser with every subcommand, or with ``command`` only (what
+    :func:`main` parses a subcommand's arguments with: the other subcommands' parsers import their
+    modules, ``animate`` matplotlib, ``paper`` the study, which ``cosim run`` does not need)."""
+    if command is not None and command not in COMMANDS:
+        raise ValueError(f"unknown subcommand {command!r}; known: {COMMANDS}")
     parser = OneLineParser(prog="cosim", description=(
         "Co-simulation of a planar arm FMU and the self-configuring neural feedback loop of "
         "Verduzco-Flores & De Schutter (2022)."))
     sub = parser.add_subparsers(dest="command", required=True)
+    for name in COMMANDS:
+        if command in (None, name):
+            _SUBPARSERS[name](sub)
+    return parser
 
+
+def _add_run_parser(sub) -> None:
     run = sub.add_parser("run", help="train the arm to reach, then center-out (the main job)")
     run.add_argument("--config", default="spinal",
                      help="spinal|cortical|static|synergistic|mixed, 1-5, or a TOML path")
@@ -231,6 +247,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_protocol_options(run)
     run.set_defaults(func=_cmd_run)
 
+
+def _add_sweep_parser(sub) -> None:
     sweep = sub.add_parser("sweep", help="configurations x seeds as independent trials on Dask")
     sweep.add_argument("--configs", default="spinal", help="comma-separated configuration names")
     sweep.add_argument("--seeds", default="1-10", help="'1-10', '1,3,5', or N for seeds 1..N")
@@ -245,26 +263,42 @@ def build_parser() -> argparse.ArgumentParser:
     _add_protocol_options(sweep)
     sweep.set_defaults(func=_cmd_sweep)
 
-    from .core.portmap import add_validate_arguments, main_validate
-    from .linear import add_linear_parser
+
+def _add_paper_parser(sub) -> None:
     from .study.paper import add_paper_parser
 
     add_paper_parser(sub)
+
+
+def _add_linear_parser(sub) -> None:
+    from .linear import add_linear_parser
+
     add_linear_parser(sub)
+
+
+def _add_animate_parser(sub) -> None:
     from .views.animate import add_animate_parser
 
     add_animate_parser(sub)
+
+
+def _add_validate_parser(sub) -> None:
+    from .core.portmap import add_validate_arguments, main_validate
 
     validate = sub.add_parser("validate-plant", help="check a plant FMU against its port map")
     add_validate_arguments(validate)
     validate.set_defaults(func=main_validate)
 
+
+def _add_info_parser(sub) -> None:
     info = sub.add_parser("info", help="summary of a configuration's network")
     info.add_argument("--config", default="spinal",
                       help="spinal|cortical|static|synergistic|mixed, 1-5, or a TOML path")
     info.add_argument("--json", action="store_true", help="print the summary as JSON")
     info.set_defaults(func=_cmd_info)
 
+
+def _add_build_parser(sub) -> None:
     build = sub.add_parser("build-fmu", help="build the plant FMU with gcc")
     build.add_argument("--force", action="store_true", help="rebuild even if up to date")
     build.add_argument("--out", default=None, help="FMU path (default models/arm6.fmu)")
@@ -274,6 +308,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="which plant to build (default arm6)")
     build.set_defaults(func=_cmd_build_fmu)
 
+
+def _add_export_parser(sub) -> None:
     export = sub.add_parser("export-brain", help="the brain as an FMI 2.0 Co-Simulation FMU (pythonfmu)")
     export.add_argument("--config", default="spinal",
                         help="spinal|cortical|static|synergistic|mixed, 1-5, or a TOML path")
@@ -296,11 +332,19 @@ def build_parser() -> argparse.ArgumentParser:
                         help="replace --out and --ssp if they exist (without it they are refused)")
     export.set_defaults(func=_cmd_export_brain)
 
+
+def _add_demo_parser(sub) -> None:
     demo = sub.add_parser("demo", help="drive the plant open loop and plot it")
     demo.add_argument("--out", default="results/demo",
                       help="folder of the demo plot (default results/demo)")
     demo.set_defaults(func=_cmd_demo)
-    return parser
+
+
+_SUBPARSERS = {"run": _add_run_parser, "sweep": _add_sweep_parser, "paper": _add_paper_parser,
+               "linear": _add_linear_parser, "animate": _add_animate_parser,
+               "validate-plant": _add_validate_parser, "info": _add_info_parser,
+               "build-fmu": _add_build_parser, "export-brain": _add_export_parser,
+               "demo": _add_demo_parser}
 
 
 def _user_errors() -> tuple[type[BaseException], ...]:
@@ -323,7 +367,10 @@ def _user_errors() -> tuple[type[BaseException], ...]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    # a known subcommand first: only its parser (and modules); else all (`cosim --help`, errors)
+    command = argv[0] if argv and argv[0] in COMMANDS else None
+    args = build_parser(command).parse_args(argv)
     try:
         status = args.func(args)
         sys.stdout.flush()    # a closed pipe shows here, not at interpreter exit

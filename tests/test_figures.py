@@ -232,6 +232,8 @@ def test_moving_average_is_centred_and_nan_aware():
     smooth = moving_average(y, 3)
     np.testing.assert_allclose(smooth[2:5], [3.0, 3.0, 3.0])
     assert smooth[7] == pytest.approx(1.5) and smooth[8] == pytest.approx(3.0)
+    # a window longer than the series (a training phase shorter than SMOOTH_S): as long as it
+    np.testing.assert_array_equal(moving_average(np.arange(4.0), 10), moving_average(np.arange(4.0), 4))
 
 
 def test_figures_and_animation_frames_need_no_display(config1_run, tmp_path):

@@ -64,6 +64,67 @@ def test_figures_read_only_what_they_draw(tmp_path):
     assert run._columns["weights"] == {}
 
 
+def test_kept_run_holds_the_kept_columns_as_the_file_does(tmp_path):
+    """RunWriter(keep=...).kept_run(): the summary and figures of `cosim run` from memory give what
+    the file read back gives."""
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
+    try:
+        from test_figures import CONFIG1_UNITS, PLANT_NAMES, synthetic_run
+    finally:
+        sys.path.pop(0)
+    from cosim.core.experiment import kept_columns
+    from cosim.core.metrics import SUMMARY_COLUMNS
+    from cosim.views.figures import figure_columns
+
+    keep = kept_columns(CONFIG1_UNITS, figures=True)
+    assert keep["plant"] == ["hand_x", "hand_y"] and keep["target_xy"] is None and "sp" not in keep
+    assert {"S_P0", "S_A1", "M1", "M7", "CE0", "CI0", "alpha0"} <= set(keep["activities"])
+    assert kept_columns(CONFIG1_UNITS, figures=False) == SUMMARY_COLUMNS
+    assert figure_columns(["A0", "M0", "M1"])["sp"] is None     # no S_P units: the sp data set
+
+    writers = []
+    original = RunWriter.__init__
+
+    def keeping(self, *args, **kwargs):
+        original(self, *args, keep=keep, **kwargs)
+        writers.append(self)
+
+    RunWriter.__init__ = keeping
+    try:
+        from_file = synthetic_run(tmp_path / "run.h5")
+    finally:
+        RunWriter.__init__ = original
+    kept = writers[0].kept_run()
+    assert kept.unit_names == keep["activities"] and kept.plant_signal_names == ["hand_x", "hand_y"]
+    assert kept.presentations == from_file.presentations and kept.meta == from_file.meta
+    assert kept.blocks == from_file.blocks and kept.row_dt == from_file.row_dt
+    np.testing.assert_array_equal(kept.t, from_file.t)
+    np.testing.assert_array_equal(kept.hand, from_file.hand)
+    np.testing.assert_array_equal(kept.target_xy, from_file.target_xy)
+    for name in keep["activities"]:
+        np.testing.assert_array_equal(kept.unit(name), from_file.unit(name))
+    assert summarize(kept) == summarize(from_file)
+    assert [p.name for p in make_figures(kept, tmp_path / "kept")] == [
+        p.name for p in make_figures(from_file, tmp_path / "file")]
+    for name in ("fig2_training.png", "fig3_center_out.png", "fig4_reach_profiles.png"):
+        assert (tmp_path / "kept" / name).read_bytes() == (tmp_path / "file" / name).read_bytes()
+    assert writers[0].kept_run().t is kept.t           # joined once
+    assert len(PLANT_NAMES) > 2 and kept.loaded() == list(RUN_DATASETS)   # nothing to read
+    # a reopened writer holds only the rows it adds: no kept run
+    reopened = RunWriter.reopen(tmp_path / "run.h5", rows=10, blocks=10, presentations=0,
+                                weight_rows=10)
+    with reopened:
+        assert reopened.kept_run() is None
+    import pytest
+
+    with pytest.raises(ValueError, match="keep"):
+        RunWriter(tmp_path / "bad.h5", meta={}, unit_names=["a"], weight_names=[],
+                  plant_signal_names=["hand_x"], keep={"weights": None})
+    with pytest.raises(KeyError, match="no unit named 'b'"):
+        RunWriter(tmp_path / "bad.h5", meta={}, unit_names=["a"], weight_names=[],
+                  plant_signal_names=["hand_x"], keep={"activities": ["b"]})
+
+
 def test_the_cosim_parser_imports_no_analysis_libraries():
     code = ("import sys; from cosim.cli import build_parser; build_parser(); "
             "print(','.join(m for m in ('control', 'dask', 'distributed', 'scipy', 'numba') "
@@ -77,3 +138,18 @@ def test_linear_knob_choices_are_the_knobs():
     from cosim.linear.operating import KNOBS
 
     assert KNOB_CHOICES == tuple(KNOBS)
+
+
+def test_a_subcommand_is_parsed_without_the_other_subcommands_modules():
+    """`cosim run ...` builds only the run parser: no matplotlib (the animate parser), no study."""
+    code = ("import sys; from cosim.cli import COMMANDS, build_parser; "
+            "args = build_parser('run').parse_args(['run', '--seed', '3']); assert args.seed == 3; "
+            "print(','.join(m for m in ('matplotlib', 'h5py', 'fmpy', 'cosim.study.paper', "
+            "'cosim.views.animate') if m in sys.modules))")
+    loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert loaded.stdout.strip() == ""
+    from cosim.cli import COMMANDS, build_parser
+
+    every = build_parser()._subparsers._group_actions[0].choices
+    assert list(every) == list(COMMANDS)
+    assert list(build_parser("linear")._subparsers._group_actions[0].choices) == ["linear"]

@@ -122,6 +122,24 @@ def spa_to_m_matrix(net) -> np.ndarray:
     return w
 
 
+def kept_columns(unit_names, *, figures: bool) -> dict:
+    """The columns a trial's writers keep in memory (``RunWriter`` ``keep``): those the summary
+    reads (``cosim.core.metrics.SUMMARY_COLUMNS``) and, with ``figures``, those ``make_figures``
+    draws (``cosim.views.figures.figure_columns``)."""
+    from .metrics import SUMMARY_COLUMNS
+
+    keep = {name: list(columns) for name, columns in SUMMARY_COLUMNS.items()}
+    if figures:
+        from ..views.figures import figure_columns
+
+        for name, columns in figure_columns(unit_names).items():
+            if columns is None:
+                keep[name] = None
+            else:
+                keep[name] = list(dict.fromkeys([*keep.get(name, []), *columns]))
+    return keep
+
+
 def gain_identity(gain_record: dict) -> dict:
     """What of a run's gain record a resume must match: the multiplier, the mode and the
     choice's cache key (``cosim.linear.gain``) — not whether the choice was read from the cache this
@@ -139,9 +157,11 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
 
     Default: training + center-out (``cosim run``). Later stages (``drift``, ``light``,
     ``heavy``) continue the same simulation and are recorded in ``<stage>.h5``; their summaries
-    (``cosim.core.metrics.summarize`` of each file) are under ``summary["stages"]``. Exploration noise
-    follows each presentation's ``noise`` flag and the mass change sets the plant's parameters
-    when its stage begins. With ``analyse`` the per-trial analyses (``cosim.study.trial_analysis``)
+    (``cosim.core.metrics.summarize`` of each file's rows) are under ``summary["stages"]``. The
+    summaries and figures take the columns they read from memory (``kept_columns``, kept by
+    each ``RunWriter`` as it writes), not from the files, except for the files of a resumed run.
+    Exploration noise follows each presentation's ``noise`` flag and the mass change sets the
+    plant's parameters when its stage begins. With ``analyse`` the per-trial analyses (``cosim.study.trial_analysis``)
     go to ``analysis.json``.
 
     ``gain``: the slope multiplier k of M and S_A (``Network.set_gain(k, k)``, the paper's gain
@@ -180,7 +200,6 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
 def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, progress, figures,
                ablate, plant_parameters, stages, analyse, gain, gain_choice, resume,
                wall_start) -> dict:
-    from ..views.figures import make_figures
     from .metrics import summarize
     from .record import RunFileError, RunWriter, load_run
 
@@ -221,6 +240,7 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
         checkpoint = _checkpoint_to_resume(out_dir, plant, identity) if resume else None
         loop = ClosedLoop(plant, net)
         files = list(dict.fromkeys(stage_file(stage) for stage in stages))
+        kept: dict[str, object] = {}    # file -> its Run of the kept columns (RunWriter.kept_run)
         position = {"file_index": 0, "presentation": 0, "blocks_done": 0, "t_start": 0.0,
                     "noise_on": True,   # a new network's noise is on (the "noise" ablation is
                     "stage_plant_parameters": {}, "wall_s": 0.0}   # kept by set_noise)
@@ -280,7 +300,10 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
                                                      for pre, post, *_ in net.plastic_synapses],
                                        plant_signal_names=list(plant.RECORDED_OUTPUT_NAMES),
                                        sample_every=protocol.sample_every, block_dt=net.block_dt,
-                                       weights_every=weights_every, **_compression(protocol))
+                                       weights_every=weights_every,
+                                       keep=kept_columns(net.unit_names,
+                                                         figures=figures and file == "run.h5"),
+                                       **_compression(protocol))
                 with writer:
                     loop.writer = writer
                     for stage in file_stages:
@@ -304,6 +327,7 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
                         if stage not in spa_to_m:     # restored ones were taken at their stage's end
                             spa_to_m[stage] = spa_to_m_matrix(net)
                 loop.writer = None
+                kept[file] = writer.kept_run()      # None for a reopened (resumed) file
             # the simulation is over: a resume from here only redoes summary, figures, analyses
             save_checkpoint(len(files), len(schedule), 0, loop.t, writer=None)
         finally:
@@ -312,24 +336,31 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
     finally:
         plant.close()
 
-    # load_run is lazy: the summary reads t and the plant signals, the figures and analyses the
-    # columns they use, and nothing reads the weights (peak memory)
-    run = load_run(out_dir / "run.h5")
+    # The summary and figures take the columns the writers kept in memory; a file this process
+    # did not write from its first row (a resumed run) is read back, lazily: the summary reads t
+    # and the plant signals, the figures the columns they draw, and nothing the weights.
+    runs = {file: kept[file] if kept.get(file) is not None else load_run(out_dir / file)
+            for file in files}
+    run = runs["run.h5"]
+    extra = {stage: runs[stage_file(stage)] for stage in stages if stage_file(stage) != "run.h5"}
     summary = summarize(run)
     summary.update(config=cfg.name, seed=seed, ablate=sorted(ablate), gain=gain_record,
                    wall_s=wall_before + time.perf_counter() - wall_start, versions=meta["versions"])
-    extra = {stage: load_run(out_dir / stage_file(stage)) for stage in stages
-             if stage_file(stage) != "run.h5"}
     if extra:
         summary["stages"] = {stage: summarize(stage_run) for stage, stage_run in extra.items()}
         summary["simulated_s"] += sum(s["simulated_s"] for s in summary["stages"].values())
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     if figures:
+        from ..views.figures import make_figures
+
         summary["figures"] = [str(p) for p in make_figures(run, out_dir)]
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     if analyse:
         from ..study.trial_analysis import analyse_trial, write_analysis
 
+        # the analyses read other columns: the files, lazily
+        run = load_run(out_dir / "run.h5")
+        extra = {stage: load_run(out_dir / stage_file(stage)) for stage in extra}
         analysis = analyse_trial({"center_out": run, **extra}, protocol, spa_to_m=spa_to_m,
                                  seed=seed, link_lengths=link_lengths, fmu_path=fmu_path,
                                  port_map=plant.port_map, plant_parameters=plant_parameters,

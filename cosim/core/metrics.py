@@ -22,6 +22,9 @@ import numpy as np
 LEARNED_BELOW_M = 0.10
 LAST_PRESENTATIONS = 4
 CENTER_OUT_PHASES = ("center", "target")
+#: The recorded columns ``summarize`` reads besides ``t`` and the presentations (a
+#: ``cosim.core.record.RunWriter`` ``keep`` mapping): the hand position.
+SUMMARY_COLUMNS = {"plant": ["hand_x", "hand_y"]}
 
 
 def presentation_rows(run) -> list[slice]:

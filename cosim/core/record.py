@@ -26,6 +26,9 @@ dimensions with coordinates: ``xarray.open_dataset(path, engine="h5netcdf")`` (d
 
 Reading: :func:`load_run` is lazy: it reads ``t``, the presentations and the names, and each
 data set when it is first used (``run.unit("M3")`` one column, ``run.activities`` all of it).
+A writer given ``keep`` also holds those columns in memory as it writes them:
+:meth:`RunWriter.kept_run` is the same rows as a ``Run`` without reading the file back
+(``cosim run``'s summary and figures).
 
 Root attributes: ``meta_json`` (the run's ``meta`` dict as JSON: configuration name and TOML
 text, seed, package versions, protocol, rest-pose arm geometry, ...), ``block_dt``,
@@ -120,15 +123,21 @@ class RunWriter:
         runs the file is unfiltered, so a kill never leaves chunks that do not decompress).
         Off by default here; ``cosim run`` takes the protocol's ``[record] compression`` (gzip
         level 1). A full run with weights every 500 ms: 54 MB unfiltered, 34 MB with gzip level 1
-        (1-2 s more wall time on this 2-core machine, packing and reading back), 38 MB with lzf
+        (about 1 s more wall time on this 2-core machine, packing), 38 MB with lzf
         (tools outside h5py need a plugin to read it); the activities' noise leaves float32
         mantissas that no lossless filter shrinks much (33 MB -> 22 MB).
+    keep : columns also kept in memory as they are written, for :meth:`kept_run`: a mapping from
+        ``activities`` and ``plant`` to column names (unit and plant signal names), and from
+        ``target_xy`` and ``sp`` to None (all their columns); ``t`` and the presentations are
+        kept with them. ``cosim run`` keeps what its summary and figures read (the hand, the
+        target, a few units: ~10 MB for a full run), so it does not read the file back.
     """
 
     def __init__(self, path, *, meta: dict, unit_names: list[str], weight_names: list[str],
                  plant_signal_names: list[str], sample_every: int = 1, block_dt: float = 0.01,
                  chunk_rows: int = 500, dtype="float32", compression: str | dict | None = None,
-                 weights_every: int | None = None, compression_level: int | None = None):
+                 weights_every: int | None = None, compression_level: int | None = None,
+                 keep: dict[str, list[str] | None] | None = None):
         if not isinstance(sample_every, (int, np.integer)) or sample_every < 1:
             raise ValueError(f"sample_every must be an integer >= 1, got {sample_every!r}")
         weights_every = sample_every if weights_every is None else weights_every
@@ -155,6 +164,8 @@ class RunWriter:
 
         widths = self._widths()
         self._allocate(dtype, blocks=0, rows=0, presentations=0, weight_rows=0)
+        self._meta_json = meta_json
+        self._keep_columns(keep)
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = h5py.File(self.path, "w", libver=_LIBVER)
@@ -242,7 +253,30 @@ class RunWriter:
         self._file = f
         self._allocate(dtype, blocks=blocks, rows=rows, presentations=presentations,
                        weight_rows=weight_rows)
+        self._kept = None    # the rows before the reopening are on disk only: no kept_run
         return self
+
+    def _keep_columns(self, keep) -> None:
+        """Column indices of each data set in ``keep`` (see the class docstring) and the empty
+        lists of the kept rows."""
+        self._kept = None
+        if not keep:
+            return
+        names = {"activities": self.unit_names, "plant": self.plant_signal_names}
+        self._keep = {}
+        for name, columns in keep.items():
+            if name in names:
+                index = {n: i for i, n in enumerate(names[name])}
+                what = "unit" if name == "activities" else "plant signal"
+                self._keep[name] = (list(columns),
+                                    np.array([_lookup(index, c, what) for c in columns], dtype=np.intp))
+            elif name in ("target_xy", "sp") and columns is None:
+                self._keep[name] = None
+            else:
+                raise ValueError(f"keep: {name!r} -> {columns!r}; keep names column lists of "
+                                 "activities and plant, and None for target_xy and sp")
+        self._kept = {"t": [], **{name: [] for name in self._keep}, "presentations": []}
+        self._kept_blocks = 0
 
     def _create_layout(self, meta_json, widths, dtype, filters=None):
         """The data sets, scales and attributes of an empty file, with ``filters`` (h5py filter
@@ -429,16 +463,28 @@ class RunWriter:
         self._write_pending()
 
     def _append_rows(self, buffers: dict, written: int, n_new: int) -> int:
-        """Append the first ``n_new`` rows of each buffer to its dataset; the new row count."""
+        """Append the first ``n_new`` rows of each buffer to its dataset; the new row count.
+
+        Through h5py's low-level write of a hyperslab: the same bytes as
+        ``ds[written:written + n_new] = buf[:n_new]`` without h5py's selection machinery (a full
+        run's writes: 0.69 -> 0.5 s of CPU). The data sets are opened at each write: handles kept
+        open saved 0.1 s more a run but raised its peak memory by 20 MB."""
         if n_new:
             for name, buf in buffers.items():
                 ds = self._file[name]
                 ds.resize(written + n_new, axis=0)
-                ds[written:written + n_new] = buf[:n_new]
+                shape = (n_new, *buf.shape[1:])
+                if 0 in shape:        # a data set without columns: nothing to write
+                    continue
+                space = ds.id.get_space()
+                space.select_hyperslab((written,) + (0,) * (buf.ndim - 1), shape)
+                ds.id.write(h5py.h5s.create_simple(shape), space, np.ascontiguousarray(buf[:n_new]))
         return written + n_new
 
     def _write_pending(self):
         f = self._file
+        if self._kept is not None:
+            self._keep_pending()
         self._rows_written = self._append_rows(self._buffers, self._rows_written,
                                                self._pending_rows)
         self._pending_rows = 0
@@ -461,6 +507,44 @@ class RunWriter:
         f.attrs["blocks_flushed"] = self._blocks
         f.attrs["presentations_flushed"] = self._presentations_written
         f.flush()
+
+    def _keep_pending(self) -> None:
+        """Copy the kept columns of the pending rows, and the pending presentations, to memory
+        (called as they are written: what is kept is what the file holds)."""
+        n = self._pending_rows
+        kept = self._kept
+        if n:
+            kept["t"].append(self._buffers["t"][:n].copy())
+            for name, columns in self._keep.items():
+                rows = self._buffers[name][:n]
+                kept[name].append(rows.copy() if columns is None else rows[:, columns[1]])
+        kept["presentations"].extend(self._pending_presentations)
+        self._kept_blocks = self._blocks
+
+    def kept_run(self) -> Run | None:
+        """The rows written so far as a :class:`Run` holding only the ``keep`` columns (the same
+        values ``load_run`` reads from the file: ``summarize`` and ``make_figures`` take either),
+        or None for a writer without ``keep`` or one continuing a file (:meth:`reopen`), whose
+        earlier rows are on disk only."""
+        kept = self._kept
+        if kept is None:
+            return None
+        empty = {"t": np.empty(0)}
+        for name, columns in self._keep.items():
+            rows = self._buffers[name]
+            empty[name] = rows[:0] if columns is None else rows[:0, columns[1]]
+        arrays = {}
+        for name in empty:
+            if len(kept[name]) > 1:
+                kept[name] = [np.concatenate(kept[name])]    # joined once, not copied per call
+            arrays[name] = kept[name][0] if kept[name] else empty[name]
+        records = np.array(kept["presentations"], dtype=_PRESENTATION_DTYPE)
+        return Run(meta=json.loads(self._meta_json), **arrays, weights_t=np.empty(0),
+                   unit_names=self._keep["activities"][0] if "activities" in self._keep else (),
+                   plant_signal_names=self._keep["plant"][0] if "plant" in self._keep else (),
+                   presentations=_presentation_dicts(records), block_dt=self.block_dt,
+                   sample_every=self.sample_every, weights_every=self.weights_every,
+                   blocks=self._kept_blocks, closed=self._closed, path=self.path)
 
     def close(self) -> None:
         """Write what is pending, mark the file complete and close it (idempotent); then, when
@@ -535,7 +619,8 @@ class Run:
     :meth:`weight` read just their column while the whole data set has not been read. So a
     summary that needs the hand reads the plant signals only, and a figure the columns it draws.
     The rows are those flushed when the run was loaded (a writer continuing the file later adds
-    none of its rows here).
+    none of its rows here). :meth:`RunWriter.kept_run` gives a Run of the same rows held in
+    memory, with only the columns the writer kept (``keep``).
     """
 
     _DATASETS = ("activities", "weights", "plant", "target_xy", "sp")
@@ -707,11 +792,7 @@ def load_run(path, datasets=()) -> Run:
         weights_every = int(f.attrs["weights_every"]) if version >= 2 else int(f.attrs["sample_every"])
         names = {name: [str(s) for s in f[name].attrs["columns"]]
                  for name in ("activities", "weights", "plant")}
-        presentations = [
-            {"index": int(r["index"]), "phase": r["phase"].decode(), "t_start": float(r["t_start"]),
-             "t_end": float(r["t_end"]), "target_xy": (float(r["target_x"]), float(r["target_y"])),
-             "target_id": int(r["target_id"])}
-            for r in f["presentations"][:m]]
+        presentations = _presentation_dicts(f["presentations"][:m])
         error = f.attrs.get("error")
         return Run(meta=json.loads(f.attrs["meta_json"]), t=t, **arrays, weights_t=weights_t,
                    unit_names=names["activities"], weight_names=names["weights"],
@@ -720,6 +801,15 @@ def load_run(path, datasets=()) -> Run:
                    weights_every=weights_every,
                    blocks=int(f.attrs["blocks_flushed"]), closed=bool(f.attrs["closed"]),
                    error=None if error is None else str(error), path=path, rows=rows)
+
+
+def _presentation_dicts(records: np.ndarray) -> list[dict]:
+    """The presentation records (``_PRESENTATION_DTYPE``) as the dicts of ``Run.presentations``."""
+    return [
+        {"index": int(r["index"]), "phase": r["phase"].decode(), "t_start": float(r["t_start"]),
+         "t_end": float(r["t_end"]), "target_xy": (float(r["target_x"]), float(r["target_y"])),
+         "target_id": int(r["target_id"])}
+        for r in records]
 
 
 def _chunk_rows(rows: int, width: int, dtype) -> int:

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.image import imsave
 
 from ..core.metrics import LEARNED_BELOW_M, hand_target_distance, reach_profiles
 
@@ -65,10 +66,33 @@ def make_figures(run, out_dir) -> list[Path]:
             log.warning("%s skipped: %s", filename, why)
             continue
         path = out_dir / filename
-        FigureCanvasAgg(fig)
-        fig.savefig(path, dpi=DPI)
+        write_png(fig, path)
         written.append(path)
     return written
+
+
+def write_png(fig: Figure, path, dpi: float = DPI) -> None:
+    """Render ``fig`` with Agg at ``dpi`` and write it as PNG, the same file as
+    ``fig.savefig(path, dpi=dpi)``: in one draw, where savefig draws a figure with a layout
+    engine twice (once to lay it out, once to render; 17 % of make_figures' time)."""
+    fig.set_dpi(dpi)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()      # the constrained layout, then the rendering
+    imsave(path, canvas.buffer_rgba(), format="png", origin="upper", dpi=dpi)
+
+
+def figure_columns(unit_names) -> dict[str, list[str] | None]:
+    """The recorded columns ``make_figures`` reads of a run with units ``unit_names``, as a
+    ``cosim.core.record.RunWriter`` ``keep`` mapping: the hand, the target, and the units of
+    Fig. 2 (S_P0-1, S_A0-1, every M unit, which gives the duals, and the trios of panel E),
+    ``sp`` where the run has no S_P units."""
+    names = list(unit_names)
+    drawn = {"S_P0", "S_P1", "S_A0", "S_A1", *(n for trio in _TRIOS for n in trio)}
+    units = [n for n in names if n in drawn or re.fullmatch(r"M\d+", n)]
+    columns = {"activities": units, "plant": ["hand_x", "hand_y"], "target_xy": None}
+    if not all(f"S_P{i}" in names for i in (0, 1)):
+        columns["sp"] = None
+    return columns
 
 
 def panel_letter(ax, letter: str) -> None:
@@ -85,7 +109,7 @@ def outside_legend(ax, **kwargs):
 
 def moving_average(y: np.ndarray, width: int) -> np.ndarray:
     """Centred moving average over ``width`` samples (NaN-aware; the edges average what exists)."""
-    width = max(1, int(width))
+    width = max(1, min(int(width), y.size))   # np.convolve "same" is as long as the longer input
     finite = np.isfinite(y)
     kernel = np.ones(width)
     total = np.convolve(np.where(finite, y, 0.0), kernel, mode="same")
