@@ -227,12 +227,17 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def _add_config_option(parser, seed_help: str | None = None) -> None:
+    """``--config`` (and ``--seed`` with ``seed_help``, when the command takes one)."""
+    parser.add_argument("--config", default="spinal",
+                        help="spinal|cortical|static|synergistic|mixed, 1-5, NAME@as-run, or a TOML path")
+    if seed_help:
+        parser.add_argument("--seed", type=count, default=1, help=seed_help)
+
+
 def _add_run_parser(sub) -> None:
     run = sub.add_parser("run", help="train the arm to reach, then center-out (the main job)")
-    run.add_argument("--config", default="spinal",
-                     help="spinal|cortical|static|synergistic|mixed, 1-5, or a TOML path")
-    run.add_argument("--seed", type=count, default=1,
-                     help="seed of everything random: initial weights, noise, targets (default 1)")
+    _add_config_option(run, seed_help="seed of everything random: initial weights, noise, targets (default 1)")
     run.add_argument("--out", default=None, help="results folder (default results/CONFIG_seedN)")
     resume = run.add_mutually_exclusive_group()
     resume.add_argument("--resume", action="store_true",
@@ -292,8 +297,7 @@ def _add_validate_parser(sub) -> None:
 
 def _add_info_parser(sub) -> None:
     info = sub.add_parser("info", help="summary of a configuration's network")
-    info.add_argument("--config", default="spinal",
-                      help="spinal|cortical|static|synergistic|mixed, 1-5, or a TOML path")
+    _add_config_option(info)
     info.add_argument("--json", action="store_true", help="print the summary as JSON")
     info.set_defaults(func=_cmd_info)
 
@@ -311,10 +315,7 @@ def _add_build_parser(sub) -> None:
 
 def _add_export_parser(sub) -> None:
     export = sub.add_parser("export-brain", help="the brain as an FMI 2.0 Co-Simulation FMU (pythonfmu)")
-    export.add_argument("--config", default="spinal",
-                        help="spinal|cortical|static|synergistic|mixed, 1-5, or a TOML path")
-    export.add_argument("--seed", type=count, default=1,
-                        help="seed of everything random in the network (default 1)")
+    _add_config_option(export, seed_help="seed of everything random in the network (default 1)")
     export.add_argument("--out", default=None, help="FMU file (default brain_CONFIG_seedN.fmu)")
     export.add_argument("--gain", type=positive, default=1.0,
                         help="slope multiplier k of M and S_A (default 1: the configuration's own)")
