@@ -20,7 +20,9 @@ from __future__ import annotations
 import math
 from enum import IntEnum
 
-from numba import njit, uint64
+from llvmlite import ir
+from numba import njit, types, uint64
+from numba.extending import intrinsic
 
 from cosim.paths import use_numba_cache  # standard library only: brain/ stays free of FMI and the master
 
@@ -182,6 +184,80 @@ def sigmoid(x):
     return 1.0 / (1.0 + math.exp(-x))
 
 
+@intrinsic
+def _run_sum8(typingctx, out, hist, syn, src, w, n, upos):
+    """``out[j] += w[syn[q]] * hist[src[q] + upos + j]`` for j < 8, q < n, one q after the other.
+
+    Arguments are addresses (uint64) and counts. The eight sums stay in two 4-wide registers
+    through the loop (IEEE multiplications and additions, lane by lane: the same results as the
+    scalar loop). Numba's own loop cannot: ``out`` and ``hist`` are views of one array, so it
+    reloads and stores ``out`` for every synapse, and LLVM's SLP vectorizer is off in numba.
+    """
+    sig = types.void(types.uint64, types.uint64, types.uint64, types.uint64, types.uint64, types.uint64, types.uint64)
+
+    def codegen(context, builder, signature, args):
+        i64, dbl = ir.IntType(64), ir.DoubleType()
+        v4 = ir.VectorType(dbl, 4)
+        outp = builder.inttoptr(args[0], dbl.as_pointer())
+        histp = builder.inttoptr(args[1], dbl.as_pointer())
+        synp = builder.inttoptr(args[2], i64.as_pointer())
+        srcp = builder.inttoptr(args[3], i64.as_pointer())
+        wp = builder.inttoptr(args[4], dbl.as_pointer())
+        n, upos = args[5], args[6]
+        o_lo = builder.bitcast(outp, v4.as_pointer())
+        o_hi = builder.bitcast(builder.gep(outp, [ir.Constant(i64, 4)]), v4.as_pointer())
+        start = builder.basic_block
+        loop = builder.append_basic_block("rs8.loop")
+        done = builder.append_basic_block("rs8.done")
+        lo0 = builder.load(o_lo, align=8)
+        hi0 = builder.load(o_hi, align=8)
+        builder.cbranch(builder.icmp_unsigned("!=", n, ir.Constant(i64, 0)), loop, done)
+        builder.position_at_end(loop)
+        q = builder.phi(i64); lo = builder.phi(v4); hi = builder.phi(v4)
+        s = builder.load(builder.gep(synp, [q]))
+        ws = builder.load(builder.gep(wp, [s]))
+        h = builder.gep(histp, [builder.add(builder.load(builder.gep(srcp, [q])), upos)])
+        hl = builder.load(builder.bitcast(h, v4.as_pointer()), align=8)
+        hh = builder.load(builder.bitcast(builder.gep(h, [ir.Constant(i64, 4)]), v4.as_pointer()), align=8)
+        wv = builder.insert_element(ir.Constant(v4, ir.Undefined), ws, ir.Constant(ir.IntType(32), 0))
+        wv = builder.shuffle_vector(wv, wv, ir.Constant(ir.VectorType(ir.IntType(32), 4), [0, 0, 0, 0]))
+        lo1 = builder.fadd(lo, builder.fmul(wv, hl))
+        hi1 = builder.fadd(hi, builder.fmul(wv, hh))
+        q1 = builder.add(q, ir.Constant(i64, 1))
+        q.add_incoming(ir.Constant(i64, 0), start); q.add_incoming(q1, loop)
+        lo.add_incoming(lo0, start); lo.add_incoming(lo1, loop)
+        hi.add_incoming(hi0, start); hi.add_incoming(hi1, loop)
+        builder.cbranch(builder.icmp_unsigned("<", q1, n), loop, done)
+        builder.position_at_end(done)
+        lo_f = builder.phi(v4); lo_f.add_incoming(lo0, start); lo_f.add_incoming(lo1, loop)
+        hi_f = builder.phi(v4); hi_f.add_incoming(hi0, start); hi_f.add_incoming(hi1, loop)
+        builder.store(lo_f, o_lo, align=8)
+        builder.store(hi_f, o_hi, align=8)
+        return context.get_dummy_value()
+    return sig, codegen
+
+
+@njit(cache=True)
+def _sum_runs8(syn, src_base, dst_base, w, hist, out, upos, n_sub):
+    """The input sums of ``_inputs`` for ``n_sub`` a multiple of 8: the synapses of one row are
+    consecutive in the lists (sorted by postsynaptic unit and port), so each run of them is one
+    ``_run_sum8`` per 8 substeps, from the row's value and in the list's order."""
+    n_q = syn.size
+    out_at, hist_at = uint64(out.ctypes.data), uint64(hist.ctypes.data)
+    syn_at, src_at, w_at = uint64(syn.ctypes.data), uint64(src_base.ctypes.data), uint64(w.ctypes.data)
+    eight = uint64(8)
+    q0 = 0
+    while q0 < n_q:
+        dst = dst_base[q0]
+        q1 = q0 + 1
+        while q1 < n_q and dst_base[q1] == dst:
+            q1 += 1
+        for c in range(uint64(0), n_sub, eight):
+            _run_sum8(out_at + eight * (uint64(dst) + c), hist_at, syn_at + eight * uint64(q0),
+                      src_at + eight * uint64(q0), w_at, uint64(q1 - q0), upos + c)
+        q0 = q1
+
+
 @njit(cache=True)
 def step_block(ints, floats, ih, fh, noise, afferents):
     """One block as the master runs it: keep ``afferents`` (the plant's sample at the block's
@@ -243,9 +319,16 @@ def _inputs(ints, floats, ih, fh, k):
     subs = si[IntScalar.SUBSTEPS]
     block_sub = si[IntScalar.INTERVALS_PER_BLOCK] * subs
     first = si[IntScalar.BLOCK] * block_sub + k * subs - si[IntScalar.AFF_DELAY]
+    # substep m reads the sample of block m // block_sub (block 0's before the first): the
+    # block, hence the row, changes at most once within an interval
+    block = first // block_sub if first >= 0 else 0
+    next_block = (block + 1) * block_sub
+    row = block % si[IntScalar.AFF_SLOTS]
     for j in range(subs):
-        m = first + j
-        row = ((m // block_sub) if m >= 0 else 0) % si[IntScalar.AFF_SLOTS]
+        if first + j == next_block:
+            block += 1
+            next_block += block_sub
+            row = block % si[IntScalar.AFF_SLOTS]
         for a in range(n_aff):
             drv[aff_units[a] * subs + j] = aff_weight[a] * aff_samples[row * n_aff + a]
     upos = uint64(pos)
@@ -255,6 +338,9 @@ def _inputs(ints, floats, ih, fh, k):
         syn = _seg(ints, ih, lst_seg)
         src_base = _seg(ints, ih, src_seg)
         dst_base = _seg(ints, ih, dst_seg)
+        if n_sub % uint64(8) == 0:
+            _sum_runs8(syn, src_base, dst_base, w, hist, out, upos, n_sub)
+            continue
         for q in range(syn.size):
             ws = w[syn[q]]
             src = uint64(src_base[q]) + upos   # in the mirrored history: no wraparound needed
@@ -301,6 +387,7 @@ def _units(ints, floats, ih, fh, noise, k):
     tgt = _seg(floats, fh, FloatSeg.TARGET)     # (substeps, U): activation values, then x
     kick = _seg(floats, fh, FloatSeg.KICK)      # (substeps, U): noise increments
     one = uint64(1)
+    kick[:] = 0.0
     for u in range(n_units):
         kind = model[u]
         row = u * n_sub
@@ -327,8 +414,9 @@ def _units(ints, floats, ih, fh, noise, k):
                 tgt[j * n_units + u] = 0.0
         nr = noise_row[u]
         amp = noise_amp[u] if (noise_on != 0 and nr >= 0) else 0.0
-        for j in range(n_sub):
-            kick[j * n_units + u] = amp * noise[nr, noise_base + j] if amp != 0.0 else 0.0
+        if amp != 0.0:  # the others' kicks are the 0.0 written above
+            for j in range(n_sub):
+                kick[j * n_units + u] = amp * noise[nr, noise_base + j]
     # Euler: x += dt/tau (target - x) + sigma dW (eq:langevin); dt/tau is 0 for ACT and sources
     for j in range(n_sub):
         off = j * n_units
@@ -344,6 +432,7 @@ def _units(ints, floats, ih, fh, noise, k):
             act[u] = source_value[u]
         elif kind == Model.ACT:
             act[u] = _act_substeps(ints, floats, ih, fh, u, tgt)
+    for u in range(n_units):
         base = u * uint64(2) * hist_len
         for j in range(n_sub):
             p = pos + j + one
@@ -542,19 +631,33 @@ def _update_synapses(ints, floats, ih, fh):
             u = uint64(ic_posts[i])
             aff_norm[u] = 1.0 / aff_sum[u]
             aff_sum[u] = 0.0
-        for i in range(uint64(ic_list.size)):
+        # each post's new sum is added up in a register over its run of consecutive synapses
+        # (in the list's order; a store and reload per synapse would chain them through memory)
+        n_ic = uint64(ic_list.size)
+        u_run = uint64(post[uint64(ic_list[0])])
+        total = aff_sum[u_run]
+        norm = aff_norm[u_run]
+        row = uint64(ic_err_row[u_run])
+        err_diff = mon_fast[row] - mon_mid[row]
+        for i in range(n_ic):
             s = uint64(ic_list[i])
             u = uint64(post[s])
-            ws = w[s]
-            if rate[s] != 0.0:  # a rate of 0 freezes the weight, renormalisation included
+            if u != u_run:
+                aff_sum[u_run] = total
+                u_run = u
+                total = aff_sum[u]
+                norm = aff_norm[u]
                 row = uint64(ic_err_row[u])
                 err_diff = mon_fast[row] - mon_mid[row]
+            ws = w[s]
+            if rate[s] != 0.0:  # a rate of 0 freezes the weight, renormalisation included
                 r = uint64(pre[s]) * ring_len + _back_u(now, delay_step[s], ring_len)
-                ws *= w_sum[s] * aff_norm[u]                                  # renormalise
+                ws *= w_sum[s] * norm                                         # renormalise
                 ws *= 1.0 + rate[s] * ring_fast[r] * err_diff                 # eq:inp_corr
                 ws = min(ws, w_max[s])
                 w[s] = ws
-            aff_sum[u] += abs(ws)
+            total += abs(ws)
+        aff_sum[u_run] = total
 
     chg_list = _seg(ints, ih, IntSeg.CHG_LIST)
     for i in range(uint64(chg_list.size)):
