@@ -185,77 +185,84 @@ def sigmoid(x):
 
 
 @intrinsic
-def _run_sum8(typingctx, out, hist, syn, src, w, n, upos):
-    """``out[j] += w[syn[q]] * hist[src[q] + upos + j]`` for j < 8, q < n, one q after the other.
+def _sum_rows8(typingctx, out, hist, syn, src, dst, w, n, upos):
+    """``out[dst[q] + j] += w[syn[q]] * hist[src[q] + upos + j]`` for j < 8, q < n, in that order.
 
-    Arguments are addresses (uint64) and counts. The eight sums stay in two 4-wide registers
-    through the loop (IEEE multiplications and additions, lane by lane: the same results as the
-    scalar loop). Numba's own loop cannot: ``out`` and ``hist`` are views of one array, so it
-    reloads and stores ``out`` for every synapse, and LLVM's SLP vectorizer is off in numba.
+    Arguments are addresses (uint64) and counts. The eight sums of a row stay in two 4-wide
+    registers while consecutive synapses have the same ``dst`` (the lists are sorted by
+    postsynaptic unit and port), loaded from ``out`` when a row begins and stored when it ends:
+    IEEE multiplications and additions lane by lane, in the same order, so the same results as
+    the scalar loop. Numba's own loop stores and reloads the row for every synapse (``out`` and
+    ``hist`` are views of one array) and does not vectorise it (numba leaves LLVM's SLP
+    vectorizer off).
     """
-    sig = types.void(types.uint64, types.uint64, types.uint64, types.uint64, types.uint64, types.uint64, types.uint64)
+    sig = types.void(*([types.uint64] * 8))
 
     def codegen(context, builder, signature, args):
         i64, dbl = ir.IntType(64), ir.DoubleType()
         v4 = ir.VectorType(dbl, 4)
+        v4p = v4.as_pointer()
+        four = ir.Constant(i64, 4)
         outp = builder.inttoptr(args[0], dbl.as_pointer())
         histp = builder.inttoptr(args[1], dbl.as_pointer())
         synp = builder.inttoptr(args[2], i64.as_pointer())
         srcp = builder.inttoptr(args[3], i64.as_pointer())
-        wp = builder.inttoptr(args[4], dbl.as_pointer())
-        n, upos = args[5], args[6]
-        o_lo = builder.bitcast(outp, v4.as_pointer())
-        o_hi = builder.bitcast(builder.gep(outp, [ir.Constant(i64, 4)]), v4.as_pointer())
-        start = builder.basic_block
-        loop = builder.append_basic_block("rs8.loop")
-        done = builder.append_basic_block("rs8.done")
-        lo0 = builder.load(o_lo, align=8)
-        hi0 = builder.load(o_hi, align=8)
-        builder.cbranch(builder.icmp_unsigned("!=", n, ir.Constant(i64, 0)), loop, done)
+        dstp = builder.inttoptr(args[4], i64.as_pointer())
+        wp = builder.inttoptr(args[5], dbl.as_pointer())
+        n, upos = args[6], args[7]
+
+        def row(d):
+            at = builder.gep(outp, [d])
+            return builder.bitcast(at, v4p), builder.bitcast(builder.gep(at, [four]), v4p)
+
+        pre = builder.append_basic_block("sr8.pre")
+        loop = builder.append_basic_block("sr8.loop")
+        flush = builder.append_basic_block("sr8.flush")
+        body = builder.append_basic_block("sr8.body")
+        last = builder.append_basic_block("sr8.last")
+        done = builder.append_basic_block("sr8.done")
+        builder.cbranch(builder.icmp_unsigned("!=", n, ir.Constant(i64, 0)), pre, done)
+        builder.position_at_end(pre)
+        cur0 = builder.load(dstp)
+        r_lo, r_hi = row(cur0)
+        lo0, hi0 = builder.load(r_lo, align=8), builder.load(r_hi, align=8)
+        builder.branch(loop)
+        # loop: a new row stores the sums of the one before and loads its own
         builder.position_at_end(loop)
-        q = builder.phi(i64); lo = builder.phi(v4); hi = builder.phi(v4)
-        s = builder.load(builder.gep(synp, [q]))
-        ws = builder.load(builder.gep(wp, [s]))
+        q = builder.phi(i64); cur = builder.phi(i64); lo = builder.phi(v4); hi = builder.phi(v4)
+        d = builder.load(builder.gep(dstp, [q]))
+        builder.cbranch(builder.icmp_unsigned("!=", d, cur), flush, body)
+        builder.position_at_end(flush)
+        c_lo, c_hi = row(cur)
+        builder.store(lo, c_lo, align=8); builder.store(hi, c_hi, align=8)
+        d_lo, d_hi = row(d)
+        lo_n, hi_n = builder.load(d_lo, align=8), builder.load(d_hi, align=8)
+        builder.branch(body)
+        builder.position_at_end(body)
+        cur_b = builder.phi(i64); cur_b.add_incoming(cur, loop); cur_b.add_incoming(d, flush)
+        lo_in = builder.phi(v4); lo_in.add_incoming(lo, loop); lo_in.add_incoming(lo_n, flush)
+        hi_in = builder.phi(v4); hi_in.add_incoming(hi, loop); hi_in.add_incoming(hi_n, flush)
+        ws = builder.load(builder.gep(wp, [builder.load(builder.gep(synp, [q]))]))
         h = builder.gep(histp, [builder.add(builder.load(builder.gep(srcp, [q])), upos)])
-        hl = builder.load(builder.bitcast(h, v4.as_pointer()), align=8)
-        hh = builder.load(builder.bitcast(builder.gep(h, [ir.Constant(i64, 4)]), v4.as_pointer()), align=8)
+        hl = builder.load(builder.bitcast(h, v4p), align=8)
+        hh = builder.load(builder.bitcast(builder.gep(h, [four]), v4p), align=8)
         wv = builder.insert_element(ir.Constant(v4, ir.Undefined), ws, ir.Constant(ir.IntType(32), 0))
         wv = builder.shuffle_vector(wv, wv, ir.Constant(ir.VectorType(ir.IntType(32), 4), [0, 0, 0, 0]))
-        lo1 = builder.fadd(lo, builder.fmul(wv, hl))
-        hi1 = builder.fadd(hi, builder.fmul(wv, hh))
+        lo_b = builder.fadd(lo_in, builder.fmul(wv, hl))
+        hi_b = builder.fadd(hi_in, builder.fmul(wv, hh))
         q1 = builder.add(q, ir.Constant(i64, 1))
-        q.add_incoming(ir.Constant(i64, 0), start); q.add_incoming(q1, loop)
-        lo.add_incoming(lo0, start); lo.add_incoming(lo1, loop)
-        hi.add_incoming(hi0, start); hi.add_incoming(hi1, loop)
-        builder.cbranch(builder.icmp_unsigned("<", q1, n), loop, done)
+        q.add_incoming(ir.Constant(i64, 0), pre); q.add_incoming(q1, body)
+        cur.add_incoming(cur0, pre); cur.add_incoming(cur_b, body)
+        lo.add_incoming(lo0, pre); lo.add_incoming(lo_b, body)
+        hi.add_incoming(hi0, pre); hi.add_incoming(hi_b, body)
+        builder.cbranch(builder.icmp_unsigned("<", q1, n), loop, last)
+        builder.position_at_end(last)
+        e_lo, e_hi = row(cur_b)
+        builder.store(lo_b, e_lo, align=8); builder.store(hi_b, e_hi, align=8)
+        builder.branch(done)
         builder.position_at_end(done)
-        lo_f = builder.phi(v4); lo_f.add_incoming(lo0, start); lo_f.add_incoming(lo1, loop)
-        hi_f = builder.phi(v4); hi_f.add_incoming(hi0, start); hi_f.add_incoming(hi1, loop)
-        builder.store(lo_f, o_lo, align=8)
-        builder.store(hi_f, o_hi, align=8)
         return context.get_dummy_value()
     return sig, codegen
-
-
-@njit(cache=True)
-def _sum_runs8(syn, src_base, dst_base, w, hist, out, upos, n_sub):
-    """The input sums of ``_inputs`` for ``n_sub`` a multiple of 8: the synapses of one row are
-    consecutive in the lists (sorted by postsynaptic unit and port), so each run of them is one
-    ``_run_sum8`` per 8 substeps, from the row's value and in the list's order."""
-    n_q = syn.size
-    out_at, hist_at = uint64(out.ctypes.data), uint64(hist.ctypes.data)
-    syn_at, src_at, w_at = uint64(syn.ctypes.data), uint64(src_base.ctypes.data), uint64(w.ctypes.data)
-    eight = uint64(8)
-    q0 = 0
-    while q0 < n_q:
-        dst = dst_base[q0]
-        q1 = q0 + 1
-        while q1 < n_q and dst_base[q1] == dst:
-            q1 += 1
-        for c in range(uint64(0), n_sub, eight):
-            _run_sum8(out_at + eight * (uint64(dst) + c), hist_at, syn_at + eight * uint64(q0),
-                      src_at + eight * uint64(q0), w_at, uint64(q1 - q0), upos + c)
-        q0 = q1
 
 
 @njit(cache=True)
@@ -339,7 +346,11 @@ def _inputs(ints, floats, ih, fh, k):
         src_base = _seg(ints, ih, src_seg)
         dst_base = _seg(ints, ih, dst_seg)
         if n_sub % uint64(8) == 0:
-            _sum_runs8(syn, src_base, dst_base, w, hist, out, upos, n_sub)
+            for c in range(uint64(0), n_sub, uint64(8)):
+                _sum_rows8(uint64(out.ctypes.data) + uint64(8) * c, uint64(hist.ctypes.data),
+                           uint64(syn.ctypes.data), uint64(src_base.ctypes.data),
+                           uint64(dst_base.ctypes.data), uint64(w.ctypes.data), uint64(syn.size),
+                           upos + c)
             continue
         for q in range(syn.size):
             ws = w[syn[q]]
