@@ -13,7 +13,11 @@ of ``run_block`` is one 10 ms block, made of ``intervals_per_block`` plasticity 
 3. filters and adaptation from the activities at the start of the interval (as the original);
 4. one update of every plastic synapse (eq:rga21 + eq:w_norm, eq:inp_corr, eq:chg_syn).
 
-Hot loops index with unsigned integers: numba then skips negative-index wraparound checks.
+Hot loops index with unsigned integers: numba then skips negative-index wraparound checks. The
+input sums (most of step 1) run in an llvmlite intrinsic (``_sum_rows8``) that keeps a row's
+eight substep sums in vector registers: the same IEEE operations in the same order, so the
+results are bit for bit those of the plain loop (still used when the substeps per interval are
+not a multiple of 8).
 """
 from __future__ import annotations
 
