@@ -9,21 +9,30 @@ from pathlib import Path
 import numpy as np
 
 
-def json_ready(obj):
-    """A copy of ``obj`` (dicts, lists, tuples, numbers, arrays, paths) that ``json.dumps`` takes."""
-    if isinstance(obj, dict):
-        return {str(k): json_ready(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_ready(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return json_ready(obj.tolist())
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return str(obj)
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
+def json_ready(obj, *, digits: int | None = None, non_finite_as_null: bool = False):
+    """A copy of ``obj`` (dicts, lists, tuples, numbers, arrays, paths) that ``json.dumps`` takes.
+
+    ``digits``: floats rounded to that many significant digits; ``non_finite_as_null``: non-finite
+    floats become None instead of their strings (the per-trial analyses, where they mean "not
+    computed")."""
+    def convert(value):
+        if isinstance(value, dict):
+            return {str(k): convert(v) for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [convert(v) for v in value]
+        if isinstance(value, np.ndarray):
+            return convert(value.tolist())
+        if isinstance(value, np.generic):
+            value = value.item()
+        if isinstance(value, float):
+            if not math.isfinite(value):
+                return None if non_finite_as_null else str(value)
+            return float(f"{value:.{digits}g}") if digits is not None else value
+        if isinstance(value, Path):
+            return str(value)
+        return value
+
+    return convert(obj)
 
 
 def nested_get(d, *keys):

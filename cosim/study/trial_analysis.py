@@ -27,7 +27,6 @@ FMU at rest with the hand at the center and on each target (notes §1.2).
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -48,6 +47,7 @@ from ..analysis import (
     required_contraction,
     vector_sum_directions,
 )
+from ..core.jsonsafe import json_ready
 from ..core.metrics import presentation_rows, reach_profiles
 from ..core.plant import Plant, inverse_kinematics
 from ..core.protocols import Protocol, center_out_targets
@@ -243,28 +243,10 @@ def analyse_trial(runs: dict, protocol: Protocol, *, spa_to_m: dict, seed: int, 
     return out
 
 
-def _jsonable(value):
-    """JSON form: arrays to lists, floats to 6 significant digits, non-finite to None."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        value = float(value)
-        return float(f"{value:.6g}") if math.isfinite(value) else None
-    return value
-
-
 def write_analysis(analysis: dict, path) -> Path:
     """Write an analysis dict as JSON (atomically: a killed writer leaves no partial file)."""
     path = Path(path)
     tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(_jsonable(analysis)))
+    tmp.write_text(json.dumps(json_ready(analysis, digits=6, non_finite_as_null=True)))
     tmp.replace(path)
     return path
