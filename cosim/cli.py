@@ -176,7 +176,8 @@ def _cmd_sweep(args) -> int:
     return 0
 
 
-def _add_protocol_options(cmd) -> None:
+def add_plant_protocol_options(cmd, hold_help: str = "override the center-out hold time (s)") -> None:
+    """``--plant``, ``--port-map``, ``--protocol`` and the protocol overrides (run, sweep, paper)."""
     cmd.add_argument("--plant", default=None, help="plant FMU (default: models/arm6.fmu, built if stale)")
     cmd.add_argument("--port-map", default=None,
                      help="port map TOML (default: models/portmaps/<FMU name>.toml, else arm6.toml)")
@@ -187,8 +188,11 @@ def _add_protocol_options(cmd) -> None:
                      help="override the training presentation length (s)")
     cmd.add_argument("--center-out-reps", type=count, default=None,
                      help="override the repetitions of each center-out target")
-    cmd.add_argument("--hold-s", type=float, default=None,
-                     help="override the center-out hold time (s)")
+    cmd.add_argument("--hold-s", type=float, default=None, help=hold_help)
+
+
+def _add_protocol_options(cmd) -> None:
+    add_plant_protocol_options(cmd)
     cmd.add_argument("--ablate", action="append",
                      choices=["act", "noise", "dh", "ic", "ia_ib", "agonist_antagonist"],
                      help="remove an element of the model (repeatable)")

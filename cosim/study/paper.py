@@ -887,18 +887,11 @@ def add_paper_parser(subparsers) -> argparse.ArgumentParser:
     paper.add_argument("--out", default=str(DEFAULT_OUT), help="results folder")
     paper.add_argument("--short", action="store_true",
                        help="a shortened protocol (~40 s simulated per trial) for a quick check")
-    paper.add_argument("--train-targets", type=_count, default=None,
-                       help="override the number of training presentations")
-    paper.add_argument("--presentation-s", type=float, default=None,
-                       help="override the training presentation length (s)")
-    paper.add_argument("--center-out-reps", type=_count, default=None,
-                       help="override the repetitions of each center-out target")
-    paper.add_argument("--hold-s", type=float, default=None, help="center-out and drift hold (s)")
+    from ..cli import add_plant_protocol_options
+
+    add_plant_protocol_options(paper, hold_help="override the center-out and drift hold (s)")
     paper.add_argument("--drift-reps", type=_count, default=None,
                        help="override the repetitions of each PD-drift target")
-    paper.add_argument("--protocol", default=None, help="protocol TOML (default paper.toml)")
-    paper.add_argument("--plant", default=None, help="plant FMU (default models/arm6.fmu)")
-    paper.add_argument("--port-map", default=None, help="port map TOML")
     from ..linear.gain import add_gain_arguments
 
     add_gain_arguments(paper, "every trial of the study")
@@ -909,7 +902,7 @@ def add_paper_parser(subparsers) -> argparse.ArgumentParser:
     paper.add_argument("--no-mass", action="store_true", help="skip the mass-change trials")
     paper.add_argument("--no-fields", action="store_true", help="skip the direction fields")
     paper.add_argument("--keep-run-files", action="store_true",
-                       help="keep the *.h5 results files (~75 MB per trial)")
+                       help="keep the *.h5 results files (~34 MB per trial)")
     paper.add_argument("--report-only", action="store_true",
                        help="write the report from finished tasks without running any")
     paper.add_argument("--no-progress", action="store_true", help="no progress bar")
