@@ -88,7 +88,8 @@ def _exchange_blocks_for(sources: int):
 
     @njit(cache=True)
     def _exchange_blocks(n, ints, floats, ih, fh, noise, noise_first, plastic, fmi_ints, fmi_vrs, fmi_floats,
-                         t_plant, h, alpha, afferents, damping, record, act_rows, weight_rows, plant_rows, input_rows):
+                         t_plant, h, alpha, afferents, damping, record, first_block, rows_every, weights_every,
+                         act_rows, weight_rows, plant_rows, input_rows):
         """Run ``n`` exchanges of the closed loop in one compiled call; returns (exchanges done,
         result code, plant time).
 
@@ -98,8 +99,10 @@ def _exchange_blocks_for(sources: int):
         holding ``alpha``, the brain's α of one exchange earlier (with a virtual damper, ``damping``
         not 0 (cosim.linear): max(α + damping · muscle velocities, 0)); then ``alpha`` and
         ``afferents`` take the new values. Row k of ``input_rows`` gets the α sent to the plant, and
-        with ``record`` rows k of ``act_rows``, ``weight_rows`` (the ``plastic`` weights) and
-        ``plant_rows`` (the recorded outputs) get the state at t_{k+1}. A failure stops at the
+        with ``record`` the state at t_{k+1} of the kept exchanges goes to consecutive rows: the
+        activities to ``act_rows`` and the recorded outputs to ``plant_rows`` when
+        ``first_block + k`` is a multiple of ``rows_every``, the ``plastic`` weights to
+        ``weight_rows`` when it is one of ``weights_every`` (a writer's ``due``). A failure stops at the
         exchange where it happened (not counted as done): code ``_NON_FINITE_ALPHA`` (the brain's new
         α, in its ``alpha_out``, is not finite), ``_NO_VELOCITIES`` or the code of fmi_exchange /
         fmi_record.
@@ -114,6 +117,7 @@ def _exchange_blocks_for(sources: int):
         plant_row = fmi_floats[3 * (n_in + n_aff + n_rec):]
         noisy = noise.shape[1] > 0
         sent = np.empty(alpha.size)
+        kept, kept_weights = 0, 0
         for k in range(n):
             kernel.step_block(ints, floats, ih, fh, noise[noise_first + k if noisy else 0], afferents)
             total = 0.0
@@ -141,13 +145,17 @@ def _exchange_blocks_for(sources: int):
             alpha[:] = alpha_out
             input_rows[k] = sent
             if record:
-                code = fmi_record(fmi_ints, fmi_vrs, fmi_floats)
-                if code:
-                    return k, code, t_plant
-                act_rows[k] = act
-                for i in range(plastic.size):
-                    weight_rows[k, i] = w[plastic[i]]
-                plant_rows[k] = plant_row
+                if (first_block + k) % weights_every == 0:
+                    for i in range(plastic.size):
+                        weight_rows[kept_weights, i] = w[plastic[i]]
+                    kept_weights += 1
+                if (first_block + k) % rows_every == 0:
+                    code = fmi_record(fmi_ints, fmi_vrs, fmi_floats)
+                    if code:
+                        return k, code, t_plant
+                    act_rows[kept] = act
+                    plant_rows[kept] = plant_row
+                    kept += 1
         return n, 0, t_plant
 
     return _exchange_blocks
@@ -203,17 +211,21 @@ class ClosedLoop:
         act_rows, weight_rows, plant_rows, input_rows = self._rows
         arrays, plastic = brain.kernel_arrays(), brain.plastic_indices
         fmi_arrays = fmu.fmi_arrays
+        sampling = (writer.sample_every, writer.weights_every) if writer is not None else (1, 1)
         left = n_blocks
         while left > 0:
             noise, first, available = brain.noise_blocks()
             n = min(left, available, CHUNK_BLOCKS)
             done, code, fmu._time = _exchange_blocks(
                 n, *arrays, noise, first, plastic, *fmi_arrays, fmu._time, h, self._alpha, self._afferents,
-                damping, writer is not None, act_rows, weight_rows, plant_rows, input_rows)
+                damping, writer is not None, writer.blocks if writer is not None else 0, *sampling,
+                act_rows, weight_rows, plant_rows, input_rows)
             brain.noise_used(done + (code != 0))  # a failed exchange has stepped the brain
             if writer is not None and done:
                 t = (self.blocks + np.arange(1, done + 1)) * h
-                writer.append_blocks(t, act_rows[:done], weight_rows[:done], plant_rows[:done], target, sp_row)
+                rows, weight_rows_kept = writer.due(done)
+                writer.append_blocks(t, act_rows[:rows.size], weight_rows[:weight_rows_kept.size],
+                                     plant_rows[:rows.size], target, sp_row)
             if log_inputs is not None and done:
                 log_inputs(input_rows[:done], h)
             self.blocks += done

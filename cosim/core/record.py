@@ -37,15 +37,16 @@ text, seed, package versions, protocol, rest-pose arm geometry, ...), ``block_dt
 ``blocks_flushed``, ``presentations_flushed`` and ``closed``. Version 1 files (weights sampled
 with the other rows, no ``weights_t``) are still read.
 
-Sampling rate: the loop calls :meth:`RunWriter.append_block` once per exchange block
-(``block_dt``, 10 ms); one row in every ``sample_every`` blocks is kept (blocks 0, N, 2N, ...), so the
+Sampling rate: one call of :meth:`RunWriter.append_block` records one exchange block (``block_dt``,
+10 ms; the closed loop's :meth:`RunWriter.append_blocks` records up to 100 at once, handing over only
+the rows kept); one row in every ``sample_every`` blocks is kept (blocks 0, N, 2N, ...), so the
 row period is ``sample_every * block_dt`` (default 1 × 10 ms = 10 ms; the original analyses
 sampled every 5 ms, notes §4). The plastic weights have their own period, ``weights_every`` blocks
 (``cosim run``: the protocol's ``[record] weights_every_s``, 500 ms): they change over seconds,
 and at every 10 ms they were 85 % of a full run's file.
 
-Crash safety: rows are copied into preallocated in-memory chunks; HDF5 is touched only when a
-chunk fills or on :meth:`RunWriter.flush`, and each such write ends with an HDF5 file flush. A
+Crash safety: rows are copied into preallocated in-memory buffers; HDF5 is touched only when a
+buffer fills or on :meth:`RunWriter.flush`, and each such write ends with an HDF5 file flush. A
 process killed between two writes (SIGKILL, OOM) therefore leaves a consistent file holding every
 row and presentation up to the last write; ``load_run`` reads it. A kill *during* a write is not
 guaranteed safe (HDF5 without SWMR is not journaled), although 140 SIGKILLs at random moments of a
@@ -109,9 +110,11 @@ class RunWriter:
         ``plant``; they fix the row widths.
     sample_every : keep one row every ``sample_every`` blocks (row period ``sample_every*block_dt``).
     block_dt : duration of one exchange block (s); with ``sample_every`` it sets the row period.
-    chunk_rows : rows per in-memory chunk and per HDF5 chunk (fewer in the HDF5 chunks of wide data
-        sets, so a chunk stays within 256 KiB: HDF5's chunk cache holds 1 MiB); a full chunk is
-        written and flushed.
+    chunk_rows : rows per HDF5 chunk (fewer in the chunks of wide data sets, so a chunk stays within
+        256 KiB: HDF5's chunk cache holds 1 MiB) and per in-memory chunk of the weights.
+    buffer_rows : rows held in memory before they are written (one write per data set; a full
+        buffer is written and flushed). The default, 2000, is the protocol's 20 s between flushes:
+        each flush is then one write per data set (four of 500 rows cost 2.3x the time).
     dtype : storage type of activities, weights, plant, target_xy and sp (``t`` is always float64).
         float32 (default; relative resolution 6e-8, far below the model's noise) halves the file
         (a full run with its weights at the 10 ms rows: 309 MB instead of ~620 MB) and the recording time;
@@ -137,7 +140,7 @@ class RunWriter:
                  plant_signal_names: list[str], sample_every: int = 1, block_dt: float = 0.01,
                  chunk_rows: int = 500, dtype="float32", compression: str | dict | None = None,
                  weights_every: int | None = None, compression_level: int | None = None,
-                 keep: dict[str, list[str] | None] | None = None):
+                 keep: dict[str, list[str] | None] | None = None, buffer_rows: int = 2000):
         if not isinstance(sample_every, (int, np.integer)) or sample_every < 1:
             raise ValueError(f"sample_every must be an integer >= 1, got {sample_every!r}")
         weights_every = sample_every if weights_every is None else weights_every
@@ -145,8 +148,9 @@ class RunWriter:
             raise ValueError(f"weights_every must be an integer >= 1, got {weights_every!r}")
         if not (isinstance(block_dt, (int, float)) and np.isfinite(block_dt) and block_dt > 0):
             raise ValueError(f"block_dt must be a finite number > 0 (s), got {block_dt!r}")
-        if not isinstance(chunk_rows, (int, np.integer)) or chunk_rows < 1:
-            raise ValueError(f"chunk_rows must be an integer >= 1, got {chunk_rows!r}")
+        for name, value in (("chunk_rows", chunk_rows), ("buffer_rows", buffer_rows)):
+            if not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
         self._filters = _filters(compression, compression_level)
         self.unit_names = _check_names("unit_names", unit_names)
         self.weight_names = _check_names("weight_names", weight_names)
@@ -160,6 +164,7 @@ class RunWriter:
         self.weights_every = int(weights_every)
         self.block_dt = float(block_dt)
         self.chunk_rows = int(chunk_rows)
+        self.buffer_rows = int(buffer_rows)
         dtype = np.dtype(dtype)
 
         widths = self._widths()
@@ -186,9 +191,9 @@ class RunWriter:
         """The in-memory chunks and counters of a writer that has ``rows`` rows and
         ``weight_rows`` weight rows on disk."""
         # One preallocated chunk per data set: append_block only copies into these.
-        self._buffers = {"t": np.empty(self.chunk_rows, dtype=np.float64)}
+        self._buffers = {"t": np.empty(self.buffer_rows, dtype=np.float64)}
         for name, width in self._widths().items():
-            self._buffers[name] = np.empty((self.chunk_rows, width), dtype=dtype)
+            self._buffers[name] = np.empty((self.buffer_rows, width), dtype=dtype)
         self._weight_buffers = {
             "weights_t": np.empty(self.chunk_rows, dtype=np.float64),
             "weights": np.empty((self.chunk_rows, len(self.weight_names)), dtype=dtype)}
@@ -203,7 +208,7 @@ class RunWriter:
 
     @classmethod
     def reopen(cls, path, *, rows: int, blocks: int, presentations: int, weight_rows: int,
-               chunk_rows: int = 500) -> RunWriter:
+               chunk_rows: int = 500, buffer_rows: int = 2000) -> RunWriter:
         """Continue writing an existing run file as it stood after ``rows`` rows, ``blocks``
         blocks, ``presentations`` presentations and ``weight_rows`` weight rows (a
         checkpoint's :meth:`counts`): anything the file
@@ -214,6 +219,7 @@ class RunWriter:
         self = cls.__new__(cls)
         self.path = path
         self.chunk_rows = int(chunk_rows)
+        self.buffer_rows = int(buffer_rows)
         try:
             f = h5py.File(path, "r+", libver=_LIBVER)
         except OSError as exc:
@@ -378,50 +384,65 @@ class RunWriter:
                              f"({exc})") from None
         self._pending_rows = row + keep_row
         self._pending_weight_rows = weight_row + keep_weights
-        if self.chunk_rows in (self._pending_rows, self._pending_weight_rows):
+        if self._pending_rows == self.buffer_rows or self._pending_weight_rows == self.chunk_rows:
             self._write_pending()
 
+    def due(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Which of the next ``n`` blocks this writer keeps: the offsets (0 .. n-1) of the rows
+        (every ``sample_every`` blocks) and of the weight rows (every ``weights_every``)."""
+        offsets = np.arange(n)
+        return (offsets[(self._blocks + offsets) % self.sample_every == 0],
+                offsets[(self._blocks + offsets) % self.weights_every == 0])
+
+    @property
+    def blocks(self) -> int:
+        """Blocks recorded so far (each one, kept or not)."""
+        return self._blocks
+
     def append_blocks(self, t, activities, weights, plant, target_xy, sp) -> None:
-        """Record ``len(t)`` consecutive exchange blocks at once, the same as one
-        :meth:`append_block` per block: ``t`` (n,), ``activities``, ``weights`` and ``plant`` with
-        one row per block, ``target_xy`` and ``sp`` the same for all of them (the closed loop's
-        compiled chunks)."""
+        """Record ``len(t)`` consecutive exchange blocks at once, given only the rows kept
+        (:meth:`due`; the closed loop's compiled chunks copy no others): ``t`` (n,) the time of
+        every block; ``activities`` and ``plant`` one row per kept block and ``weights`` one row
+        per block whose weights are kept, in order; ``target_xy`` and ``sp`` the same for all.
+        The same file as one :meth:`append_block` per block."""
         if self._closed:
             raise RuntimeError(f"RunWriter for {self.path} is closed; cannot append")
         n = len(t)
         if n == 0:
             return
+        rows, weight_rows = self.due(n)
+        if not (len(activities) == len(plant) == rows.size and len(weights) == weight_rows.size):
+            raise ValueError(f"append_blocks: {n} blocks keep {rows.size} rows and {weight_rows.size} "
+                             f"weight rows; got {len(activities)} activities, {len(plant)} plant and "
+                             f"{len(weights)} weights rows")
         first = self._blocks
         if first == 0:
             self._check_row_shapes(activities[0], weights[0], plant[0], target_xy, sp)
-        offsets = np.arange(n)
-        rows = offsets[(first + offsets) % self.sample_every == 0]
-        weight_rows = offsets[(first + offsets) % self.weights_every == 0]
-        sources = {"t": t, "activities": activities, "plant": plant}
         start, r, wr = 0, 0, 0
         while start < n:
             # up to the block that fills a buffer (then written, as append_block does) or the last
             end = n
-            space, weight_space = self.chunk_rows - self._pending_rows, self.chunk_rows - self._pending_weight_rows
+            space, weight_space = self.buffer_rows - self._pending_rows, self.chunk_rows - self._pending_weight_rows
             if rows.size - r >= space:
                 end = min(end, int(rows[r + space - 1]) + 1)
             if weight_rows.size - wr >= weight_space:
                 end = min(end, int(weight_rows[wr + weight_space - 1]) + 1)
-            take = rows[r:r + int(np.searchsorted(rows[r:], end))]
-            weight_take = weight_rows[wr:wr + int(np.searchsorted(weight_rows[wr:], end))]
+            take = int(np.searchsorted(rows[r:], end))
+            weight_take = int(np.searchsorted(weight_rows[wr:], end))
             at, b = self._pending_rows, self._buffers
-            for name, values in sources.items():
-                b[name][at:at + take.size] = values[take]
-            b["target_xy"][at:at + take.size] = target_xy
-            b["sp"][at:at + take.size] = sp
+            b["t"][at:at + take] = t[rows[r:r + take]]
+            b["activities"][at:at + take] = activities[r:r + take]
+            b["plant"][at:at + take] = plant[r:r + take]
+            b["target_xy"][at:at + take] = target_xy
+            b["sp"][at:at + take] = sp
             at, wb = self._pending_weight_rows, self._weight_buffers
-            wb["weights_t"][at:at + weight_take.size] = t[weight_take]
-            wb["weights"][at:at + weight_take.size] = weights[weight_take]
-            self._pending_rows += take.size
-            self._pending_weight_rows += weight_take.size
-            r, wr, start = r + take.size, wr + weight_take.size, end
+            wb["weights_t"][at:at + weight_take] = t[weight_rows[wr:wr + weight_take]]
+            wb["weights"][at:at + weight_take] = weights[wr:wr + weight_take]
+            self._pending_rows += take
+            self._pending_weight_rows += weight_take
+            r, wr, start = r + take, wr + weight_take, end
             self._blocks = first + end
-            if self.chunk_rows in (self._pending_rows, self._pending_weight_rows):
+            if self._pending_rows == self.buffer_rows or self._pending_weight_rows == self.chunk_rows:
                 self._write_pending()
 
     def _check_row_shapes(self, activities, weights, plant, target_xy, sp):
