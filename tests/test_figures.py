@@ -8,6 +8,7 @@ import struct
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -288,3 +289,18 @@ def test_paper_figures_have_units_and_panel_letters():
         for ax in visible:
             for label in (ax.get_xlabel(), ax.get_ylabel()):
                 assert "(" in label and ")" in label, (fig.get_suptitle(), label)
+
+
+def test_a_png_interrupted_while_written_leaves_no_file(config1_run, tmp_path, monkeypatch):
+    """write_png writes under a temporary name: a failure while encoding leaves neither a
+    truncated PNG under the figure's name nor the temporary file."""
+    import matplotlib.image
+
+    def failing_imsave(path, *args, **kwargs):
+        Path(path).write_bytes(b"\x89PNG\r\n\x1a\n truncated")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(matplotlib.image, "imsave", failing_imsave)
+    with pytest.raises(OSError, match="No space left"):
+        make_figures(config1_run, tmp_path)
+    assert list(tmp_path.iterdir()) == []

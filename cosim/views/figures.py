@@ -21,13 +21,14 @@ import logging
 import re
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from matplotlib.image import imsave
 
 from ..core.metrics import LEARNED_BELOW_M, hand_target_distance, reach_profiles
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 log = logging.getLogger(__name__)
 
@@ -42,6 +43,12 @@ MUSCLE_NAMES = ("biarticular biceps", "anterior deltoid", "posterior deltoid",
 MUSCLE_COLORS = ("tab:red", "tab:orange", "tab:olive", "tab:blue", "tab:purple", "tab:cyan")
 # Fig 2E: the trio of muscle 0 (configs 1-3, 5), or the first synergy pair (config 4).
 _TRIOS = (("CE0", "CI0", "alpha0"), ("SYNE0", "SYNI0", "alpha0"))
+# Fixed axes positions (figure fractions): those constrained layout chose for a cosim run, with
+# room for the labels and the legends outside the axes. Constrained layout measured every
+# text's extent first: 40 % of make_figures' time.
+_FIG2_GRID = dict(left=0.073, right=0.839, bottom=0.036, top=0.961, hspace=0.161)
+_FIG3_GRID = dict(left=0.043, right=0.892, bottom=0.226, top=0.928, wspace=0.163)
+_FIG4_GRID = dict(left=0.061, right=0.903, bottom=0.068, top=0.928, hspace=0.132)
 
 
 class FigureSkipped(Exception):
@@ -72,13 +79,22 @@ def make_figures(run, out_dir) -> list[Path]:
 
 
 def write_png(fig: Figure, path, dpi: float = DPI) -> None:
-    """Render ``fig`` with Agg at ``dpi`` and write it as PNG, the same file as
-    ``fig.savefig(path, dpi=dpi)``: in one draw, where savefig draws a figure with a layout
-    engine twice (once to lay it out, once to render; 17 % of make_figures' time)."""
+    """Render ``fig`` with Agg at ``dpi`` and write it as PNG (the image ``fig.savefig(path,
+    dpi=dpi)`` writes), under a temporary name renamed to ``path`` when complete: a PNG at
+    ``path`` is never a half-written one."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.image import imsave
+
     fig.set_dpi(dpi)
     canvas = FigureCanvasAgg(fig)
-    canvas.draw()      # the constrained layout, then the rendering
-    imsave(path, canvas.buffer_rgba(), format="png", origin="upper", dpi=dpi)
+    canvas.draw()
+    path = Path(path)
+    partial = path.with_name(path.name + ".partial")
+    try:
+        imsave(partial, canvas.buffer_rgba(), format="png", origin="upper", dpi=dpi)
+        partial.replace(path)
+    finally:
+        partial.unlink(missing_ok=True)
 
 
 def figure_columns(unit_names) -> dict[str, list[str] | None]:
@@ -136,8 +152,8 @@ def training_figure(run) -> Figure:
         raise FigureSkipped("fewer than 2 recorded rows in the training phase")
     t = run.t[rows]
 
-    fig = Figure(figsize=(12, 13), layout="constrained")
-    axes = fig.subplots(5, 1, sharex=True)
+    fig = _new_figure((12, 13))
+    axes = fig.subplots(5, 1, sharex=True, gridspec_kw=_FIG2_GRID)
     a, b, c, d, e = axes
 
     a.plot(*_envelope(t, hand_target_distance(run)[rows]), lw=0.8, color="tab:blue")
@@ -191,7 +207,7 @@ def training_figure(run) -> Figure:
 
     for ax, letter in zip(axes, "ABCDE"):
         panel_letter(ax, letter)
-    fig.suptitle(f"Training phase ({len(training)} presentations): {_run_label(run)}")
+    _suptitle(fig, f"Training phase ({len(training)} presentations): {_run_label(run)}")
     return fig
 
 
@@ -209,8 +225,8 @@ def center_out_figure(run) -> Figure:
     targets = {k: profiles["target_xy"][ids == k][0] for k in unique_ids}
     centers = [p["target_xy"] for p in run.presentations if p["phase"] == "center"]
 
-    fig = Figure(figsize=(13, 7), layout="constrained")
-    arm_ax, paths_ax = fig.subplots(1, 2)
+    fig = _new_figure((13, 7))
+    arm_ax, paths_ax = fig.subplots(1, 2, gridspec_kw=_FIG3_GRID)
 
     geometry = arm_geometry(run.meta)
     panel_letter(arm_ax, "A")
@@ -252,7 +268,7 @@ def center_out_figure(run) -> Figure:
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
-    fig.suptitle(f"Center-out reaching ({len(ids)} reaches): {_run_label(run)}")
+    _suptitle(fig, f"Center-out reaching ({len(ids)} reaches): {_run_label(run)}")
     return fig
 
 
@@ -261,8 +277,8 @@ def reach_profiles_figure(run) -> Figure:
     (one legend, outside the axes)."""
     profiles = _center_out_profiles(run)
     t = profiles["t_axis_s"]
-    fig = Figure(figsize=(8.5, 7), layout="constrained")
-    axes = fig.subplots(2, 1, sharex=True)
+    fig = _new_figure((8.5, 7))
+    axes = fig.subplots(2, 1, sharex=True, gridspec_kw=_FIG4_GRID)
     for ax, letter, key, label in ((axes[0], "A", "distance_m", "distance to target (cm)"),
                                    (axes[1], "B", "speed_m_s", "hand speed (cm/s)")):
         values = 100.0 * profiles[key]
@@ -276,7 +292,7 @@ def reach_profiles_figure(run) -> Figure:
     outside_legend(axes[0])
     axes[1].set_xlabel("time since target onset (s)")
     axes[1].set_xlim(0, t[-1])
-    fig.suptitle(f"Reach profiles ({len(profiles['target_ids'])} reaches): {_run_label(run)}")
+    _suptitle(fig, f"Reach profiles ({len(profiles['target_ids'])} reaches): {_run_label(run)}")
     return fig
 
 
@@ -341,6 +357,19 @@ def _target_colors(ids) -> dict:
     cmap = colormaps["tab10"] if len(ids) <= 10 else colormaps["hsv"]
     n = max(len(ids), 1)
     return {k: cmap(i if len(ids) <= 10 else i / n) for i, k in enumerate(ids)}
+
+
+def _new_figure(figsize) -> Figure:
+    """An empty figure; matplotlib is imported here (0.4 s), not with the module, whose
+    ``figure_columns`` ``cosim run`` needs before its simulation."""
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=figsize)
+
+
+def _suptitle(fig: Figure, text: str) -> None:
+    """The figure's title, its top 3 points below the figure's edge (constrained layout's place)."""
+    fig.suptitle(text, y=1.0 - 3.0 / 72.0 / fig.get_figheight(), va="top")
 
 
 def _run_label(run) -> str:
