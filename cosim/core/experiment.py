@@ -278,6 +278,7 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
         labels = progress_labels(schedule)
         out_dir.mkdir(parents=True, exist_ok=True)
         bar = _progress_bar(n_total, net.block_dt, enabled=progress, done=loop.blocks)
+        clock = FlushClock(protocol.checkpoint_every_wall_s)
         resume_file, resume_presentation = position["file_index"], position["presentation"]
         resume_blocks, resume_t_start = position["blocks_done"], position["t_start"]
         try:
@@ -323,7 +324,7 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
                                      blocks_done=resume_blocks if resumed else 0,
                                      t_start=resume_t_start if resumed else loop.t,
                                      on_flush=partial(save_checkpoint, file_index, number,
-                                                      writer=writer))
+                                                      writer=writer), clock=clock)
                         if stage not in spa_to_m:     # restored ones were taken at their stage's end
                             spa_to_m[stage] = spa_to_m_matrix(net)
                 loop.writer = None
@@ -418,9 +419,27 @@ def progress_labels(schedule) -> list[str]:
     return labels
 
 
+class FlushClock:
+    """Whether a flush (and its checkpoint) is due: not before ``min_wall_s`` seconds of wall time
+    since the last one (``[record] checkpoint_every_wall_s``). A flush and checkpoint cost ~3 ms
+    (0.6 s of a 4 s trial at every 20 simulated s and presentation); where the results land does
+    not depend on when they were flushed, and a resume from any checkpoint is bit-identical."""
+
+    def __init__(self, min_wall_s: float):
+        self.min_wall_s = float(min_wall_s)
+        self.last = time.perf_counter()
+
+    def due(self) -> bool:
+        return time.perf_counter() - self.last >= self.min_wall_s
+
+    def mark(self) -> None:
+        self.last = time.perf_counter()
+
+
 def _present(loop, writer, pres, sp, flush_blocks: int, bar, label: str, *, blocks_done: int,
-             t_start: float, on_flush) -> None:
-    """Hold one presentation's S_P target for its duration, flushing every ``flush_blocks``.
+             t_start: float, on_flush, clock: FlushClock) -> None:
+    """Hold one presentation's S_P target for its duration; every ``flush_blocks`` and at its
+    end, flush and checkpoint when the ``clock`` says it is due.
 
     ``blocks_done``: blocks of it already simulated (a resumed run), which started at
     ``t_start``. ``on_flush(blocks_done, t_start)`` runs after each flush (the checkpoint); at
@@ -433,9 +452,10 @@ def _present(loop, writer, pres, sp, flush_blocks: int, bar, label: str, *, bloc
         chunk = min(n_blocks - done, flush_blocks)
         loop.run(chunk, target_xy=pres.target_xy, sp=sp)
         done += chunk
-        writer.flush()
-        if done < n_blocks:
+        if done < n_blocks and clock.due():
+            writer.flush()
             on_flush(done, t_start)
+            clock.mark()
         if bar is not None:
             hand = plant.record()[0:2]
             err = math.dist(hand, pres.target_xy)
@@ -443,8 +463,10 @@ def _present(loop, writer, pres, sp, flush_blocks: int, bar, label: str, *, bloc
             bar.update(chunk * net.block_dt)
     writer.add_presentation(index=pres.index, phase=pres.phase, t_start=t_start, t_end=loop.t,
                             target_xy=pres.target_xy, target_id=pres.target_id)
-    writer.flush()
-    on_flush(-1, loop.t)
+    if clock.due():
+        writer.flush()
+        on_flush(-1, loop.t)
+        clock.mark()
 
 
 def _progress_bar(n_blocks: int, block_dt: float, enabled: bool, done: int = 0):

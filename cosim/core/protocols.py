@@ -81,6 +81,7 @@ class Protocol:
     sample_every: int = 1
     weights_every_s: float = 0.5
     flush_every_s: float = 20.0
+    checkpoint_every_wall_s: float = 2.0
     compression: str = "gzip"
     compression_level: int = 1
     source: str = field(default="", compare=False)
@@ -143,6 +144,8 @@ _SCHEMA = {
     ("record", "sample_every"): ("sample_every", int, lambda v: v >= 1, "an integer >= 1"),
     ("record", "weights_every_s"): ("weights_every_s", float, lambda v: v > 0, "> 0"),
     ("record", "flush_every_s"): ("flush_every_s", float, lambda v: v > 0, "> 0"),
+    ("record", "checkpoint_every_wall_s"): ("checkpoint_every_wall_s", float, lambda v: v >= 0,
+                                            ">= 0 (0: at every flush)"),
     ("record", "compression"): ("compression", str, lambda v: v in COMPRESSIONS,
                                 " or ".join(repr(c) for c in COMPRESSIONS)),
     ("record", "compression_level"): ("compression_level", int, lambda v: 0 <= v <= 9,

@@ -32,7 +32,7 @@ from pathlib import Path
 from ..core.jsonsafe import nested_get
 from ..core.protocols import DEFAULT_STAGES, MASS_STAGES, PAPER_STAGES, Protocol, load_protocol
 from .configs import CONFIG_NUMBERS, config_number, config_source, study_config  # noqa: F401 - part of this module's API
-from .sweep import Task, TaskRun, ensure_plant, parse_seeds, run_tasks, seed_table, trial_dir
+from .sweep import Task, TaskRun, ensure_plant, parse_seeds, run_tasks, seed_table, trial_dir, unpacked_unless_kept
 
 DEFAULT_OUT = Path("results") / "paper"
 VARIANTS = ("text", "as-run")
@@ -255,7 +255,8 @@ def trial_task(config: str, seed: int, folder: str, protocol_fields: dict, plant
     from ..core.experiment import run_trial
 
     summary = run_trial(config, seed, folder, plant_path=plant_path, port_map=port_map,
-                        protocol=Protocol(**protocol_fields), progress=False, figures=figures,
+                        protocol=unpacked_unless_kept(Protocol(**protocol_fields), keep_run_files),
+                        progress=False, figures=figures,
                         ablate=frozenset(ablate), stages=stages, analyse=analyse, gain=gain,
                         gain_choice=gain_choice)
     if not keep_run_files:

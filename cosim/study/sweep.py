@@ -23,7 +23,7 @@ import os
 import shutil
 import sys
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from ..core.protocols import Protocol
@@ -214,6 +214,13 @@ def run_tasks(tasks, *, scheduler: str | None = None, workers: int = 2, progress
     return outcome
 
 
+def unpacked_unless_kept(protocol: Protocol, keep_run_files: bool) -> Protocol:
+    """The protocol a study task runs: run files deleted after the task are left uncompressed
+    (packing a full trial's run.h5 costs ~0.9 s, a fifth of the trial; the analyses also read
+    an uncompressed file faster). Its results are the same either way."""
+    return protocol if keep_run_files else replace(protocol, compression="none")
+
+
 def _run_task(config: str, seed: int, out: str, protocol_fields: dict, plant_path, port_map,
               ablate: tuple, keep_run_file: bool, figures: bool, gain: float = 1.0,
               gain_choice: dict | None = None) -> dict:
@@ -221,7 +228,7 @@ def _run_task(config: str, seed: int, out: str, protocol_fields: dict, plant_pat
     summary) is written last, after summary.json, figures and the run file's removal."""
     from ..core.experiment import run_trial
 
-    protocol = Protocol(**protocol_fields)
+    protocol = unpacked_unless_kept(Protocol(**protocol_fields), keep_run_file)
     summary = run_trial(config, seed, out, plant_path=plant_path, port_map=port_map, protocol=protocol,
                         progress=False, figures=figures, ablate=frozenset(ablate), gain=gain,
                         gain_choice=gain_choice)
