@@ -340,6 +340,29 @@ def test_filters_apply_once_the_run_is_complete_also_after_a_resume(tmp_path):
     assert packed.closed and packed.blocks == 60 and not (tmp_path / "cut.h5.packing").exists()
 
 
+def test_close_without_packing_then_pack(tmp_path):
+    # cosim run closes its files unpacked and packs them while its figures are drawn
+    rows = random_rows(40, seed=5)
+    with new_writer(tmp_path / "run.h5", chunk_rows=5, compression="gzip") as writer:
+        write_rows(writer, rows, range(40))
+        writer.close(pack=False)
+    with h5py.File(tmp_path / "run.h5", "r") as f:
+        assert f["activities"].compression is None and f.attrs["closed"]
+    unpacked = load_run(tmp_path / "run.h5", datasets=RUN_DATASETS)
+    writer.pack()
+    with h5py.File(tmp_path / "run.h5", "r") as f:
+        assert {f[name].compression for name in RUN_DATASETS} == {"gzip"}
+    packed = load_run(tmp_path / "run.h5", datasets=RUN_DATASETS)
+    for name in ("t", "weights_t", *RUN_DATASETS):
+        np.testing.assert_array_equal(getattr(packed, name), getattr(unpacked, name), err_msg=name)
+    before = (tmp_path / "run.h5").stat().st_mtime_ns
+    writer.pack()                               # once: a second call leaves the file alone
+    assert (tmp_path / "run.h5").stat().st_mtime_ns == before
+    with new_writer(tmp_path / "open.h5", compression="gzip") as still_open:
+        with pytest.raises(RuntimeError, match="close it before packing"):
+            still_open.pack()
+
+
 def test_a_run_that_failed_is_left_unfiltered(tmp_path):
     with pytest.raises(RuntimeError, match="plant failed"):
         with new_writer(tmp_path / "failed.h5", chunk_rows=5, compression="gzip") as writer:

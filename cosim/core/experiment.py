@@ -12,8 +12,12 @@ from __future__ import annotations
 
 import json
 import math
+import multiprocessing
+import pickle
 import platform
+import threading
 import time
+import traceback
 from functools import partial
 from importlib import metadata
 from pathlib import Path
@@ -159,7 +163,9 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
     ``heavy``) continue the same simulation and are recorded in ``<stage>.h5``; their summaries
     (``cosim.core.metrics.summarize`` of each file's rows) are under ``summary["stages"]``. The
     summaries and figures take the columns they read from memory (``kept_columns``, kept by
-    each ``RunWriter`` as it writes), not from the files, except for the files of a resumed run.
+    each ``RunWriter`` as it writes), not from the files, except for the files of a resumed run;
+    the figures are drawn in a forked child process while this one packs the files
+    (``InChildProcess``; the two cores busy at once).
     Exploration noise follows each presentation's ``noise`` flag and the mass change sets the
     plant's parameters when its stage begins. With ``analyse`` the per-trial analyses (``cosim.study.trial_analysis``)
     go to ``analysis.json``.
@@ -241,6 +247,7 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
         loop = ClosedLoop(plant, net)
         files = list(dict.fromkeys(stage_file(stage) for stage in stages))
         kept: dict[str, object] = {}    # file -> its Run of the kept columns (RunWriter.kept_run)
+        closed = []                     # the writers of the files, closed and still to pack
         position = {"file_index": 0, "presentation": 0, "blocks_done": 0, "t_start": 0.0,
                     "noise_on": True,   # a new network's noise is on (the "noise" ablation is
                     "stage_plant_parameters": {}, "wall_s": 0.0}   # kept by set_noise)
@@ -327,8 +334,10 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
                                                       writer=writer), clock=clock)
                         if stage not in spa_to_m:     # restored ones were taken at their stage's end
                             spa_to_m[stage] = spa_to_m_matrix(net)
+                    writer.close(pack=False)    # packed after the simulation, beside the figures
                 loop.writer = None
                 kept[file] = writer.kept_run()      # None for a reopened (resumed) file
+                closed.append(writer)
             # the simulation is over: a resume from here only redoes summary, figures, analyses
             save_checkpoint(len(files), len(schedule), 0, loop.t, writer=None)
         finally:
@@ -344,17 +353,28 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
             for file in files}
     run = runs["run.h5"]
     extra = {stage: runs[stage_file(stage)] for stage in stages if stage_file(stage) != "run.h5"}
-    summary = summarize(run)
-    summary.update(config=cfg.name, seed=seed, ablate=sorted(ablate), gain=gain_record,
-                   wall_s=wall_before + time.perf_counter() - wall_start, versions=meta["versions"])
-    if extra:
-        summary["stages"] = {stage: summarize(stage_run) for stage, stage_run in extra.items()}
-        summary["simulated_s"] += sum(s["simulated_s"] for s in summary["stages"].values())
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     if figures:
         from ..views.figures import make_figures
 
-        summary["figures"] = [str(p) for p in make_figures(run, out_dir)]
+        # drawn on the other core while this process packs the files and writes the summary
+        drawing = InChildProcess(make_figures, run, out_dir)
+    try:
+        for writer in closed:
+            writer.pack()
+        summary = summarize(run)
+        summary.update(config=cfg.name, seed=seed, ablate=sorted(ablate), gain=gain_record,
+                       wall_s=wall_before + time.perf_counter() - wall_start,
+                       versions=meta["versions"])
+        if extra:
+            summary["stages"] = {stage: summarize(stage_run) for stage, stage_run in extra.items()}
+            summary["simulated_s"] += sum(s["simulated_s"] for s in summary["stages"].values())
+        (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    except BaseException:
+        if figures:
+            drawing.cancel()
+        raise
+    if figures:
+        summary["figures"] = [str(p) for p in drawing.result()]
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     if analyse:
         from ..study.trial_analysis import analyse_trial, write_analysis
@@ -372,6 +392,69 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     (out_dir / CHECKPOINT_FILE).unlink(missing_ok=True)    # last: the run is complete
     return summary
+
+
+class InChildProcess:
+    """``function(*args)`` in a forked child process, started at once; :meth:`result` waits for
+    its return value or raises its exception (the same type and message, so a user error is the
+    same one-line error; the child's traceback is a note). Where fork is unsafe or unavailable
+    (other threads, whose held locks the child would inherit, e.g. a Dask worker; a daemonic
+    process; no fork on the platform), :meth:`result` calls the function itself, so the work is
+    done in the same order as without a child."""
+
+    def __init__(self, function, *args):
+        self._call = partial(function, *args)
+        self._child = None
+        if ("fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1
+                and not multiprocessing.current_process().daemon):
+            context = multiprocessing.get_context("fork")
+            self._receiver, sender = context.Pipe(duplex=False)
+            self._child = context.Process(target=_send_outcome, args=(sender, self._call),
+                                          daemon=True)
+            self._child.start()
+            sender.close()
+
+    def result(self):
+        if self._child is None:
+            return self._call()
+        try:
+            payload = self._receiver.recv_bytes()
+        except EOFError:
+            self._child.join()
+            raise RuntimeError(f"the child process of {self._call.func.__qualname__} ended with "
+                               f"exit code {self._child.exitcode} before returning") from None
+        finally:
+            self._receiver.close()
+        self._child.join()
+        returned, value = pickle.loads(payload)
+        if returned:
+            return value
+        raise value
+
+    def cancel(self) -> None:
+        """Stop the child (an error in this process ends the work)."""
+        if self._child is not None:
+            self._child.terminate()
+            self._child.join()
+            self._receiver.close()
+
+
+def _send_outcome(sender, call) -> None:
+    """In the child of ``InChildProcess``: send ``(True, call())``, or ``(False, exception)``,
+    pickled (an exception that does not pickle goes as a RuntimeError of its text)."""
+    try:
+        outcome = (True, call())
+    except BaseException as error:
+        error.add_note(f"raised in a child process:\n{traceback.format_exc()}")
+        outcome = (False, error)
+    try:
+        payload = pickle.dumps(outcome)
+        pickle.loads(payload)
+    except Exception:
+        value = outcome[1]
+        payload = pickle.dumps((False, RuntimeError(f"{type(value).__name__}: {value}")))
+    sender.send_bytes(payload)
+    sender.close()
 
 
 def _checkpoint_to_resume(out_dir: Path, plant, identity: dict):
@@ -474,7 +557,12 @@ def _progress_bar(n_blocks: int, block_dt: float, enabled: bool, done: int = 0):
         return None
     from tqdm import tqdm
 
-    return tqdm(total=n_blocks * block_dt, initial=done * block_dt, dynamic_ncols=True, desc="starting",
+    class Bar(tqdm):
+        # no monitor thread (it refreshes bars updated less often than every 10 s; this one is
+        # updated several times a second): InChildProcess forks only a process without threads
+        monitor_interval = 0
+
+    return Bar(total=n_blocks * block_dt, initial=done * block_dt, dynamic_ncols=True, desc="starting",
                 bar_format="{desc} | {n:.0f}/{total:.0f} s simulated |{bar}| "
                            "[{elapsed}<{remaining}]")
 

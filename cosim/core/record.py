@@ -122,8 +122,9 @@ class RunWriter:
     compression : HDF5 filter (with shuffle) for every data set (``None``, ``"gzip"`` or ``"lzf"``),
         or a mapping from data set names (``t``, ``weights_t``, ``activities``, ``weights``,
         ``plant``, ``target_xy``, ``sp``) to those; ``compression_level`` is gzip's level (default 4).
-        Applied once the run is complete (:meth:`close` rewrites the file with them; while it
-        runs the file is unfiltered, so a kill never leaves chunks that do not decompress).
+        Applied once the run is complete (:meth:`close` rewrites the file with them, or
+        :meth:`pack` after ``close(pack=False)``; while it runs the file is unfiltered, so a kill
+        never leaves chunks that do not decompress).
         Off by default here; ``cosim run`` takes the protocol's ``[record] compression`` (gzip
         level 1). A full run with weights every 500 ms: 54 MB unfiltered, 34 MB with gzip level 1
         (about 1 s more wall time on this 2-core machine, packing), 38 MB with lzf
@@ -205,6 +206,7 @@ class RunWriter:
         self._weight_rows_written = weight_rows
         self._presentations_written = presentations
         self._closed = False
+        self._pack_due = False      # set by close: the file is complete and awaits pack()
 
     @classmethod
     def reopen(cls, path, *, rows: int, blocks: int, presentations: int, weight_rows: int,
@@ -567,22 +569,30 @@ class RunWriter:
                    sample_every=self.sample_every, weights_every=self.weights_every,
                    blocks=self._kept_blocks, closed=self._closed, path=self.path)
 
-    def close(self) -> None:
-        """Write what is pending, mark the file complete and close it (idempotent); then, when
-        filters were asked for and the run ended without an error, write it compressed
-        (:meth:`_pack`)."""
+    def close(self, *, pack: bool = True) -> None:
+        """Write what is pending, mark the file complete and close it (idempotent); then, with
+        ``pack``, :meth:`pack` it. ``pack=False`` leaves the packing to the caller (``cosim run``
+        packs while its figures are drawn)."""
         if self._closed:
             return
-        pack = False
         try:
             self._write_pending()
             self._file.attrs["closed"] = True
-            pack = bool(self._filters) and "error" not in self._file.attrs
+            self._pack_due = bool(self._filters) and "error" not in self._file.attrs
         finally:
             self._closed = True
             self._file.close()
         if pack:
+            self.pack()
+
+    def pack(self) -> None:
+        """Rewrite the closed file with the filters (:meth:`_pack`), when filters were asked for
+        and the run ended without an error; once (later calls do nothing)."""
+        if not self._closed:
+            raise RuntimeError(f"RunWriter for {self.path} is open; close it before packing")
+        if self._pack_due:
             self._pack()
+            self._pack_due = False
 
     def _pack(self) -> None:
         """Rewrite the complete file with the filters: same layout, names, scales and attributes.
