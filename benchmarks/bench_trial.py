@@ -2,7 +2,8 @@
 
 Prints the wall time, the real-time factor and the split per 10 ms exchange: the compiled loop
 (``cosim.core.loop._exchange_blocks``: brain kernel and FMU calls together), the noise draws
-(``Network.noise_blocks``), recording (``RunWriter.append_blocks`` and the flushes; rows and
+(``Network.noise_blocks``), recording (``RunWriter.append_blocks`` and the flushes, as often as
+``cosim run`` makes them: every 20 simulated s if 2 s of wall time have passed; rows and
 weights sampled as the protocol's ``[record]`` says, as ``cosim run`` does, without compression) and the rest
 (the Python around the compiled calls, S_P switching). The compiled loop's share is then split by
 timing its two halves alone in the same process: the brain kernel (``kernel.step_block`` over the
@@ -27,7 +28,7 @@ from numba import njit
 import cosim.core.loop as loop_module
 from brain import Network, kernel, load_config
 from brain.config import with_overrides
-from cosim.core.experiment import START_POSE, loop_config, target_patterns
+from cosim.core.experiment import START_POSE, FlushClock, loop_config, target_patterns
 from cosim.core.fmi_compiled import fmi_exchange, fmi_record
 from cosim.core.loop import ClosedLoop
 from cosim.core.plant import Plant
@@ -126,6 +127,7 @@ def main() -> None:
         net.noise_blocks, writer.append_blocks = timers["noise"], timers["recording"]
         loop = ClosedLoop(plant, net, writer)
         flush = Timed(writer.flush)
+        clock = FlushClock(protocol.checkpoint_every_wall_s)   # flushes as cosim run makes them
         simulated = 0.0
         start = time.perf_counter()
         for pres in schedule:
@@ -140,7 +142,9 @@ def main() -> None:
                 chunk = min(2000, n_blocks)
                 loop.run(chunk, target_xy=pres.target_xy, sp=patterns[pres.target_xy])
                 n_blocks -= chunk
-                flush()
+                if clock.due():
+                    flush()
+                    clock.mark()
             simulated += seconds
         wall = time.perf_counter() - start
         loop_module._exchange_blocks = timers["compiled loop"].method

@@ -74,7 +74,7 @@ class Network:
                                                  ablate=ablate, spec=spec)
         self._noise_rng = np.random.default_rng(seed_children(seed)[3])
         self._noise = None
-        self._noise_next = _NOISE_BATCH
+        self._noise_next = 0
         self._lr_scale = 1.0
         self._gain = (1.0, 1.0)
         self._noise_enabled = "noise" not in ablate
@@ -361,11 +361,12 @@ class Network:
         run with ``noise_used``."""
         if not self._si[IS.NOISE_ON]:
             return _NO_NOISE, 0, sys.maxsize
-        if self._noise_next == _NOISE_BATCH:
-            # one generator call per batch of blocks: the per-call cost dominates otherwise
+        if self._noise is None or self._noise_next == len(self._noise):
+            # one generator call per batch of blocks: the per-call cost dominates otherwise (the
+            # values do not depend on the batch size: none is ever skipped)
             self._noise = self._noise_rng.standard_normal((_NOISE_BATCH, self._n_noisy, self._block_sub))
             self._noise_next = 0
-        return self._noise, self._noise_next, _NOISE_BATCH - self._noise_next
+        return self._noise, self._noise_next, len(self._noise) - self._noise_next
 
     def noise_used(self, blocks: int) -> None:
         """``blocks`` blocks of ``noise_blocks``'s noise have been run."""
@@ -572,5 +573,5 @@ class Network:
 
 
 _NO_NOISE = np.zeros((1, 0, 0))
-_NOISE_BATCH = 100
+_NOISE_BATCH = 500   # blocks; the closed loop runs up to this many per compiled call
 """Blocks of noise drawn per generator call."""

@@ -77,8 +77,9 @@ def _non_finite_alpha(alpha, t: float) -> CoSimulationError:
 # Result codes of _exchange_blocks besides the plant's (cosim.core.fmi_compiled.fmi_exchange's)
 _NON_FINITE_ALPHA = 1
 _NO_VELOCITIES = 2
-#: Exchanges per compiled call at most (the rows it returns are buffered for this many).
-CHUNK_BLOCKS = 100
+#: Exchanges per compiled call at most (the rows it returns are buffered for this many): 500, not
+#: 100, saves ~1 us per exchange of Python around the calls.
+CHUNK_BLOCKS = 500
 
 
 def _exchange_blocks_for(sources: int):
