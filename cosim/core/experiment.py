@@ -10,6 +10,7 @@ With ``analyse=True`` the per-trial analyses of ``cosim.study.trial_analysis`` a
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import multiprocessing
@@ -164,8 +165,8 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
     (``cosim.core.metrics.summarize`` of each file's rows) are under ``summary["stages"]``. The
     summaries and figures take the columns they read from memory (``kept_columns``, kept by
     each ``RunWriter`` as it writes), not from the files, except for the files of a resumed run;
-    the figures are drawn in a forked child process while this one packs the files
-    (``InChildProcess``; the two cores busy at once).
+    the figures are drawn in a child process forked at the start (``InChildProcess``: it
+    imports matplotlib during the simulation) while this one packs the files and summarises.
     Exploration noise follows each presentation's ``noise`` flag and the mass change sets the
     plant's parameters when its stage begins. With ``analyse`` the per-trial analyses (``cosim.study.trial_analysis``)
     go to ``analysis.json``.
@@ -191,23 +192,33 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
     out_dir = Path(out_dir) if out_dir is not None else default_out_dir(cfg.name, seed)
     out_dir = prepare_results_folder(out_dir, resume=resume, overwrite=overwrite)
     created = not out_dir.exists()
+    drawing = None
+    if figures:
+        from ..views import figures as views
+
+        # forked now, it imports matplotlib on the other core while this process simulates
+        drawing = InChildProcess(views.make_figures, prepare=views.import_matplotlib)
     try:
         return _run_trial(cfg, seed, out_dir, plant_path=plant_path, port_map=port_map,
-                          protocol=protocol, progress=progress, figures=figures,
+                          protocol=protocol, progress=progress, drawing=drawing,
                           ablate=frozenset(ablate), plant_parameters=plant_parameters,
                           stages=stages, analyse=analyse, gain=gain, gain_choice=gain_choice,
                           resume=resume, wall_start=wall_start)
     except BaseException:
+        if drawing is not None:
+            drawing.cancel()
         if created and out_dir.is_dir() and not any(out_dir.iterdir()):
             out_dir.rmdir()     # a run that failed before writing anything leaves no folder
         raise
 
 
-def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, progress, figures,
+def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, progress, drawing,
                ablate, plant_parameters, stages, analyse, gain, gain_choice, resume,
                wall_start) -> dict:
     from .metrics import summarize
     from .record import RunFileError, RunWriter, load_run
+
+    figures = drawing is not None
 
     plant = Plant(plant_path, port_map, start_pose=START_POSE, parameters=plant_parameters)
     try:
@@ -353,27 +364,18 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
             for file in files}
     run = runs["run.h5"]
     extra = {stage: runs[stage_file(stage)] for stage in stages if stage_file(stage) != "run.h5"}
-    if figures:
-        from ..views.figures import make_figures
-
-        # drawn on the other core while this process packs the files and writes the summary
-        drawing = InChildProcess(make_figures, run, out_dir)
-    try:
-        for writer in closed:
-            writer.pack()
-        summary = summarize(run)
-        summary.update(config=cfg.name, seed=seed, ablate=sorted(ablate), gain=gain_record,
-                       wall_s=wall_before + time.perf_counter() - wall_start,
-                       versions=meta["versions"])
-        if extra:
-            summary["stages"] = {stage: summarize(stage_run) for stage, stage_run in extra.items()}
-            summary["simulated_s"] += sum(s["simulated_s"] for s in summary["stages"].values())
-        (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    except BaseException:
-        if figures:
-            drawing.cancel()
-        raise
-    if figures:
+    if drawing is not None:
+        drawing.submit(run, out_dir)    # drawn while this process packs and summarises
+    for writer in closed:
+        writer.pack()
+    summary = summarize(run)
+    summary.update(config=cfg.name, seed=seed, ablate=sorted(ablate), gain=gain_record,
+                   wall_s=wall_before + time.perf_counter() - wall_start, versions=meta["versions"])
+    if extra:
+        summary["stages"] = {stage: summarize(stage_run) for stage, stage_run in extra.items()}
+        summary["simulated_s"] += sum(s["simulated_s"] for s in summary["stages"].values())
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    if drawing is not None:
         summary["figures"] = [str(p) for p in drawing.result()]
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     if analyse:
@@ -395,36 +397,46 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
 
 
 class InChildProcess:
-    """``function(*args)`` in a forked child process, started at once; :meth:`result` waits for
-    its return value or raises its exception (the same type and message, so a user error is the
-    same one-line error; the child's traceback is a note). Where fork is unsafe or unavailable
-    (other threads, whose held locks the child would inherit, e.g. a Dask worker; a daemonic
-    process; no fork on the platform), :meth:`result` calls the function itself, so the work is
-    done in the same order as without a child."""
+    """``function`` called in a forked child process: forked at once (it runs ``prepare()``
+    then waits), given its arguments by :meth:`submit` (pickled) and its return value taken by
+    :meth:`result`, which raises its exception instead (the same type and message, so a user
+    error is the same one-line error; the child's traceback is a note). Where fork is unsafe or
+    unavailable (other threads, whose held locks the child would inherit, e.g. a Dask worker;
+    a daemonic process; no fork on the platform), :meth:`result` makes the call itself, so the
+    work is done in the same order as without a child."""
 
-    def __init__(self, function, *args):
-        self._call = partial(function, *args)
+    def __init__(self, function, *, prepare=None):
+        self._function = function
         self._child = None
         if ("fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1
                 and not multiprocessing.current_process().daemon):
             context = multiprocessing.get_context("fork")
-            self._receiver, sender = context.Pipe(duplex=False)
-            self._child = context.Process(target=_send_outcome, args=(sender, self._call),
-                                          daemon=True)
+            self._conn, child_conn = context.Pipe()
+            self._child = context.Process(target=_serve_one_call, daemon=True,
+                                          args=(child_conn, self._conn, function, prepare))
             self._child.start()
-            sender.close()
+            child_conn.close()
+
+    def submit(self, *args) -> None:
+        if self._child is None:
+            self._args = args
+            return
+        try:
+            self._conn.send_bytes(pickle.dumps(args))
+        except OSError:
+            pass        # the child is gone: result() says so
 
     def result(self):
         if self._child is None:
-            return self._call()
+            return self._function(*self._args)
         try:
-            payload = self._receiver.recv_bytes()
+            payload = self._conn.recv_bytes()
         except EOFError:
             self._child.join()
-            raise RuntimeError(f"the child process of {self._call.func.__qualname__} ended with "
+            raise RuntimeError(f"the child process of {self._function.__qualname__} ended with "
                                f"exit code {self._child.exitcode} before returning") from None
         finally:
-            self._receiver.close()
+            self._conn.close()
         self._child.join()
         returned, value = pickle.loads(payload)
         if returned:
@@ -432,18 +444,27 @@ class InChildProcess:
         raise value
 
     def cancel(self) -> None:
-        """Stop the child (an error in this process ends the work)."""
+        """Stop the child (an error in this process ended the work); idempotent."""
         if self._child is not None:
             self._child.terminate()
             self._child.join()
-            self._receiver.close()
+            self._conn.close()
 
 
-def _send_outcome(sender, call) -> None:
-    """In the child of ``InChildProcess``: send ``(True, call())``, or ``(False, exception)``,
-    pickled (an exception that does not pickle goes as a RuntimeError of its text)."""
+def _serve_one_call(conn, parent_conn, function, prepare) -> None:
+    """In the child of ``InChildProcess``: ``prepare()``, then one call of ``function`` with the
+    arguments received, answered with ``(True, value)`` or ``(False, exception)``, pickled (an
+    exception that does not pickle goes as a RuntimeError of its text)."""
+    parent_conn.close()     # so that the parent's end closing (it ended) reads here as EOF
+    if prepare is not None:
+        with contextlib.suppress(Exception):
+            prepare()       # an error here recurs in the call, which reports it
     try:
-        outcome = (True, call())
+        args = pickle.loads(conn.recv_bytes())
+    except EOFError:
+        return              # the parent ended without a call
+    try:
+        outcome = (True, function(*args))
     except BaseException as error:
         error.add_note(f"raised in a child process:\n{traceback.format_exc()}")
         outcome = (False, error)
@@ -453,8 +474,8 @@ def _send_outcome(sender, call) -> None:
     except Exception:
         value = outcome[1]
         payload = pickle.dumps((False, RuntimeError(f"{type(value).__name__}: {value}")))
-    sender.send_bytes(payload)
-    sender.close()
+    conn.send_bytes(payload)
+    conn.close()
 
 
 def _checkpoint_to_resume(out_dir: Path, plant, identity: dict):
@@ -557,12 +578,7 @@ def _progress_bar(n_blocks: int, block_dt: float, enabled: bool, done: int = 0):
         return None
     from tqdm import tqdm
 
-    class Bar(tqdm):
-        # no monitor thread (it refreshes bars updated less often than every 10 s; this one is
-        # updated several times a second): InChildProcess forks only a process without threads
-        monitor_interval = 0
-
-    return Bar(total=n_blocks * block_dt, initial=done * block_dt, dynamic_ncols=True, desc="starting",
+    return tqdm(total=n_blocks * block_dt, initial=done * block_dt, dynamic_ncols=True, desc="starting",
                 bar_format="{desc} | {n:.0f}/{total:.0f} s simulated |{bar}| "
                            "[{elapsed}<{remaining}]")
 

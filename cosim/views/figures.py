@@ -97,6 +97,14 @@ def write_png(fig: Figure, path, dpi: float = DPI) -> None:
         partial.unlink(missing_ok=True)
 
 
+def import_matplotlib() -> None:
+    """Import the parts of matplotlib the figures use (0.4 s; ``cosim run`` does it in the
+    process that will draw them, during the simulation)."""
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+    import matplotlib.image  # noqa: F401
+
+
 def figure_columns(unit_names) -> dict[str, list[str] | None]:
     """The recorded columns ``make_figures`` reads of a run with units ``unit_names``, as a
     ``cosim.core.record.RunWriter`` ``keep`` mapping: the hand, the target, and the units of
