@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import signal
 import threading
 import time
 
@@ -97,6 +98,18 @@ def test_cancel_stops_the_child_waiting_or_working():
         child.cancel()
         assert time.monotonic() - started < 10 and child._child.exitcode is not None
         child.cancel()      # idempotent
+
+
+def test_ctrl_c_is_left_to_the_parent():
+    """The terminal's SIGINT reaches the whole process group: the parent's KeyboardInterrupt
+    cancels the child, which itself ignores it (no second traceback)."""
+    child = InChildProcess(os.getpid)
+    time.sleep(0.5)
+    os.kill(child._child.pid, signal.SIGINT)
+    time.sleep(0.2)
+    assert child._child.is_alive()
+    child.submit()
+    assert child.result() == child._child.pid
 
 
 def test_a_child_whose_parent_ends_without_a_call_exits():

@@ -16,6 +16,7 @@ import math
 import multiprocessing
 import pickle
 import platform
+import signal
 import threading
 import time
 import traceback
@@ -456,6 +457,7 @@ def _serve_one_call(conn, parent_conn, function, prepare) -> None:
     arguments received, answered with ``(True, value)`` or ``(False, exception)``, pickled (an
     exception that does not pickle goes as a RuntimeError of its text)."""
     parent_conn.close()     # so that the parent's end closing (it ended) reads here as EOF
+    signal.signal(signal.SIGINT, signal.SIG_IGN)    # Ctrl-C is the parent's: it cancels this
     if prepare is not None:
         with contextlib.suppress(Exception):
             prepare()       # an error here recurs in the call, which reports it
@@ -474,7 +476,8 @@ def _serve_one_call(conn, parent_conn, function, prepare) -> None:
     except Exception:
         value = outcome[1]
         payload = pickle.dumps((False, RuntimeError(f"{type(value).__name__}: {value}")))
-    conn.send_bytes(payload)
+    with contextlib.suppress(OSError):      # the parent is gone (killed): nobody to tell
+        conn.send_bytes(payload)
     conn.close()
 
 
