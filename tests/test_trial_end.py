@@ -1,13 +1,21 @@
 """The end of a trial: the figures drawn in a forked child (InChildProcess) while the parent
-packs the run files and writes the summary; errors of the child surface as they would in-process."""
+packs the run files and writes the summary; errors of the child surface as they would in-process.
+
+The checks of the forked path run each in a fresh interpreter: pytest's own process may hold
+other threads (Dask's offload thread, once tests/test_sweep.py has run), and InChildProcess then
+rightly does not fork.
+"""
 from __future__ import annotations
 
 import dataclasses
 import json
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
+from pathlib import Path
 
 import h5py
 import pytest
@@ -18,6 +26,8 @@ from cosim.core.checkpoint import CHECKPOINT_FILE, ResultsFolderError
 from cosim.core.experiment import InChildProcess, run_trial
 from cosim.core.protocols import load_protocol
 from cosim.core.record import RUN_DATASETS
+
+HERE = Path(__file__).resolve().parent
 
 
 class Unpicklable(Exception):
@@ -34,20 +44,10 @@ def raise_unpicklable():
     raise Unpicklable("no pickle", 1)
 
 
-@pytest.fixture
-def other_thread():
-    """A second thread alive while the test runs: InChildProcess must not fork then."""
-    stop = threading.Event()
-    thread = threading.Thread(target=stop.wait)
-    thread.start()
-    yield
-    stop.set()
-    thread.join()
-
-
 def call(function, *args):
     """``function(*args)`` through an InChildProcess."""
     child = InChildProcess(function)
+    assert child._child is not None, "did not fork"
     child.submit(*args)
     return child.result()
 
@@ -59,13 +59,37 @@ def prepared():
     return list(PREPARED)
 
 
-def test_the_child_returns_its_value_from_another_process():
-    assert threading.active_count() == 1
+def short_protocol():
+    return dataclasses.replace(load_protocol(), training_targets=2, training_presentation_s=10.0,
+                               center_out_repetitions=1)
+
+
+def failing_figures(run, out_dir):
+    raise PermissionError(13, "Permission denied", f"{out_dir}/fig2_training.png, pid {os.getpid()}")
+
+
+def check_a_figure_error(out: Path, *, forked: bool) -> None:
+    """As without a child: the files are packed, summary.json is written, no figure is, the
+    checkpoint stays (the run is not complete) and the figures' error is raised."""
+    with pytest.raises(PermissionError) as raised:
+        run_trial("spinal", 1, out, protocol=short_protocol(), progress=False)
+    path, pid = raised.value.filename.rsplit(", pid ", 1)
+    assert path == f"{out}/fig2_training.png" and (int(pid) != os.getpid()) == forked
+    assert _one_line(raised.value) == f"{raised.value.filename}: Permission denied"   # the CLI's line
+    assert sorted(p.name for p in out.iterdir()) == [CHECKPOINT_FILE, "run.h5", "summary.json"]
+    with h5py.File(out / "run.h5", "r") as f:
+        assert {f[name].compression for name in RUN_DATASETS} == {"gzip"} and f.attrs["closed"]
+    assert "figures" not in json.loads((out / "summary.json").read_text())
+
+
+# --- the forked path, each check in a fresh interpreter (test_forked below) -------------------
+
+def check_the_child_returns_its_value_from_another_process(tmp: Path) -> None:
     assert call(os.getpid) != os.getpid()
     assert call(sorted, [3, 1, 2]) == [1, 2, 3]
 
 
-def test_prepare_runs_in_the_child_before_the_call_and_its_errors_are_left_to_the_call():
+def check_prepare_runs_in_the_child_before_the_call_and_its_errors_are_left_to_it(tmp: Path):
     child = InChildProcess(prepared, prepare=lambda: PREPARED.append("imported"))
     child.submit()
     assert child.result() == ["imported"] and PREPARED == []
@@ -74,7 +98,7 @@ def test_prepare_runs_in_the_child_before_the_call_and_its_errors_are_left_to_th
     assert child.result() == []
 
 
-def test_an_error_of_the_child_is_raised_with_its_type_and_message():
+def check_an_error_of_the_child_is_raised_with_its_type_and_message(tmp: Path) -> None:
     error = ResultsFolderError("cannot draw the figures:\n  the folder is full")
     with pytest.raises(ResultsFolderError) as raised:
         call(raise_, error)
@@ -84,12 +108,12 @@ def test_an_error_of_the_child_is_raised_with_its_type_and_message():
         call(raise_unpicklable)
 
 
-def test_a_child_that_dies_is_an_error():
+def check_a_child_that_dies_is_an_error(tmp: Path) -> None:
     with pytest.raises(RuntimeError, match="exit code 3"):
         call(os._exit, 3)
 
 
-def test_cancel_stops_the_child_waiting_or_working():
+def check_cancel_stops_the_child_waiting_or_working(tmp: Path) -> None:
     for submitted in (False, True):
         child = InChildProcess(time.sleep)
         if submitted:
@@ -100,7 +124,7 @@ def test_cancel_stops_the_child_waiting_or_working():
         child.cancel()      # idempotent
 
 
-def test_ctrl_c_is_left_to_the_parent():
+def check_ctrl_c_is_left_to_the_parent(tmp: Path) -> None:
     """The terminal's SIGINT reaches the whole process group: the parent's KeyboardInterrupt
     cancels the child, which itself ignores it (no second traceback)."""
     child = InChildProcess(os.getpid)
@@ -112,11 +136,40 @@ def test_ctrl_c_is_left_to_the_parent():
     assert child.result() == child._child.pid
 
 
-def test_a_child_whose_parent_ends_without_a_call_exits():
+def check_a_child_whose_parent_ends_without_a_call_exits(tmp: Path) -> None:
     child = InChildProcess(os.getpid)
     child._conn.close()     # what the end of the parent does
     child._child.join(10)
     assert child._child.exitcode == 0
+
+
+def check_a_figure_error_in_the_child(tmp: Path) -> None:
+    cosim.views.figures.make_figures = failing_figures      # a fresh interpreter of its own
+    check_a_figure_error(tmp / "run", forked=True)
+
+
+@pytest.mark.parametrize("check", sorted(name for name in dir(sys.modules[__name__])
+                                         if name.startswith("check_") and name != "check_a_figure_error"))
+def test_forked(check, tmp_path):
+    script = (f"import sys, threading; sys.path.insert(0, {str(HERE)!r}); import test_trial_end; "
+              f"assert threading.active_count() == 1; "
+              f"test_trial_end.{check}(test_trial_end.Path({str(tmp_path)!r}))")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
+    assert done.returncode == 0, done.stderr[-3000:]
+
+
+# --- with other threads: no fork, the work done by result() ----------------------------------
+
+@pytest.fixture
+def other_thread():
+    """A second thread alive while the test runs: InChildProcess must not fork then."""
+    stop = threading.Event()
+    thread = threading.Thread(target=stop.wait)
+    thread.start()
+    yield
+    stop.set()
+    thread.join()
 
 
 def test_with_other_threads_the_work_is_done_in_process_by_result(other_thread, tmp_path):
@@ -129,31 +182,6 @@ def test_with_other_threads_the_work_is_done_in_process_by_result(other_thread, 
     assert marker.read_text() == str(os.getpid())
 
 
-@pytest.fixture(scope="module")
-def short_protocol():
-    return dataclasses.replace(load_protocol(), training_targets=2, training_presentation_s=10.0,
-                               center_out_repetitions=1)
-
-
-def failing_figures(run, out_dir):
-    raise PermissionError(13, "Permission denied", f"{out_dir}/fig2_training.png, pid {os.getpid()}")
-
-
-@pytest.mark.parametrize("forked", [True, False])
-def test_a_figure_error_leaves_the_run_packed_and_summarised_and_is_raised(
-        forked, short_protocol, tmp_path, monkeypatch, request):
-    """As without a child: the files are packed, summary.json is written, no figure is, the
-    checkpoint stays (the run is not complete) and the figures' error is raised."""
-    if not forked:
-        request.getfixturevalue("other_thread")
+def test_a_figure_error_in_process(other_thread, tmp_path, monkeypatch):
     monkeypatch.setattr(cosim.views.figures, "make_figures", failing_figures)
-    out = tmp_path / "run"
-    with pytest.raises(PermissionError) as raised:
-        run_trial("spinal", 1, out, protocol=short_protocol, progress=False)
-    path, pid = raised.value.filename.rsplit(", pid ", 1)
-    assert path == f"{out}/fig2_training.png" and (int(pid) != os.getpid()) == forked
-    assert _one_line(raised.value) == f"{raised.value.filename}: Permission denied"   # the CLI's line
-    assert sorted(p.name for p in out.iterdir()) == [CHECKPOINT_FILE, "run.h5", "summary.json"]
-    with h5py.File(out / "run.h5", "r") as f:
-        assert {f[name].compression for name in RUN_DATASETS} == {"gzip"} and f.attrs["closed"]
-    assert "figures" not in json.loads((out / "summary.json").read_text())
+    check_a_figure_error(tmp_path / "run", forked=False)
