@@ -432,3 +432,36 @@ def test_wide_data_sets_get_chunks_within_the_chunk_cache(tmp_path):
     with h5py.File(tmp_path / "w.h5", "r") as f:
         assert f["weights"].chunks == (109, 600)      # 256 KiB of float32
         assert f["activities"].chunks == (500, len(UNIT_NAMES))
+
+
+def test_full_buffers_are_written_by_the_writing_thread_in_order(tmp_path):
+    """Rows filling the buffer several times over (each full buffer goes to the writing thread)
+    land in order, equal to the rows given; flush leaves no write in flight."""
+    rows = random_rows(2600, seed=3)
+    with new_writer(tmp_path / "run.h5", buffer_rows=300, chunk_rows=100, dtype="float64") as writer:
+        write_rows(writer, rows, range(2600))
+        writer.flush()
+        assert writer._job is None
+        with h5py.File(tmp_path / "run.h5", "r") as f:   # flushed: readable as it stands
+            assert f.attrs["rows_flushed"] == 2600
+    run = load_run(tmp_path / "run.h5")
+    for name in ("t", "activities", "plant", "target_xy", "sp"):
+        np.testing.assert_array_equal(getattr(run, name) if name != "t" else run.t, rows[name])
+    np.testing.assert_array_equal(run.weights, rows["weights"])
+
+
+def test_an_error_in_the_writing_thread_is_raised_in_the_caller(tmp_path, monkeypatch):
+    """A write that fails in the writing thread is not lost: the next call that waits for it
+    (here the flush) raises it, and the file is marked as failed."""
+    rows = random_rows(700)
+    writer = new_writer(tmp_path / "run.h5", buffer_rows=200)
+
+    def failing(*args):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(writer, "_append_rows", failing)
+    with pytest.raises(OSError, match="disk full"):
+        with writer:
+            write_rows(writer, rows, range(700))
+            writer.flush()
+    assert writer._io is None      # the thread was stopped with the writer

@@ -87,7 +87,7 @@ def _exchange_blocks_for(sources: int):
     the function's own file and its closure's contents, so a change in the kernel or the FMI calls
     it inlines compiles it again instead of loading a stale copy."""
 
-    @njit(cache=True)
+    @njit(cache=True, nogil=True)   # without the GIL: a RunWriter's thread writes meanwhile
     def _exchange_blocks(n, ints, floats, ih, fh, noise, noise_first, plastic, fmi_ints, fmi_vrs, fmi_floats,
                          t_plant, h, alpha, afferents, damping, record, first_block, rows_every, weights_every,
                          act_rows, weight_rows, plant_rows, input_rows):

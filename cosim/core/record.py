@@ -65,6 +65,7 @@ from __future__ import annotations
 
 import difflib
 import json
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import h5py
@@ -191,13 +192,19 @@ class RunWriter:
                   weight_rows: int) -> None:
         """The in-memory chunks and counters of a writer that has ``rows`` rows and
         ``weight_rows`` weight rows on disk."""
-        # One preallocated chunk per data set: append_block only copies into these.
-        self._buffers = {"t": np.empty(self.buffer_rows, dtype=np.float64)}
-        for name, width in self._widths().items():
-            self._buffers[name] = np.empty((self.buffer_rows, width), dtype=dtype)
-        self._weight_buffers = {
-            "weights_t": np.empty(self.chunk_rows, dtype=np.float64),
-            "weights": np.empty((self.chunk_rows, len(self.weight_names)), dtype=dtype)}
+        # Two preallocated buffers per data set: append_block only copies into one while the
+        # writing thread may still be writing the other (_write_pending)
+        def buffers():
+            rows = {"t": np.empty(self.buffer_rows, dtype=np.float64)}
+            for name, width in self._widths().items():
+                rows[name] = np.empty((self.buffer_rows, width), dtype=dtype)
+            return rows, {"weights_t": np.empty(self.chunk_rows, dtype=np.float64),
+                          "weights": np.empty((self.chunk_rows, len(self.weight_names)), dtype=dtype)}
+
+        self._buffers, self._weight_buffers = buffers()
+        self._spare_buffers = buffers()
+        self._io = None       # the writing thread (a one-worker executor), started when first needed
+        self._job = None      # the write it is doing, if any
         self._pending_rows = 0
         self._pending_weight_rows = 0
         self._pending_presentations: list[tuple] = []
@@ -483,9 +490,9 @@ class RunWriter:
         """Write the pending rows and presentations and flush the file: all of it survives a kill."""
         if self._closed:
             raise RuntimeError(f"RunWriter for {self.path} is closed; cannot flush")
-        self._write_pending()
+        self._write_pending(wait=True)
 
-    def _append_rows(self, buffers: dict, written: int, n_new: int) -> int:
+    def _append_rows(self, buffers: dict, written: int, n_new: int) -> None:
         """Append the first ``n_new`` rows of each buffer to its dataset; the new row count.
 
         Through h5py's low-level write of a hyperslab: the same bytes as
@@ -502,34 +509,63 @@ class RunWriter:
                 space = ds.id.get_space()
                 space.select_hyperslab((written,) + (0,) * (buf.ndim - 1), shape)
                 ds.id.write(h5py.h5s.create_simple(shape), space, np.ascontiguousarray(buf[:n_new]))
-        return written + n_new
 
-    def _write_pending(self):
-        f = self._file
+    def _write_pending(self, *, wait: bool = False) -> None:
+        """Write the pending rows and presentations: in the writing thread, one write at a time
+        (``wait=False``, a full buffer: the simulation goes on meanwhile; the compiled loop runs
+        without the GIL), or here, the file flushed when this returns (``wait``). The next buffer
+        is the other one; the counters count what was handed over."""
         if self._kept is not None:
             self._keep_pending()
-        self._rows_written = self._append_rows(self._buffers, self._rows_written,
-                                               self._pending_rows)
-        self._pending_rows = 0
-        self._weight_rows_written = self._append_rows(self._weight_buffers,
-                                                      self._weight_rows_written,
-                                                      self._pending_weight_rows)
-        self._pending_weight_rows = 0
-        if self._pending_presentations:
-            records = np.array(self._pending_presentations, dtype=_PRESENTATION_DTYPE)
-            start = self._presentations_written
+        self._wait()   # the previous write: its buffers are filled next
+        records = (np.array(self._pending_presentations, dtype=_PRESENTATION_DTYPE)
+                   if self._pending_presentations else None)
+        job = (self._buffers, self._rows_written, self._pending_rows, self._weight_buffers,
+               self._weight_rows_written, self._pending_weight_rows, records,
+               self._presentations_written, self._blocks)
+        self._rows_written += self._pending_rows
+        self._weight_rows_written += self._pending_weight_rows
+        self._presentations_written += 0 if records is None else len(records)
+        self._pending_rows = self._pending_weight_rows = 0
+        self._pending_presentations = []
+        (self._buffers, self._weight_buffers), self._spare_buffers = (
+            self._spare_buffers, (self._buffers, self._weight_buffers))
+        if wait:
+            self._write(*job)
+        else:
+            if self._io is None:
+                self._io = ThreadPoolExecutor(max_workers=1, thread_name_prefix="RunWriter")
+            self._job = self._io.submit(self._write, *job)
+
+    def _write(self, buffers, rows_at, n_rows, weight_buffers, weight_rows_at, n_weight_rows,
+               records, presentations_at, blocks) -> None:
+        """Append rows, weight rows and presentations at the given offsets, then the counters
+        (the ``*_flushed`` attributes) and flush the file."""
+        f = self._file
+        self._append_rows(buffers, rows_at, n_rows)
+        self._append_rows(weight_buffers, weight_rows_at, n_weight_rows)
+        if records is not None:
             for name, values in (("presentations", records), ("presentation", records["index"])):
                 if name in f:   # files written before the dimension scales have no "presentation"
                     ds = f[name]
-                    ds.resize(start + len(records), axis=0)
-                    ds[start:] = values
-            self._presentations_written += len(records)
-            self._pending_presentations = []
-        f.attrs["rows_flushed"] = self._rows_written
-        f.attrs["weight_rows_flushed"] = self._weight_rows_written
-        f.attrs["blocks_flushed"] = self._blocks
-        f.attrs["presentations_flushed"] = self._presentations_written
+                    ds.resize(presentations_at + len(records), axis=0)
+                    ds[presentations_at:] = values
+        f.attrs["rows_flushed"] = rows_at + n_rows
+        f.attrs["weight_rows_flushed"] = weight_rows_at + n_weight_rows
+        f.attrs["blocks_flushed"] = blocks
+        f.attrs["presentations_flushed"] = presentations_at + (0 if records is None else len(records))
         f.flush()
+
+    def _wait(self) -> None:
+        """Until the writing thread's write is done; raises its error, if it had one."""
+        job, self._job = self._job, None
+        if job is not None:
+            job.result()
+
+    def _stop_writing_thread(self) -> None:
+        if self._io is not None:
+            self._io.shutdown(wait=True)
+            self._io = None
 
     def _keep_pending(self) -> None:
         """Copy the kept columns of the pending rows, and the pending presentations, to memory
@@ -576,11 +612,12 @@ class RunWriter:
         if self._closed:
             return
         try:
-            self._write_pending()
+            self._write_pending(wait=True)
             self._file.attrs["closed"] = True
             self._pack_due = bool(self._filters) and "error" not in self._file.attrs
         finally:
             self._closed = True
+            self._stop_writing_thread()
             self._file.close()
         if pack:
             self.pack()
@@ -623,7 +660,10 @@ class RunWriter:
     def __exit__(self, exc_type, exc, tb):
         try:
             if exc is not None and not self._closed:
-                self._file.attrs["error"] = f"{exc_type.__name__}: {exc}"
+                try:
+                    self._wait()
+                finally:   # even when the writing thread failed too
+                    self._file.attrs["error"] = f"{exc_type.__name__}: {exc}"
         finally:
             self.close()
         return False
