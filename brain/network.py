@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 import sys
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -75,6 +76,7 @@ class Network:
         self._noise_rng = np.random.default_rng(seed_children(seed)[3])
         self._noise = None
         self._noise_next = 0
+        self._next_noise = None   # the batch after self._noise, being drawn (a Future)
         self._lr_scale = 1.0
         self._gain = (1.0, 1.0)
         self._noise_enabled = "noise" not in ablate
@@ -364,9 +366,19 @@ class Network:
         if self._noise is None or self._noise_next == len(self._noise):
             # one generator call per batch of blocks: the per-call cost dominates otherwise (the
             # values do not depend on the batch size: none is ever skipped)
-            self._noise = self._noise_rng.standard_normal((_NOISE_BATCH, self._n_noisy, self._block_sub))
+            self._noise = self._next_noise.result() if self._next_noise is not None else self._draw_noise()
             self._noise_next = 0
+            # the next batch is drawn meanwhile, on another core if there is one (numpy's
+            # generator releases the GIL; one batch at a time, so the same values in the same order)
+            self._next_noise = _noise_thread().submit(self._draw_noise)
         return self._noise, self._noise_next, len(self._noise) - self._noise_next
+
+    def _draw_noise(self) -> np.ndarray:
+        return self._noise_rng.standard_normal((_NOISE_BATCH, self._n_noisy, self._block_sub))
+
+    def _drawn_ahead(self) -> np.ndarray | None:
+        """The batch drawn ahead (waiting for it), or None; the generator is then idle."""
+        return None if self._next_noise is None else self._next_noise.result()
 
     def noise_used(self, blocks: int) -> None:
         """``blocks`` blocks of ``noise_blocks``'s noise have been run."""
@@ -478,10 +490,16 @@ class Network:
     def get_state(self) -> dict:
         """A deep copy of the complete state (activities, delay buffers, filters, weights,
         adaptation, RNG state, settings); ``set_state`` restores it bit for bit."""
+        ahead = self._drawn_ahead()
+        if self._noise is None:
+            noise = None
+        else:   # the unused rest of the batch and the one drawn ahead: the stream goes on from there
+            rest = self._noise[self._noise_next:]
+            noise = rest.copy() if ahead is None else np.concatenate([rest, ahead])
         return {"ints": self._ints.copy(), "int_header": self._ih.copy(),
                 "summed": self._summed.copy(), "floats": self._floats.copy(),
                 "rng": copy.deepcopy(self._noise_rng.bit_generator.state),
-                "noise": (None if self._noise is None else self._noise.copy(), self._noise_next),
+                "noise": (noise, 0),
                 "settings": (self._lr_scale, self._gain, self._noise_enabled),
                 "config": self.config.name, "n_units": self.n_units}
 
@@ -493,6 +511,8 @@ class Network:
         self._summed = state["summed"].copy()
         self._floats[:] = state["floats"]
         self._views()
+        self._drawn_ahead()   # the generator must be idle before its state is replaced
+        self._next_noise = None
         self._noise_rng.bit_generator.state = copy.deepcopy(state["rng"])
         noise, self._noise_next = state["noise"]
         self._noise = None if noise is None else noise.copy()
@@ -573,5 +593,14 @@ class Network:
 
 
 _NO_NOISE = np.zeros((1, 0, 0))
+def _noise_thread() -> ThreadPoolExecutor:
+    """The one thread that draws every network's next noise batch."""
+    global _NOISE_THREAD
+    if _NOISE_THREAD is None:
+        _NOISE_THREAD = ThreadPoolExecutor(max_workers=1, thread_name_prefix="noise")
+    return _NOISE_THREAD
+
+
+_NOISE_THREAD: ThreadPoolExecutor | None = None
 _NOISE_BATCH = 500   # blocks; the closed loop runs up to this many per compiled call
 """Blocks of noise drawn per generator call."""

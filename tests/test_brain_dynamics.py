@@ -228,15 +228,21 @@ def test_same_seed_is_bit_identical_and_other_seeds_differ():
 
 
 def test_state_restores_bit_for_bit():
+    """Taken 50 blocks before the end of a noise batch (the next one is being drawn ahead), the
+    state continues past it bit for bit, in the network itself, in another one, and as a network
+    whose state was never taken."""
+    start = 450
+    never_saved = Network(CFG, seed=4)
     net = Network(CFG, seed=4)
-    net.set_sp_target(DATA["B2_SP"])
-    for k in range(150):
-        net.step_block(DATA["aff_table"][k % 500])
+    for n in (net, never_saved):
+        n.set_sp_target(DATA["B2_SP"])
+        for k in range(start):
+            n.step_block(DATA["aff_table"][k % 500])
     state = net.get_state()
 
-    def tail(n):
-        out = [net.step_block(DATA["aff_table"][(150 + k) % 500]) for k in range(n)]
-        return np.array(out), net.activities, net.plastic_weights, net.t
+    def tail(n, network=net):
+        out = [network.step_block(DATA["aff_table"][(start + k) % 500]) for k in range(n)]
+        return np.array(out), network.activities, network.plastic_weights, network.t
 
     first = tail(120)
     net.set_state(state)
@@ -246,10 +252,10 @@ def test_state_restores_bit_for_bit():
     with pytest.raises(ValueError):
         Network(load_config("synergistic"), seed=4).set_state(other_state)
     other.set_state(state)
-    third = (np.array([other.step_block(DATA["aff_table"][(150 + k) % 500])
-                       for k in range(120)]), other.activities, other.plastic_weights, other.t)
-    for a, b, c in zip(first, second, third):
-        assert np.array_equal(a, b) and np.array_equal(a, c)
+    third = tail(120, other)
+    fourth = tail(120, never_saved)
+    for a, b, c, d in zip(first, second, third, fourth):
+        assert np.array_equal(a, b) and np.array_equal(a, c) and np.array_equal(a, d)
 
 
 def test_controls_noise_learning_rate_gain_and_sp_pattern():
