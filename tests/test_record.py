@@ -465,3 +465,50 @@ def test_an_error_in_the_writing_thread_is_raised_in_the_caller(tmp_path, monkey
             write_rows(writer, rows, range(700))
             writer.flush()
     assert writer._io is None      # the thread was stopped with the writer
+
+
+def test_the_copy_packed_as_the_run_goes_is_the_file_packing_at_the_end_writes(tmp_path, monkeypatch):
+    """gzip throughout: the writing thread writes the packed copy chunk by chunk as the run goes
+    (RunWriter's _PackedCopy). Every data set, its layout and filters, and every attribute equal
+    those of the file packed at the end (the route of a resumed run), for row counts that leave
+    partial chunks, a flush in the middle of a chunk and full buffers written by the thread."""
+    rows = random_rows(1333, seed=8)
+    presentations = [dict(p, t_start=4.0 * i, t_end=4.0 * i + 4.0, index=i) for i, p in
+                     enumerate(PRESENTATIONS * 2)]
+
+    def write(path):
+        with new_writer(path, chunk_rows=64, buffer_rows=200, weights_every=7, compression="gzip",
+                        compression_level=1) as writer:
+            write_rows(writer, rows, range(555))
+            writer.add_presentation(**presentations[0])
+            writer.flush()
+            write_rows(writer, rows, range(555, 1333))
+            for p in presentations[1:]:
+                writer.add_presentation(**p)
+            assert (writer._copy is not None) == (path.name == "as_it_goes.h5")
+        assert not path.with_name(path.name + ".packing").exists()
+
+    write(tmp_path / "as_it_goes.h5")
+    monkeypatch.setattr("cosim.core.record._gzip_level", lambda filters: None)
+    write(tmp_path / "at_the_end.h5")
+    with h5py.File(tmp_path / "as_it_goes.h5", "r") as a, h5py.File(tmp_path / "at_the_end.h5", "r") as b:
+        assert set(a) == set(b) and dict(a.attrs).keys() == dict(b.attrs).keys()
+        for key, value in b.attrs.items():
+            assert np.array_equal(a.attrs[key], value), key
+        for name in b:
+            for what in ("shape", "dtype", "chunks", "compression", "compression_opts", "shuffle"):
+                assert getattr(a[name], what) == getattr(b[name], what), (name, what)
+            assert np.array_equal(a[name][...], b[name][...]), name
+    run = load_run(tmp_path / "as_it_goes.h5", datasets=RUN_DATASETS)
+    np.testing.assert_array_equal(run.activities, rows["activities"].astype(np.float32))
+    np.testing.assert_array_equal(run.weights, rows["weights"][::7].astype(np.float32))
+    assert run.closed and len(run.presentations) == len(presentations)
+
+
+def test_a_failed_run_leaves_no_packed_copy(tmp_path):
+    with pytest.raises(RuntimeError, match="plant failed"):
+        with new_writer(tmp_path / "failed.h5", chunk_rows=5, buffer_rows=20, compression="gzip") as writer:
+            write_rows(writer, random_rows(100), range(100))
+            raise RuntimeError("plant failed")
+    assert not (tmp_path / "failed.h5.packing").exists()
+    assert load_run(tmp_path / "failed.h5").t.size == 100

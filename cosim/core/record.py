@@ -65,6 +65,7 @@ from __future__ import annotations
 
 import difflib
 import json
+import zlib
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -177,10 +178,16 @@ class RunWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = h5py.File(self.path, "w", libver=_LIBVER)
         try:
-            self._create_layout(meta_json, widths, dtype)
+            self._create_layout(self._file, meta_json, widths, dtype)
             self._file.flush()
+            level = _gzip_level(self._filters)
+            if level is not None:   # the packed copy, written as the run goes
+                self._copy = _PackedCopy(self.path, level)
+                self._create_layout(self._copy.file, meta_json, widths, dtype, self._filters)
         except BaseException:
             self._file.close()
+            if self._copy is not None:
+                self._copy.discard()
             raise
 
     def _widths(self) -> dict[str, int]:
@@ -205,6 +212,7 @@ class RunWriter:
         self._spare_buffers = buffers()
         self._io = None       # the writing thread (a one-worker executor), started when first needed
         self._job = None      # the write it is doing, if any
+        self._copy = None     # the packed copy written as the run goes (_PackedCopy), if any
         self._pending_rows = 0
         self._pending_weight_rows = 0
         self._pending_presentations: list[tuple] = []
@@ -293,10 +301,9 @@ class RunWriter:
         self._kept = {"t": [], **{name: [] for name in self._keep}, "presentations": []}
         self._kept_blocks = 0
 
-    def _create_layout(self, meta_json, widths, dtype, filters=None):
-        """The data sets, scales and attributes of an empty file, with ``filters`` (h5py filter
-        arguments per data set; none while a run writes, see :meth:`_pack`)."""
-        f = self._file
+    def _create_layout(self, f, meta_json, widths, dtype, filters=None):
+        """The data sets, scales and attributes of an empty file ``f``, with ``filters`` (h5py
+        filter arguments per data set; none in the file a run writes, see :meth:`_pack`)."""
         filters = filters or {}
         f.attrs.update({
             "format": FORMAT_NAME, "format_version": FORMAT_VERSION, "meta_json": meta_json,
@@ -544,6 +551,10 @@ class RunWriter:
         f = self._file
         self._append_rows(buffers, rows_at, n_rows)
         self._append_rows(weight_buffers, weight_rows_at, n_weight_rows)
+        if self._copy is not None:
+            for rows, n in ((buffers, n_rows), (weight_buffers, n_weight_rows)):
+                for name, buf in rows.items():
+                    self._copy.add(name, buf[:n])
         if records is not None:
             for name, values in (("presentations", records), ("presentation", records["index"])):
                 if name in f:   # files written before the dimension scales have no "presentation"
@@ -619,6 +630,9 @@ class RunWriter:
             self._closed = True
             self._stop_writing_thread()
             self._file.close()
+            if self._copy is not None and not self._pack_due:   # a failed run stays unfiltered
+                self._copy.discard()
+                self._copy = None
         if pack:
             self.pack()
 
@@ -628,7 +642,11 @@ class RunWriter:
         if not self._closed:
             raise RuntimeError(f"RunWriter for {self.path} is open; close it before packing")
         if self._pack_due:
-            self._pack()
+            if self._copy is not None:
+                self._copy.finish(self.path)
+                self._copy = None
+            else:   # a reopened (resumed) file, or filters the copy does not write
+                self._pack()
             self._pack_due = False
 
     def _pack(self) -> None:
@@ -645,8 +663,7 @@ class RunWriter:
         with h5py.File(self.path, "r") as src:
             dtype = src["activities"].dtype
             with h5py.File(packing, "w", libver=_LIBVER) as dst:
-                self._file = dst
-                self._create_layout(src.attrs["meta_json"], self._widths(), dtype, self._filters)
+                self._create_layout(dst, src.attrs["meta_json"], self._widths(), dtype, self._filters)
                 for name in (*_FILTERED, "presentations", "presentation"):
                     if name in src:
                         dst[name].resize(src[name].shape[0], axis=0)
@@ -910,6 +927,83 @@ def _filters(compression, level) -> dict[str, dict]:
             if kind == "gzip" and level is not None:
                 filters[name]["compression_opts"] = int(level)
     return filters
+
+
+def _gzip_level(filters: dict) -> int | None:
+    """gzip's level when every data set has gzip and shuffle at one level (what ``_PackedCopy``
+    writes), else None."""
+    if set(filters) != set(_FILTERED) or any(f["compression"] != "gzip" for f in filters.values()):
+        return None
+    levels = {f.get("compression_opts", 4) for f in filters.values()}   # 4: h5py's default
+    return levels.pop() if len(levels) == 1 else None
+
+
+class _PackedCopy:
+    """The packed copy of a run file, written as the run goes by ``RunWriter``'s writing thread:
+    each full HDF5 chunk is shuffled and deflated here as HDF5's shuffle and deflate filters do it
+    (zlib releases the GIL, so on a second core beside the simulation) and stored as it is
+    (H5Dwrite_chunk). :meth:`finish` stores the last partial chunks, copies the presentations and
+    attributes of the complete file and renames the copy over it: the file ``RunWriter._pack``
+    would write, without its 0.8 s at the end of a full trial. The file the run writes is never
+    filtered (see ``RunWriter._pack``); a copy left by a kill is ``<file>.packing``."""
+
+    def __init__(self, path: Path, level: int):
+        self.path = path.with_name(path.name + ".packing")
+        self.level = int(level)
+        self.path.unlink(missing_ok=True)
+        self.file = h5py.File(self.path, "w", libver=_LIBVER)
+        self.rest: dict[str, np.ndarray] = {}     # rows not yet filling a chunk
+        self.stored: dict[str, int] = {}          # full chunks stored
+
+    def add(self, name: str, rows: np.ndarray) -> None:
+        """Append ``rows`` (in the data set's type) to data set ``name``; full chunks are stored."""
+        ds = self.file[name]
+        rest = self.rest.get(name)
+        if rest is not None and len(rest):
+            rows = np.concatenate([rest, rows])
+        c = ds.chunks[0]
+        full = len(rows) // c
+        first = self.stored.get(name, 0)
+        for k in range(full):
+            self._store(ds, first + k, rows[k * c:(k + 1) * c])
+        self.stored[name] = first + full
+        self.rest[name] = rows[full * c:].copy()
+
+    def _store(self, ds, index: int, rows: np.ndarray) -> None:
+        """Chunk ``index`` of ``ds`` from ``rows`` (fewer than a chunk: the edge chunk, padded)."""
+        if 0 in ds.shape[1:]:   # a data set without columns holds no chunks
+            return
+        c = ds.chunks[0]
+        if ds.shape[0] < min((index + 1) * c, index * c + len(rows)):
+            ds.resize((index + 1) * c, axis=0)
+        block = np.zeros((c, *ds.shape[1:]), dtype=ds.dtype)
+        block[:len(rows)] = rows
+        shuffled = block.view(np.uint8).reshape(-1, block.dtype.itemsize).T.tobytes()
+        ds.id.write_direct_chunk((index * c,) + (0,) * (block.ndim - 1),
+                                 zlib.compress(shuffled, self.level))
+
+    def finish(self, complete: Path) -> None:
+        """Complete the copy from the closed run file ``complete`` and rename it over that file."""
+        with h5py.File(complete, "r") as src:
+            for name in _FILTERED:
+                ds, n = self.file[name], src[name].shape[0]
+                rest = self.rest.get(name, np.empty(0))
+                if self.stored.get(name, 0) * ds.chunks[0] + len(rest) != n:
+                    raise RunFileError(f"{self.path}: {name} does not hold the {n} rows of {complete}")
+                ds.resize(n, axis=0)
+                if len(rest):
+                    self._store(ds, self.stored.get(name, 0), rest)
+            for name in ("presentations", "presentation"):
+                if name in src:
+                    self.file[name].resize(src[name].shape[0], axis=0)
+                    self.file[name][...] = src[name][...]
+            self.file.attrs.update(dict(src.attrs))
+        self.file.close()
+        self.path.replace(complete)
+
+    def discard(self) -> None:
+        self.file.close()
+        self.path.unlink(missing_ok=True)
 
 
 def _json_default(value):
