@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import copy
 import sys
-from concurrent.futures import ThreadPoolExecutor
+import threading
 
 import numpy as np
 
@@ -76,7 +76,7 @@ class Network:
         self._noise_rng = np.random.default_rng(seed_children(seed)[3])
         self._noise = None
         self._noise_next = 0
-        self._next_noise = None   # the batch after self._noise, being drawn (a Future)
+        self._next_noise = None   # the batch after self._noise, being drawn (_DrawnAhead)
         self._lr_scale = 1.0
         self._gain = (1.0, 1.0)
         self._noise_enabled = "noise" not in ablate
@@ -370,7 +370,7 @@ class Network:
             self._noise_next = 0
             # the next batch is drawn meanwhile, on another core if there is one (numpy's
             # generator releases the GIL; one batch at a time, so the same values in the same order)
-            self._next_noise = _noise_thread().submit(self._draw_noise)
+            self._next_noise = _DrawnAhead(self._draw_noise)
         return self._noise, self._noise_next, len(self._noise) - self._noise_next
 
     def _draw_noise(self) -> np.ndarray:
@@ -593,14 +593,27 @@ class Network:
 
 
 _NO_NOISE = np.zeros((1, 0, 0))
-def _noise_thread() -> ThreadPoolExecutor:
-    """The one thread that draws every network's next noise batch."""
-    global _NOISE_THREAD
-    if _NOISE_THREAD is None:
-        _NOISE_THREAD = ThreadPoolExecutor(max_workers=1, thread_name_prefix="noise")
-    return _NOISE_THREAD
+class _DrawnAhead(threading.Thread):
+    """``draw()`` in a thread of its own, which ends with it (~1 ms): no thread outlives its
+    batch, so a process between trials has none (cosim.core.experiment forks only then)."""
+
+    def __init__(self, draw):
+        super().__init__(name="noise", daemon=True)
+        self._draw, self._value, self._error = draw, None, None
+        self.start()
+
+    def run(self) -> None:
+        try:
+            self._value = self._draw()
+        except BaseException as error:   # raised where the batch is needed
+            self._error = error
+
+    def result(self) -> np.ndarray:
+        self.join()
+        if self._error is not None:
+            raise self._error
+        return self._value
 
 
-_NOISE_THREAD: ThreadPoolExecutor | None = None
 _NOISE_BATCH = 500   # blocks; the closed loop runs up to this many per compiled call
 """Blocks of noise drawn per generator call."""

@@ -40,6 +40,13 @@ def raise_(error):
     raise error
 
 
+def raise_or_write(error, path):
+    if error is not None:
+        raise error
+    if path != "first":
+        Path(path).write_text("called")
+
+
 def raise_unpicklable():
     raise Unpicklable("no pickle", 1)
 
@@ -49,7 +56,8 @@ def call(function, *args):
     child = InChildProcess(function)
     assert child._child is not None, "did not fork"
     child.submit(*args)
-    return child.result()
+    (value,) = child.result()
+    return value
 
 
 PREPARED = []
@@ -64,7 +72,7 @@ def short_protocol():
                                center_out_repetitions=1)
 
 
-def failing_figures(run, out_dir):
+def failing_figures(run, out_dir, names=None):
     raise PermissionError(13, "Permission denied", f"{out_dir}/fig2_training.png, pid {os.getpid()}")
 
 
@@ -92,10 +100,24 @@ def check_the_child_returns_its_value_from_another_process(tmp: Path) -> None:
 def check_prepare_runs_in_the_child_before_the_call_and_its_errors_are_left_to_it(tmp: Path):
     child = InChildProcess(prepared, prepare=lambda: PREPARED.append("imported"))
     child.submit()
-    assert child.result() == ["imported"] and PREPARED == []
+    assert child.result() == [["imported"]] and PREPARED == []
     child = InChildProcess(prepared, prepare=lambda: raise_(ImportError("no matplotlib")))
     child.submit()
-    assert child.result() == []
+    assert child.result() == [[]]
+
+
+def check_each_submit_is_a_call_in_order_and_the_first_error_ends_them(tmp: Path) -> None:
+    child = InChildProcess(sorted)
+    for values in ([3, 1], [2, 0], []):
+        child.submit(values)
+    assert child.result() == [[1, 3], [0, 2], []]
+    marker = tmp / "called"
+    child = InChildProcess(raise_or_write)
+    for args in ((None, "first"), (ValueError("second fails"), ""), (None, str(marker))):
+        child.submit(*args)
+    with pytest.raises(ValueError, match="second fails"):
+        child.result()
+    assert not marker.exists()      # the call after the failed one was not made
 
 
 def check_an_error_of_the_child_is_raised_with_its_type_and_message(tmp: Path) -> None:
@@ -133,7 +155,7 @@ def check_ctrl_c_is_left_to_the_parent(tmp: Path) -> None:
     time.sleep(0.2)
     assert child._child.is_alive()
     child.submit()
-    assert child.result() == child._child.pid
+    assert child.result() == [child._child.pid]
 
 
 def check_a_child_whose_parent_ends_without_a_call_exits(tmp: Path) -> None:

@@ -167,7 +167,8 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
     summaries and figures take the columns they read from memory (``kept_columns``, kept by
     each ``RunWriter`` as it writes), not from the files, except for the files of a resumed run;
     the figures are drawn in a child process forked at the start (``InChildProcess``: it
-    imports matplotlib during the simulation) while this one packs the files and summarises.
+    imports matplotlib during the simulation and draws Fig. 2 once training has ended,
+    ``cosim.views.figures.FIGURES_AFTER``) while this one packs the files and summarises.
     Exploration noise follows each presentation's ``noise`` flag and the mass change sets the
     plant's parameters when its stage begins. With ``analyse`` the per-trial analyses (``cosim.study.trial_analysis``)
     go to ``analysis.json``.
@@ -220,6 +221,9 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
     from .record import RunFileError, RunWriter, load_run
 
     figures = drawing is not None
+    drawn_early: set[str] = set()    # figures submitted during the simulation
+    if figures:
+        from ..views import figures as views
 
     plant = Plant(plant_path, port_map, start_pose=START_POSE, parameters=plant_parameters)
     try:
@@ -346,6 +350,12 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
                                                       writer=writer), clock=clock)
                         if stage not in spa_to_m:     # restored ones were taken at their stage's end
                             spa_to_m[stage] = spa_to_m_matrix(net)
+                        early = views.FIGURES_AFTER.get(stage, ()) if figures and file == "run.h5" else ()
+                        if early and writer.kept_run() is not None:
+                            # its figures are drawn while the simulation goes on
+                            writer.flush()
+                            drawing.submit(writer.kept_run(), out_dir, list(early))
+                            drawn_early.update(early)
                     writer.close(pack=False)    # packed after the simulation, beside the figures
                 loop.writer = None
                 kept[file] = writer.kept_run()      # None for a reopened (resumed) file
@@ -365,8 +375,8 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
             for file in files}
     run = runs["run.h5"]
     extra = {stage: runs[stage_file(stage)] for stage in stages if stage_file(stage) != "run.h5"}
-    if drawing is not None:
-        drawing.submit(run, out_dir)    # drawn while this process packs and summarises
+    if drawing is not None:   # drawn while this process packs and summarises
+        drawing.submit(run, out_dir, [name for name in views.FIGURES if name not in drawn_early])
     for writer in closed:
         writer.pack()
     summary = summarize(run)
@@ -377,7 +387,7 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
         summary["simulated_s"] += sum(s["simulated_s"] for s in summary["stages"].values())
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     if drawing is not None:
-        summary["figures"] = [str(p) for p in drawing.result()]
+        summary["figures"] = sorted(str(p) for paths in drawing.result() for p in paths)
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     if analyse:
         from ..study.trial_analysis import analyse_trial, write_analysis
@@ -399,40 +409,44 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
 
 class InChildProcess:
     """``function`` called in a forked child process: forked at once (it runs ``prepare()``
-    then waits), given its arguments by :meth:`submit` (pickled) and its return value taken by
-    :meth:`result`, which raises its exception instead (the same type and message, so a user
-    error is the same one-line error; the child's traceback is a note). Where fork is unsafe or
-    unavailable (other threads, whose held locks the child would inherit, e.g. a Dask worker;
-    a daemonic process; no fork on the platform), :meth:`result` makes the call itself, so the
-    work is done in the same order as without a child."""
+    then waits), called with the arguments of each :meth:`submit` (pickled) as they come, and
+    the list of its return values taken by :meth:`result`, which raises the first exception
+    instead (the same type and message, so a user error is the same one-line error; the child's
+    traceback is a note; later calls are not made). Where fork is unsafe or unavailable (other
+    threads, whose held locks the child would inherit, e.g. a Dask worker; a daemonic process;
+    no fork on the platform), :meth:`result` makes the calls itself, so the work is done in the
+    same order as without a child."""
 
     def __init__(self, function, *, prepare=None):
         self._function = function
+        self._calls = []
         self._child = None
         if ("fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1
                 and not multiprocessing.current_process().daemon):
             context = multiprocessing.get_context("fork")
             self._conn, child_conn = context.Pipe()
-            self._child = context.Process(target=_serve_one_call, daemon=True,
+            self._child = context.Process(target=_serve_calls, daemon=True,
                                           args=(child_conn, self._conn, function, prepare))
             self._child.start()
             child_conn.close()
 
     def submit(self, *args) -> None:
         if self._child is None:
-            self._args = args
+            self._calls.append(args)
             return
         try:
             self._conn.send_bytes(pickle.dumps(args))
         except OSError:
             pass        # the child is gone: result() says so
 
-    def result(self):
+    def result(self) -> list:
         if self._child is None:
-            return self._function(*self._args)
+            return [self._function(*args) for args in self._calls]
         try:
+            with contextlib.suppress(OSError):
+                self._conn.send_bytes(_NO_MORE_CALLS)
             payload = self._conn.recv_bytes()
-        except EOFError:
+        except (EOFError, ConnectionResetError):
             self._child.join()
             raise RuntimeError(f"the child process of {self._function.__qualname__} ended with "
                                f"exit code {self._child.exitcode} before returning") from None
@@ -452,24 +466,35 @@ class InChildProcess:
             self._conn.close()
 
 
-def _serve_one_call(conn, parent_conn, function, prepare) -> None:
-    """In the child of ``InChildProcess``: ``prepare()``, then one call of ``function`` with the
-    arguments received, answered with ``(True, value)`` or ``(False, exception)``, pickled (an
-    exception that does not pickle goes as a RuntimeError of its text)."""
+_NO_MORE_CALLS = b"end"      # not a pickle
+
+
+def _serve_calls(conn, parent_conn, function, prepare) -> None:
+    """In the child of ``InChildProcess``: ``prepare()``, then a call of ``function`` with each
+    set of arguments received until ``_NO_MORE_CALLS``, answered with ``(True, [values])`` or
+    ``(False, exception)`` of the first that failed, pickled (an exception that does not pickle
+    goes as a RuntimeError of its text)."""
     parent_conn.close()     # so that the parent's end closing (it ended) reads here as EOF
     signal.signal(signal.SIGINT, signal.SIG_IGN)    # Ctrl-C is the parent's: it cancels this
     if prepare is not None:
         with contextlib.suppress(Exception):
             prepare()       # an error here recurs in the call, which reports it
-    try:
-        args = pickle.loads(conn.recv_bytes())
-    except EOFError:
-        return              # the parent ended without a call
-    try:
-        outcome = (True, function(*args))
-    except BaseException as error:
-        error.add_note(f"raised in a child process:\n{traceback.format_exc()}")
-        outcome = (False, error)
+    values, outcome = [], None
+    while True:
+        try:
+            message = conn.recv_bytes()
+        except EOFError:
+            return          # the parent ended without asking for the results
+        if message == _NO_MORE_CALLS:
+            break
+        if outcome is not None:
+            continue        # a call failed: the later ones are not made
+        try:
+            values.append(function(*pickle.loads(message)))
+        except BaseException as error:
+            error.add_note(f"raised in a child process:\n{traceback.format_exc()}")
+            outcome = (False, error)
+    outcome = outcome or (True, values)
     try:
         payload = pickle.dumps(outcome)
         pickle.loads(payload)

@@ -55,8 +55,9 @@ class FigureSkipped(Exception):
     """A figure cannot be drawn for this run (e.g. its phase is absent); the message says why."""
 
 
-def make_figures(run, out_dir) -> list[Path]:
-    """Write the figures this run supports into ``out_dir``; return the paths written.
+def make_figures(run, out_dir, names=None) -> list[Path]:
+    """Write the figures this run supports into ``out_dir`` (those of ``FIGURES`` named in
+    ``names``; default all); return the paths written.
 
     A figure whose phase is absent (no training, no center-out reaches) is skipped with a
     logged warning naming the reason.
@@ -64,9 +65,9 @@ def make_figures(run, out_dir) -> list[Path]:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    for filename, draw in (("fig2_training.png", training_figure),
-                           ("fig3_center_out.png", center_out_figure),
-                           ("fig4_reach_profiles.png", reach_profiles_figure)):
+    for filename, draw in FIGURES.items():
+        if names is not None and filename not in names:
+            continue
         try:
             fig = draw(run)
         except FigureSkipped as why:
@@ -384,3 +385,11 @@ def _run_label(run) -> str:
     config = run.meta.get("config", "?")
     seed = run.meta.get("seed", "?")
     return f"config {config}, seed {seed}"
+
+
+#: The figures of a run, by file name, in the order they are drawn.
+FIGURES = {"fig2_training.png": training_figure, "fig3_center_out.png": center_out_figure,
+           "fig4_reach_profiles.png": reach_profiles_figure}
+#: The figures complete once a stage has ended (their rows are all recorded): ``cosim run`` has
+#: Fig. 2 drawn during the center-out reaches.
+FIGURES_AFTER = {"training": ("fig2_training.png",)}
