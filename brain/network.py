@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import copy
 import sys
-import threading
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -76,7 +76,8 @@ class Network:
         self._noise_rng = np.random.default_rng(seed_children(seed)[3])
         self._noise = None
         self._noise_next = 0
-        self._next_noise = None   # the batch after self._noise, being drawn (_DrawnAhead)
+        self._next_noise = None   # the batch after self._noise, being drawn (a Future) ...
+        self._noise_thread = None  # ... by this thread (started when first needed; close() ends it)
         self._lr_scale = 1.0
         self._gain = (1.0, 1.0)
         self._noise_enabled = "noise" not in ablate
@@ -370,8 +371,19 @@ class Network:
             self._noise_next = 0
             # the next batch is drawn meanwhile, on another core if there is one (numpy's
             # generator releases the GIL; one batch at a time, so the same values in the same order)
-            self._next_noise = _DrawnAhead(self._draw_noise)
+            if self._noise_thread is None:
+                self._noise_thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="noise")
+            self._next_noise = self._noise_thread.submit(self._draw_noise)
         return self._noise, self._noise_next, len(self._noise) - self._noise_next
+
+    def close(self) -> None:
+        """End the thread that draws the noise ahead (it also ends once the network is garbage);
+        the network still works, and starts it again when it needs it. ``cosim.core.experiment``
+        closes its networks, so that no thread outlives a trial (it forks only without threads)."""
+        if self._noise_thread is not None:
+            self._drawn_ahead()
+            self._noise_thread.shutdown(wait=True)
+            self._noise_thread = None
 
     def _draw_noise(self) -> np.ndarray:
         return self._noise_rng.standard_normal((_NOISE_BATCH, self._n_noisy, self._block_sub))
@@ -593,27 +605,5 @@ class Network:
 
 
 _NO_NOISE = np.zeros((1, 0, 0))
-class _DrawnAhead(threading.Thread):
-    """``draw()`` in a thread of its own, which ends with it (~1 ms): no thread outlives its
-    batch, so a process between trials has none (cosim.core.experiment forks only then)."""
-
-    def __init__(self, draw):
-        super().__init__(name="noise", daemon=True)
-        self._draw, self._value, self._error = draw, None, None
-        self.start()
-
-    def run(self) -> None:
-        try:
-            self._value = self._draw()
-        except BaseException as error:   # raised where the batch is needed
-            self._error = error
-
-    def result(self) -> np.ndarray:
-        self.join()
-        if self._error is not None:
-            raise self._error
-        return self._value
-
-
 _NOISE_BATCH = 500   # blocks; the closed loop runs up to this many per compiled call
 """Blocks of noise drawn per generator call."""

@@ -348,3 +348,24 @@ def test_noisy_units_have_the_langevin_stationary_spread():
     x = x[len(x) // 20:]                           # after the initial transient
     assert np.mean(x) == pytest.approx(0.5, abs=0.02)          # sigma(beta (2 - 2)) = 0.5
     assert np.std(x) == pytest.approx(sigma * np.sqrt(tau / 2), rel=0.08)
+
+
+def test_close_ends_the_noise_thread_and_the_network_goes_on_the_same():
+    """The batch after the current one is drawn ahead in a thread; close() ends it (no thread
+    outlives a trial) and the network continues with the same noise as one never closed."""
+    import threading
+
+    before = set(threading.enumerate())
+    nets = [Network(CFG, seed=6) for _ in range(2)]
+    out = [[], []]
+    for k in range(1100):                       # across two noise batches (500 blocks each)
+        for i, net in enumerate(nets):
+            out[i].append(net.step_block(DATA["aff_table"][k % 500]))
+        if k in (10, 700):
+            nets[0].close()
+            assert nets[0]._noise_thread is None
+    assert len(set(threading.enumerate()) - before) == 2    # each has drawn its third batch ahead
+    for net in nets:
+        net.close()
+    assert not set(threading.enumerate()) - before
+    assert np.array_equal(np.array(out[0]), np.array(out[1]))

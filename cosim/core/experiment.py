@@ -226,6 +226,7 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
         from ..views import figures as views
 
     plant = Plant(plant_path, port_map, start_pose=START_POSE, parameters=plant_parameters)
+    net = None
     try:
         fmu_path = plant.fmu_path
         link_lengths = plant.require_link_lengths()
@@ -367,6 +368,8 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
                 bar.close()
     finally:
         plant.close()
+        if net is not None:
+            net.close()     # its noise thread: none outlives the trial
 
     # The summary and figures take the columns the writers kept in memory; a file this process
     # did not write from its first row (a resumed run) is read back, lazily: the summary reads t
