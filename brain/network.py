@@ -61,7 +61,7 @@ class Network:
     """
 
     def __init__(self, cfg, seed: int = 1, *, heterogeneity: bool = True, ablate=frozenset(),
-                 spec=None):
+                 spec=None, noise_ahead: bool = True):
         if not isinstance(cfg, BrainConfig):
             cfg = load_config(cfg)
         ablate = frozenset(ablate)
@@ -78,6 +78,7 @@ class Network:
         self._noise_next = 0
         self._next_noise = None   # the batch after self._noise, being drawn (a Future) ...
         self._noise_thread = None  # ... by this thread (started when first needed; close() ends it)
+        self._noise_ahead = bool(noise_ahead)
         self._lr_scale = 1.0
         self._gain = (1.0, 1.0)
         self._noise_enabled = "noise" not in ablate
@@ -369,6 +370,9 @@ class Network:
             # values do not depend on the batch size: none is ever skipped)
             self._noise = self._next_noise.result() if self._next_noise is not None else self._draw_noise()
             self._noise_next = 0
+            self._next_noise = None
+            if not self._noise_ahead:
+                return self._noise, 0, len(self._noise)
             # the next batch is drawn meanwhile, on another core if there is one (numpy's
             # generator releases the GIL; one batch at a time, so the same values in the same order)
             if self._noise_thread is None:

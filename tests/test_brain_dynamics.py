@@ -357,15 +357,18 @@ def test_close_ends_the_noise_thread_and_the_network_goes_on_the_same():
 
     before = set(threading.enumerate())
     nets = [Network(CFG, seed=6) for _ in range(2)]
-    out = [[], []]
+    in_turn = Network(CFG, seed=6, noise_ahead=False)     # draws each batch when it needs it
+    out = [[], [], []]
     for k in range(1100):                       # across two noise batches (500 blocks each)
-        for i, net in enumerate(nets):
+        for i, net in enumerate([*nets, in_turn]):
             out[i].append(net.step_block(DATA["aff_table"][k % 500]))
         if k in (10, 700):
             nets[0].close()
             assert nets[0]._noise_thread is None
     assert len(set(threading.enumerate()) - before) == 2    # each has drawn its third batch ahead
+    assert in_turn._noise_thread is None
     for net in nets:
         net.close()
     assert not set(threading.enumerate()) - before
     assert np.array_equal(np.array(out[0]), np.array(out[1]))
+    assert np.array_equal(np.array(out[0]), np.array(out[2]))

@@ -434,12 +434,16 @@ def test_wide_data_sets_get_chunks_within_the_chunk_cache(tmp_path):
         assert f["activities"].chunks == (500, len(UNIT_NAMES))
 
 
-def test_full_buffers_are_written_by_the_writing_thread_in_order(tmp_path):
-    """Rows filling the buffer several times over (each full buffer goes to the writing thread)
-    land in order, equal to the rows given; flush leaves no write in flight."""
+@pytest.mark.parametrize("background", [True, False])
+def test_full_buffers_are_written_by_the_writing_thread_in_order(tmp_path, background):
+    """Rows filling the buffer several times over (each full buffer goes to the writing thread,
+    or is written in place without one) land in order, equal to the rows given; flush leaves no
+    write in flight."""
     rows = random_rows(2600, seed=3)
-    with new_writer(tmp_path / "run.h5", buffer_rows=300, chunk_rows=100, dtype="float64") as writer:
+    with new_writer(tmp_path / "run.h5", buffer_rows=300, chunk_rows=100, dtype="float64",
+                    background=background) as writer:
         write_rows(writer, rows, range(2600))
+        assert (writer._io is not None) == background
         writer.flush()
         assert writer._job is None
         with h5py.File(tmp_path / "run.h5", "r") as f:   # flushed: readable as it stands

@@ -93,10 +93,11 @@ def loop_config(cfg, block_dt: float | None = None):
                           delays__motor=exchange_hold_compensation(delays["motor"], h))
 
 
-def trial_network(cfg, seed: int, *, ablate=frozenset(), gain: float = 1.0) -> Network:
+def trial_network(cfg, seed: int, *, ablate=frozenset(), gain: float = 1.0,
+                  noise_ahead: bool = True) -> Network:
     """The brain of a trial: ``Network(cfg, seed)`` with the slope multiplier k of M and S_A
     (``Network.set_gain(k, k)``). ``cfg`` is the ``loop_config`` of the configuration."""
-    net = Network(cfg, seed=seed, ablate=ablate)
+    net = Network(cfg, seed=seed, ablate=ablate, noise_ahead=noise_ahead)
     net.set_gain(gain, gain)
     return net
 
@@ -158,7 +159,7 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
               protocol: Protocol | None = None, progress: bool = True, figures: bool = True,
               ablate=frozenset(), plant_parameters=None, stages=DEFAULT_STAGES,
               analyse: bool = False, gain: float = 1.0, gain_choice: dict | None = None,
-              resume: bool = False, overwrite: bool = False) -> dict:
+              resume: bool = False, overwrite: bool = False, helper_threads: bool = True) -> dict:
     """Run the ``stages`` of the protocol for one configuration and seed; return the summary.
 
     Default: training + center-out (``cosim run``). Later stages (``drift``, ``light``,
@@ -172,6 +173,13 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
     Exploration noise follows each presentation's ``noise`` flag and the mass change sets the
     plant's parameters when its stage begins. With ``analyse`` the per-trial analyses (``cosim.study.trial_analysis``)
     go to ``analysis.json``.
+
+    ``helper_threads``: the results file written (``RunWriter(background=...)``) and the next
+    noise batch drawn (``Network(noise_ahead=...)``) in threads beside the simulation, for a
+    process with a core to spare (``cosim run``: 0.35 s of a 2.7 s trial); the study runners,
+    one single-threaded worker per core, turn them off: where every core is busy they gain
+    nothing (a 4-seed sweep on 2 workers: 8.7 s without, 9.0 s with them, means of 3
+    interleaved runs) and only add GIL hand-overs.
 
     ``gain``: the slope multiplier k of M and S_A (``Network.set_gain(k, k)``, the paper's gain
     knob; S_P's target patterns follow it), 1 = the configuration's own slopes. ``gain_choice``:
@@ -205,7 +213,7 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
                           protocol=protocol, progress=progress, drawing=drawing,
                           ablate=frozenset(ablate), plant_parameters=plant_parameters,
                           stages=stages, analyse=analyse, gain=gain, gain_choice=gain_choice,
-                          resume=resume, wall_start=wall_start)
+                          resume=resume, wall_start=wall_start, helper_threads=helper_threads)
     except BaseException:
         if drawing is not None:
             drawing.cancel()
@@ -216,7 +224,7 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
 
 def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, progress, drawing,
                ablate, plant_parameters, stages, analyse, gain, gain_choice, resume,
-               wall_start) -> dict:
+               wall_start, helper_threads) -> dict:
     from .metrics import summarize
     from .record import RunFileError, RunWriter, load_run
 
@@ -230,7 +238,7 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
     try:
         fmu_path = plant.fmu_path
         link_lengths = plant.require_link_lengths()
-        net = trial_network(cfg, seed, ablate=ablate, gain=gain)
+        net = trial_network(cfg, seed, ablate=ablate, gain=gain, noise_ahead=helper_threads)
         gain_record = {"multiplier": float(gain), "mode": "fixed", **(gain_choice or {})}
         rng = np.random.default_rng([seed, 0x7A46E7])  # protocol stream, independent of the brain's
         schedule = build_schedule(protocol, rng, link_lengths=link_lengths, stages=stages)
@@ -314,7 +322,7 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
                 if checkpoint is not None and file_index == resume_file:
                     counts = position["writer"]
                     try:
-                        writer = RunWriter.reopen(out_dir / file, **counts)
+                        writer = RunWriter.reopen(out_dir / file, **counts, background=helper_threads)
                     except RunFileError as error:   # e.g. killed in the middle of an HDF5 write
                         raise ResultsFolderError(f"cannot resume {out_dir}: {error}; use "
                                                  "--overwrite to run it again") from None
@@ -328,6 +336,7 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
                                        weights_every=weights_every,
                                        keep=kept_columns(net.unit_names,
                                                          figures=figures and file == "run.h5"),
+                                       background=helper_threads,
                                        **_compression(protocol))
                 with writer:
                     loop.writer = writer

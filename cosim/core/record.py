@@ -117,6 +117,9 @@ class RunWriter:
     buffer_rows : rows held in memory before they are written (one write per data set; a full
         buffer is written and flushed). The default, 2000, is the protocol's 20 s between flushes:
         each flush is then one write per data set (four of 500 rows cost 2.3x the time).
+    background : full buffers are written by a thread of the writer's own, beside the caller
+        (who goes on filling the other buffer); ``flush`` and ``close`` wait for it. False: every
+        write in the caller's thread.
     dtype : storage type of activities, weights, plant, target_xy and sp (``t`` is always float64).
         float32 (default; relative resolution 6e-8, far below the model's noise) halves the file
         (a full run with its weights at the 10 ms rows: 309 MB instead of ~620 MB) and the recording time;
@@ -143,7 +146,8 @@ class RunWriter:
                  plant_signal_names: list[str], sample_every: int = 1, block_dt: float = 0.01,
                  chunk_rows: int = 500, dtype="float32", compression: str | dict | None = None,
                  weights_every: int | None = None, compression_level: int | None = None,
-                 keep: dict[str, list[str] | None] | None = None, buffer_rows: int = 2000):
+                 keep: dict[str, list[str] | None] | None = None, buffer_rows: int = 2000,
+                 background: bool = True):
         if not isinstance(sample_every, (int, np.integer)) or sample_every < 1:
             raise ValueError(f"sample_every must be an integer >= 1, got {sample_every!r}")
         weights_every = sample_every if weights_every is None else weights_every
@@ -168,6 +172,7 @@ class RunWriter:
         self.block_dt = float(block_dt)
         self.chunk_rows = int(chunk_rows)
         self.buffer_rows = int(buffer_rows)
+        self.background = bool(background)
         dtype = np.dtype(dtype)
 
         widths = self._widths()
@@ -225,7 +230,7 @@ class RunWriter:
 
     @classmethod
     def reopen(cls, path, *, rows: int, blocks: int, presentations: int, weight_rows: int,
-               chunk_rows: int = 500, buffer_rows: int = 2000) -> RunWriter:
+               chunk_rows: int = 500, buffer_rows: int = 2000, background: bool = True) -> RunWriter:
         """Continue writing an existing run file as it stood after ``rows`` rows, ``blocks``
         blocks, ``presentations`` presentations and ``weight_rows`` weight rows (a
         checkpoint's :meth:`counts`): anything the file
@@ -237,6 +242,7 @@ class RunWriter:
         self.path = path
         self.chunk_rows = int(chunk_rows)
         self.buffer_rows = int(buffer_rows)
+        self.background = bool(background)
         try:
             f = h5py.File(path, "r+", libver=_LIBVER)
         except OSError as exc:
@@ -537,7 +543,7 @@ class RunWriter:
         self._pending_presentations = []
         (self._buffers, self._weight_buffers), self._spare_buffers = (
             self._spare_buffers, (self._buffers, self._weight_buffers))
-        if wait:
+        if wait or not self.background:
             self._write(*job)
         else:
             if self._io is None:

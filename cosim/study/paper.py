@@ -256,7 +256,7 @@ def trial_task(config: str, seed: int, folder: str, protocol_fields: dict, plant
 
     summary = run_trial(config, seed, folder, plant_path=plant_path, port_map=port_map,
                         protocol=unpacked_unless_kept(Protocol(**protocol_fields), keep_run_files),
-                        progress=False, figures=figures,
+                        progress=False, figures=figures, helper_threads=False,
                         ablate=frozenset(ablate), stages=stages, analyse=analyse, gain=gain,
                         gain_choice=gain_choice)
     if not keep_run_files:

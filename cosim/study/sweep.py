@@ -230,7 +230,7 @@ def _run_task(config: str, seed: int, out: str, protocol_fields: dict, plant_pat
 
     protocol = unpacked_unless_kept(Protocol(**protocol_fields), keep_run_file)
     summary = run_trial(config, seed, out, plant_path=plant_path, port_map=port_map, protocol=protocol,
-                        progress=False, figures=figures, ablate=frozenset(ablate), gain=gain,
+                        progress=False, figures=figures, ablate=frozenset(ablate), gain=gain, helper_threads=False,
                         gain_choice=gain_choice)
     if not keep_run_file:
         (Path(out) / "run.h5").unlink(missing_ok=True)
