@@ -10,9 +10,13 @@ timing its two halves alone in the same process: the brain kernel (``kernel.step
 same number of blocks, noise on) and the plant (``fmi_exchange`` + ``fmi_record``, the α walking).
 
     python benchmarks/bench_trial.py [--config spinal] [--seed 1] [--seconds 1120]
-                                     [--plasticity-interval 0.010]
+                                     [--plasticity-interval 0.010] [--no-helper-threads]
 
-Target (issue 15): >= 450x real time on one core for configuration 1 (<= 2.49 s wall).
+The noise is drawn and the full row buffers are written in threads of their own, beside the
+simulation (``Network(noise_ahead=True)``, ``RunWriter(background=True)``: what ``cosim run``
+does, on a second core); ``--no-helper-threads`` times it all in one thread.
+
+Target (issue 15): >= 450x real time for configuration 1 (<= 2.49 s wall).
 """
 from __future__ import annotations
 
@@ -96,6 +100,9 @@ def main() -> None:
                         help="simulate only this long (default: the whole protocol)")
     parser.add_argument("--plasticity-interval", type=float, default=None,
                         help="override the configuration's timing.plasticity_interval [s] (e.g. 0.010)")
+    parser.add_argument("--no-helper-threads", action="store_true",
+                        help="draw the noise and write the rows in the simulation's thread (as the study "
+                             "runners' workers do; default: in threads of their own, as cosim run does)")
     args = parser.parse_args()
     overrides = ({} if args.plasticity_interval is None
                  else {"timing__plasticity_interval": args.plasticity_interval})
@@ -104,7 +111,8 @@ def main() -> None:
     cfg = loop_config(with_overrides(load_config(args.config), **overrides))
     parameters = cfg.values.get("plant", {})
     plant = Plant(start_pose=START_POSE, parameters=parameters)
-    net = Network(cfg, seed=args.seed)
+    threads = not args.no_helper_threads
+    net = Network(cfg, seed=args.seed, noise_ahead=threads)
     schedule = build_schedule(protocol, np.random.default_rng([args.seed, 0x7A46E7]))
     patterns = target_patterns(net, schedule, plant)
     # compile (or load from numba's cache) outside the timed region: one exchange, then undone
@@ -120,7 +128,8 @@ def main() -> None:
                            weight_names=[f"w{i}" for i in range(net.plastic_weights.size)],
                            plant_signal_names=list(plant.RECORDED_OUTPUT_NAMES),
                            sample_every=protocol.sample_every, block_dt=net.block_dt,
-                           weights_every=max(1, round(protocol.weights_every_s / net.block_dt)))
+                           weights_every=max(1, round(protocol.weights_every_s / net.block_dt)),
+                           background=threads)
         timers = {"compiled loop": Timed(loop_module._exchange_blocks), "noise": Timed(net.noise_blocks),
                   "recording": Timed(writer.append_blocks)}
         loop_module._exchange_blocks = timers["compiled loop"]
@@ -155,6 +164,7 @@ def main() -> None:
     timers["recording"].seconds += flush.seconds
     interval = cfg.values["timing"]["plasticity_interval"]
     print(f"configuration {args.config}, seed {args.seed}, plasticity interval {1e3 * interval:g} ms: "
+          f"{'helper threads, ' if threads else 'one thread, '}"
           f"{simulated:.0f} simulated s in {wall:.2f} s wall = {simulated / wall:.0f}x real time "
           f"({1e3 * wall / simulated:.2f} ms per simulated s)")
     accounted = 0.0
