@@ -38,7 +38,7 @@ text, seed, package versions, protocol, rest-pose arm geometry, ...), ``block_dt
 with the other rows, no ``weights_t``) are still read.
 
 Sampling rate: one call of :meth:`RunWriter.append_block` records one exchange block (``block_dt``,
-10 ms; the closed loop's :meth:`RunWriter.append_blocks` records up to 100 at once, handing over only
+10 ms; the closed loop's :meth:`RunWriter.append_blocks` records up to 500 at once, handing over only
 the rows kept); one row in every ``sample_every`` blocks is kept (blocks 0, N, 2N, ...), so the
 row period is ``sample_every * block_dt`` (default 1 × 10 ms = 10 ms; the original analyses
 sampled every 5 ms, notes §4). The plastic weights have their own period, ``weights_every`` blocks
