@@ -388,6 +388,10 @@ def main(argv: list[str] | None = None) -> int:
     except _user_errors() as exc:
         print(f"cosim {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:   # Ctrl-C: what was written stays (a run continues with --resume)
+        resume = " (`--resume` continues it from its last checkpoint)" if args.command == "run" else ""
+        print(f"cosim {args.command}: interrupted{resume}", file=sys.stderr)
+        return 130    # 128 + SIGINT, the shell's status for an interrupted command
 
 
 def _one_line(exc: BaseException) -> str:

@@ -146,3 +146,28 @@ def test_a_closed_pipe_ends_quietly():
     process.stdout.close()
     err = process.stderr.read()
     assert process.wait(timeout=60) == 141 and err == b"", err
+
+
+def test_ctrl_c_ends_a_run_in_one_line_and_resume_finishes_it(tmp_path):
+    """SIGINT (Ctrl-C) during the simulation: one line naming --resume, status 130, no packed
+    copy left behind; --resume then completes the run."""
+    import signal
+    import time
+
+    out = tmp_path / "run"
+    process = cosim("run", "--out", out, "--no-progress", "--train-targets", "4", "--presentation-s", "20")
+    deadline = time.monotonic() + 120
+    while not (out / "run.h5").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.5)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=120)
+    assert process.returncode == 130, err
+    assert err.decode().strip() == ("cosim run: interrupted (`--resume` continues it from its last "
+                                    "checkpoint)"), err
+    assert not (out / "run.h5.packing").exists()
+    resumed = cosim("run", "--out", out, "--no-progress", "--train-targets", "4", "--presentation-s", "20",
+                    "--resume")
+    _, err = resumed.communicate(timeout=300)
+    assert resumed.returncode == 0, err
+    assert (out / "summary.json").exists() and not (out / "checkpoint.npz").exists()
