@@ -371,13 +371,12 @@ class Network:
             self._noise = self._next_noise.result() if self._next_noise is not None else self._draw_noise()
             self._noise_next = 0
             self._next_noise = None
-            if not self._noise_ahead:
-                return self._noise, 0, len(self._noise)
-            # the next batch is drawn meanwhile, on another core if there is one (numpy's
-            # generator releases the GIL; one batch at a time, so the same values in the same order)
-            if self._noise_thread is None:
-                self._noise_thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="noise")
-            self._next_noise = self._noise_thread.submit(self._draw_noise)
+            if self._noise_ahead:
+                # the next batch is drawn meanwhile, on another core if there is one (numpy's
+                # generator releases the GIL; one batch at a time: the same values in the same order)
+                if self._noise_thread is None:
+                    self._noise_thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="noise")
+                self._next_noise = self._noise_thread.submit(self._draw_noise)
         return self._noise, self._noise_next, len(self._noise) - self._noise_next
 
     def close(self) -> None:

@@ -670,10 +670,8 @@ class RunWriter:
             dtype = src["activities"].dtype
             with h5py.File(packing, "w", libver=_LIBVER) as dst:
                 self._create_layout(dst, src.attrs["meta_json"], self._widths(), dtype, self._filters)
-                for name in (*_FILTERED, "presentations", "presentation"):
-                    if name in src:
-                        dst[name].resize(src[name].shape[0], axis=0)
-                        dst[name][...] = src[name][...]
+                _copy_rows(src, dst, _FILTERED)
+                _copy_rows(src, dst, ("presentations", "presentation"))
                 dst.attrs.update(dict(src.attrs))
         packing.replace(self.path)
 
@@ -935,6 +933,15 @@ def _filters(compression, level) -> dict[str, dict]:
     return filters
 
 
+def _copy_rows(src, dst, names) -> None:
+    """Copy the rows of the data sets ``names`` that ``src`` holds into ``dst``'s, resized to fit
+    (files written before the dimension scales have no "presentation")."""
+    for name in names:
+        if name in src:
+            dst[name].resize(src[name].shape[0], axis=0)
+            dst[name][...] = src[name][...]
+
+
 def _gzip_level(filters: dict) -> int | None:
     """gzip's level when every data set has gzip and shuffle at one level (what ``_PackedCopy``
     writes), else None."""
@@ -999,10 +1006,7 @@ class _PackedCopy:
                 ds.resize(n, axis=0)
                 if len(rest):
                     self._store(ds, self.stored.get(name, 0), rest)
-            for name in ("presentations", "presentation"):
-                if name in src:
-                    self.file[name].resize(src[name].shape[0], axis=0)
-                    self.file[name][...] = src[name][...]
+            _copy_rows(src, self.file, ("presentations", "presentation"))
             self.file.attrs.update(dict(src.attrs))
         self.file.close()
         self.path.replace(complete)
