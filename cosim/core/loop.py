@@ -92,7 +92,7 @@ def _exchange_blocks_for(sources: int):
                          t_plant, h, alpha, afferents, damping, record, first_block, rows_every, weights_every,
                          act_rows, weight_rows, plant_rows, input_rows):
         """Run ``n`` exchanges of the closed loop in one compiled call; returns (exchanges done,
-        result code, plant time).
+        result code, plant time, rows kept, weight rows kept).
 
         Per exchange k (Jacobi, see the module text): the brain (its ``Network.kernel_arrays``)
         advances one block with ``afferents`` (the plant's output at t_k) and the noise
@@ -109,7 +109,7 @@ def _exchange_blocks_for(sources: int):
         fmi_record.
         """
         if sources < 0:  # never; its use keeps ``sources`` in the closure, so in the cache key
-            return 0, 0, t_plant
+            return 0, 0, t_plant, 0, 0
         alpha_out = kernel._seg(floats, fh, kernel.FloatSeg.ALPHA_OUT)
         act = kernel._seg(floats, fh, kernel.FloatSeg.ACT)
         w = kernel._seg(floats, fh, kernel.FloatSeg.W)
@@ -125,15 +125,15 @@ def _exchange_blocks_for(sources: int):
             for i in range(alpha_out.size):
                 total += alpha_out[i]
             if not math.isfinite(total):
-                return k, _NON_FINITE_ALPHA, t_plant
+                return k, _NON_FINITE_ALPHA, t_plant, kept, kept_weights
             if damping != 0.0:
                 code = fmi_record(fmi_ints, fmi_vrs, fmi_floats)
                 if code:
-                    return k, code, t_plant
+                    return k, code, t_plant, kept, kept_weights
                 for i in range(sent.size):
                     v = plant_row[12 + i]
                     if not math.isfinite(v):
-                        return k, _NO_VELOCITIES, t_plant
+                        return k, _NO_VELOCITIES, t_plant, kept, kept_weights
                     sent[i] = max(alpha[i] + damping * v, 0.0)
             else:
                 sent[:] = alpha
@@ -141,23 +141,23 @@ def _exchange_blocks_for(sources: int):
             if code == 0 or code >= GET_REAL_FAILED:  # the step was made
                 t_plant += h
             if code:
-                return k, code, t_plant
+                return k, code, t_plant, kept, kept_weights
             afferents[:] = plant_afferents
             alpha[:] = alpha_out
             input_rows[k] = sent
-            if record:
+            if record:   # (the plant's record first: a failure there keeps nothing of exchange k)
+                if (first_block + k) % rows_every == 0:
+                    code = fmi_record(fmi_ints, fmi_vrs, fmi_floats)
+                    if code:
+                        return k, code, t_plant, kept, kept_weights
+                    act_rows[kept] = act
+                    plant_rows[kept] = plant_row
+                    kept += 1
                 if (first_block + k) % weights_every == 0:
                     for i in range(plastic.size):
                         weight_rows[kept_weights, i] = w[plastic[i]]
                     kept_weights += 1
-                if (first_block + k) % rows_every == 0:
-                    code = fmi_record(fmi_ints, fmi_vrs, fmi_floats)
-                    if code:
-                        return k, code, t_plant
-                    act_rows[kept] = act
-                    plant_rows[kept] = plant_row
-                    kept += 1
-        return n, 0, t_plant
+        return n, 0, t_plant, kept, kept_weights
 
     return _exchange_blocks
 
@@ -217,16 +217,15 @@ class ClosedLoop:
         while left > 0:
             noise, first, available = brain.noise_blocks()
             n = min(left, available, CHUNK_BLOCKS)
-            done, code, fmu._time = _exchange_blocks(
+            done, code, fmu._time, kept, kept_weights = _exchange_blocks(
                 n, *arrays, noise, first, plastic, *fmi_arrays, fmu._time, h, self._alpha, self._afferents,
                 damping, writer is not None, writer.blocks if writer is not None else 0, *sampling,
                 act_rows, weight_rows, plant_rows, input_rows)
             brain.noise_used(done + (code != 0))  # a failed exchange has stepped the brain
             if writer is not None and done:
                 t = (self.blocks + np.arange(1, done + 1)) * h
-                rows, weight_rows_kept = writer.due(done)
-                writer.append_blocks(t, act_rows[:rows.size], weight_rows[:weight_rows_kept.size],
-                                     plant_rows[:rows.size], target, sp_row)
+                writer.append_blocks(t, act_rows[:kept], weight_rows[:kept_weights], plant_rows[:kept],
+                                     target, sp_row)
             if log_inputs is not None and done:
                 log_inputs(input_rows[:done], h)
             self.blocks += done
