@@ -17,9 +17,11 @@ one line on stderr with exit status 2, without a traceback.
 from __future__ import annotations
 
 import argparse
+import atexit
 import json
 import os
 import sys
+import threading
 from pathlib import Path
 
 
@@ -394,6 +396,28 @@ def main(argv: list[str] | None = None) -> int:
         return 130    # 128 + SIGINT, the shell's status for an interrupted command
 
 
+def console_main() -> None:
+    """The ``cosim`` command (the package's console script): :func:`main`, then the exit
+    without the interpreter's teardown, which after a trial spends 0.15-0.4 s freeing ~850
+    modules and their objects for nothing. It runs what a normal exit runs that matters (the
+    ``atexit`` functions: logging's flush, multiprocessing's joins, the extracted FMUs'
+    removal) and flushes stdout and stderr first; every file was closed by then. Where a
+    thread that is not a daemon is still alive (a normal exit would wait for it) it exits the
+    normal way."""
+    status = main()
+    main_thread = threading.main_thread()
+    if not isinstance(status, int) or any(t is not main_thread and not t.daemon
+                                          for t in threading.enumerate()):
+        sys.exit(status)
+    atexit._run_exitfuncs()     # what sys.exit runs before the teardown
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):     # a closed pipe or stream: nothing left to say
+            pass
+    os._exit(status)
+
+
 def _one_line(exc: BaseException) -> str:
     """An error's message in one line (the validation report's form for a plant's problems)."""
     one_line = getattr(exc, "one_line", None)
@@ -404,4 +428,4 @@ def _one_line(exc: BaseException) -> str:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()

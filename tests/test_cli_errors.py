@@ -6,6 +6,7 @@ subprocess to cover the real entry point and the closed-pipe case.
 """
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -171,3 +172,34 @@ def test_ctrl_c_ends_a_run_in_one_line_and_resume_finishes_it(tmp_path):
     _, err = resumed.communicate(timeout=300)
     assert resumed.returncode == 0, err
     assert (out / "summary.json").exists() and not (out / "checkpoint.npz").exists()
+
+
+def test_the_entry_point_exits_with_the_status_and_all_its_output():
+    """console_main skips the interpreter's teardown: stdout is flushed first (a pipe gets the
+    whole JSON), and the status is the command's."""
+    process = cosim("info", "--config", "spinal", "--json")
+    out, err = process.communicate(timeout=60)
+    assert process.returncode == 0, err
+    assert json.loads(out)["config"] == "spinal"
+
+
+def test_the_entry_point_runs_the_exit_functions_and_waits_for_threads(tmp_path):
+    """What a normal exit does that matters is still done: the atexit functions run (with the
+    status kept), and a thread that is not a daemon is waited for (then the exit is the normal
+    one)."""
+    registered, threaded = tmp_path / "atexit", tmp_path / "thread"
+    commands = {
+        "with_exit_function": (f"atexit.register(lambda: open({str(registered)!r}, 'w').write('ran'))\n"
+                               f"    return 3", registered, 3),
+        "with_thread": (f"threading.Thread(target=lambda: (time.sleep(0.5), "
+                        f"open({str(threaded)!r}, 'w').write('ran'))).start()\n"
+                        f"    return 4", threaded, 4),
+    }
+    for name, (body, marker, status) in commands.items():
+        code = (f"import atexit, threading, time, cosim.cli as cli\n"
+                f"def {name}():\n    {body}\n"
+                f"cli.main = {name}\n"
+                f"cli.console_main()\n")
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+        assert done.returncode == status, done.stderr
+        assert marker.read_text() == "ran", name

@@ -88,7 +88,7 @@ def test_wheel_metadata(wheel, wheel_names):
         dist_info = next(n.split("/")[0] for n in wheel_names if n.endswith(".dist-info/METADATA"))
         metadata = zf.read(f"{dist_info}/METADATA").decode()
         entry_points = zf.read(f"{dist_info}/entry_points.txt").decode()
-    assert "cosim = cosim.cli:main" in entry_points
+    assert "cosim = cosim.cli:console_main" in entry_points
     for extra in ("test", "dev", "slycot"):
         assert f"Provides-Extra: {extra}" in metadata
     assert "Classifier: Private :: Do Not Upload" in metadata  # no license chosen yet

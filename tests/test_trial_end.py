@@ -23,7 +23,8 @@ import pytest
 import cosim.views.figures
 from cosim.cli import _one_line
 from cosim.core.checkpoint import CHECKPOINT_FILE, ResultsFolderError
-from cosim.core.experiment import InChildProcess, run_trial
+from cosim.core.experiment import run_trial
+from cosim.core.forked import InChildProcess
 from cosim.core.protocols import load_protocol
 from cosim.core.record import RUN_DATASETS
 
@@ -72,7 +73,7 @@ def short_protocol():
                                center_out_repetitions=1)
 
 
-def failing_figures(run, out_dir, names=None):
+def failing_figures(run, out_dir, names=None, **options):
     raise PermissionError(13, "Permission denied", f"{out_dir}/fig2_training.png, pid {os.getpid()}")
 
 
@@ -168,6 +169,68 @@ def check_a_child_whose_parent_ends_without_a_call_exits(tmp: Path) -> None:
 def check_a_figure_error_in_the_child(tmp: Path) -> None:
     cosim.views.figures.make_figures = failing_figures      # a fresh interpreter of its own
     check_a_figure_error(tmp / "run", forked=True)
+
+
+def _logged_write_figure(log: Path):
+    """cosim.views.figures._write_figure, appending "<figure> <pid>" to ``log`` first."""
+    write = cosim.views.figures._write_figure
+
+    def logged(run, out_dir, filename):
+        with open(log, "a") as f:
+            f.write(f"{filename} {os.getpid()}\n")
+        return write(run, out_dir, filename)
+    return logged
+
+
+def check_figures_drawn_side_by_side_equal_those_drawn_in_turn(tmp: Path) -> None:
+    """make_figures(parallel=True): the first figure here, each other one in a forked process
+    of its own; the same files, pixel for pixel, in the same order."""
+    import matplotlib.image
+    from test_figures import synthetic_run
+
+    run = synthetic_run(tmp / "run.h5")
+    in_turn = cosim.views.figures.make_figures(run, tmp / "in_turn")
+    log = tmp / "drawn_by"
+    cosim.views.figures._write_figure = _logged_write_figure(log)
+    side_by_side = cosim.views.figures.make_figures(run, tmp / "side_by_side", parallel=True)
+    assert [p.name for p in side_by_side] == [p.name for p in in_turn] == list(cosim.views.figures.FIGURES)
+    for a, b in zip(in_turn, side_by_side):
+        assert (matplotlib.image.imread(a) == matplotlib.image.imread(b)).all(), a.name
+    drawers = dict(line.split() for line in log.read_text().splitlines())
+    assert drawers[in_turn[0].name] == str(os.getpid()) and len(set(drawers.values())) == len(in_turn)
+    assert not [p for p in (tmp / "side_by_side").iterdir() if p.suffix != ".png"]
+
+
+def check_an_error_of_a_figure_drawn_beside_is_raised(tmp: Path) -> None:
+    """A figure that fails in its own process: its error is raised here with its type; one
+    skipped there is left out with its warning, as in turn."""
+    from test_figures import synthetic_run
+
+    run = synthetic_run(tmp / "run.h5")
+    figures = cosim.views.figures.FIGURES
+    drawn = dict(figures)
+    figures["fig4_reach_profiles.png"] = lambda run: raise_(PermissionError(13, "Permission denied", "fig4"))
+    with pytest.raises(PermissionError, match="Permission denied"):
+        cosim.views.figures.make_figures(run, tmp / "failed", parallel=True)
+    figures["fig4_reach_profiles.png"] = lambda run: raise_(cosim.views.figures.FigureSkipped("no reaches"))
+    written = cosim.views.figures.make_figures(run, tmp / "skipped", parallel=True)
+    assert [p.name for p in written] == ["fig2_training.png", "fig3_center_out.png"]
+    figures.update(drawn)
+
+
+def check_a_child_left_without_result_or_cancel_does_not_hold_up_the_exit(tmp: Path) -> None:
+    """The child is not a daemon (it may fork children of its own); a parent that exits
+    without result() or cancel() still exits at once, and the child with it."""
+    script = (f"import os, sys; sys.path.insert(0, {str(HERE.parent)!r}); "
+              f"from cosim.core.forked import InChildProcess; "
+              f"child = InChildProcess(os.getpid); print(child._child.pid, flush=True)")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    pid = int(done.stdout)
+    deadline = time.monotonic() + 10
+    while Path(f"/proc/{pid}").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not Path(f"/proc/{pid}").exists()
 
 
 @pytest.mark.parametrize("check", sorted(name for name in dir(sys.modules[__name__])

@@ -10,16 +10,10 @@ With ``analyse=True`` the per-trial analyses of ``cosim.study.trial_analysis`` a
 """
 from __future__ import annotations
 
-import contextlib
 import json
 import math
-import multiprocessing
-import pickle
 import platform
-import signal
-import threading
 import time
-import traceback
 from functools import partial
 from importlib import metadata
 from pathlib import Path
@@ -38,6 +32,7 @@ from .checkpoint import (
     read_checkpoint,
     write_checkpoint,
 )
+from .forked import InChildProcess
 from .loop import ClosedLoop, exchange_hold_compensation
 from .plant import Plant, rest_afferents
 from .protocols import DEFAULT_STAGES, Protocol, build_schedule, check_stages, load_protocol
@@ -207,7 +202,8 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
         from ..views import figures as views
 
         # forked now, it imports matplotlib on the other core while this process simulates
-        drawing = InChildProcess(views.make_figures, prepare=views.import_matplotlib)
+        drawing = InChildProcess(partial(views.make_figures, parallel=True),
+                                 prepare=views.import_matplotlib)
     try:
         return _run_trial(cfg, seed, out_dir, plant_path=plant_path, port_map=port_map,
                           protocol=protocol, progress=progress, drawing=drawing,
@@ -417,105 +413,6 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     (out_dir / CHECKPOINT_FILE).unlink(missing_ok=True)    # last: the run is complete
     return summary
-
-
-class InChildProcess:
-    """``function`` called in a forked child process: forked at once (it runs ``prepare()``
-    then waits), called with the arguments of each :meth:`submit` (pickled) as they come, and
-    the list of its return values taken by :meth:`result`, which raises the first exception
-    instead (the same type and message, so a user error is the same one-line error; the child's
-    traceback is a note; later calls are not made). Where fork is unsafe or unavailable (other
-    threads, whose held locks the child would inherit, e.g. a Dask worker; a daemonic process;
-    no fork on the platform), :meth:`result` makes the calls itself, so the work is done in the
-    same order as without a child."""
-
-    def __init__(self, function, *, prepare=None):
-        self._function = function
-        self._calls = []
-        self._child = None
-        if ("fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1
-                and not multiprocessing.current_process().daemon):
-            context = multiprocessing.get_context("fork")
-            self._conn, child_conn = context.Pipe()
-            self._child = context.Process(target=_serve_calls, daemon=True,
-                                          args=(child_conn, self._conn, function, prepare))
-            self._child.start()
-            child_conn.close()
-
-    def submit(self, *args) -> None:
-        if self._child is None:
-            self._calls.append(args)
-            return
-        try:
-            self._conn.send_bytes(pickle.dumps(args))
-        except OSError:
-            pass        # the child is gone: result() says so
-
-    def result(self) -> list:
-        if self._child is None:
-            return [self._function(*args) for args in self._calls]
-        try:
-            with contextlib.suppress(OSError):
-                self._conn.send_bytes(_NO_MORE_CALLS)
-            payload = self._conn.recv_bytes()
-        except (EOFError, ConnectionResetError):
-            self._child.join()
-            raise RuntimeError(f"the child process of {self._function.__qualname__} ended with "
-                               f"exit code {self._child.exitcode} before returning") from None
-        finally:
-            self._conn.close()
-        self._child.join()
-        returned, value = pickle.loads(payload)
-        if returned:
-            return value
-        raise value
-
-    def cancel(self) -> None:
-        """Stop the child (an error in this process ended the work); idempotent."""
-        if self._child is not None:
-            self._child.terminate()
-            self._child.join()
-            self._conn.close()
-
-
-_NO_MORE_CALLS = b"end"      # not a pickle
-
-
-def _serve_calls(conn, parent_conn, function, prepare) -> None:
-    """In the child of ``InChildProcess``: ``prepare()``, then a call of ``function`` with each
-    set of arguments received until ``_NO_MORE_CALLS``, answered with ``(True, [values])`` or
-    ``(False, exception)`` of the first that failed, pickled (an exception that does not pickle
-    goes as a RuntimeError of its text)."""
-    parent_conn.close()     # so that the parent's end closing (it ended) reads here as EOF
-    signal.signal(signal.SIGINT, signal.SIG_IGN)    # Ctrl-C is the parent's: it cancels this
-    if prepare is not None:
-        with contextlib.suppress(Exception):
-            prepare()       # an error here recurs in the call, which reports it
-    values, outcome = [], None
-    while True:
-        try:
-            message = conn.recv_bytes()
-        except EOFError:
-            return          # the parent ended without asking for the results
-        if message == _NO_MORE_CALLS:
-            break
-        if outcome is not None:
-            continue        # a call failed: the later ones are not made
-        try:
-            values.append(function(*pickle.loads(message)))
-        except BaseException as error:
-            error.add_note(f"raised in a child process:\n{traceback.format_exc()}")
-            outcome = (False, error)
-    outcome = outcome or (True, values)
-    try:
-        payload = pickle.dumps(outcome)
-        pickle.loads(payload)
-    except Exception:
-        value = outcome[1]
-        payload = pickle.dumps((False, RuntimeError(f"{type(value).__name__}: {value}")))
-    with contextlib.suppress(OSError):      # the parent is gone (killed): nobody to tell
-        conn.send_bytes(payload)
-    conn.close()
 
 
 def _checkpoint_to_resume(out_dir: Path, plant, identity: dict):

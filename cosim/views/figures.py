@@ -20,6 +20,7 @@ from __future__ import annotations
 import logging
 import re
 import warnings
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -34,6 +35,8 @@ log = logging.getLogger(__name__)
 
 MAX_PLOT_POINTS = 4000
 DPI = 110
+#: zlib level of the PNGs: 3 encodes in 60 % of the default 6's time, for 5-10 % more bytes.
+PNG_COMPRESS_LEVEL = 3
 #: Width (s) of the centred moving average drawn over the raw traces of Fig. 2E.
 SMOOTH_S = 1.0
 RATE = "(dimensionless)"
@@ -55,28 +58,50 @@ class FigureSkipped(Exception):
     """A figure cannot be drawn for this run (e.g. its phase is absent); the message says why."""
 
 
-def make_figures(run, out_dir, names=None) -> list[Path]:
+def make_figures(run, out_dir, names=None, *, parallel: bool = False) -> list[Path]:
     """Write the figures this run supports into ``out_dir`` (those of ``FIGURES`` named in
-    ``names``; default all); return the paths written.
+    ``names``; default all); return the paths written, in ``FIGURES`` order.
 
     A figure whose phase is absent (no training, no center-out reaches) is skipped with a
-    logged warning naming the reason.
+    logged warning naming the reason. With ``parallel``, every figure but the first is drawn in
+    a forked process of its own (``cosim.core.forked.InChildProcess``: it shares this process's
+    memory, so the run is not copied) while this one draws the first: ``cosim run``'s figure
+    process draws Figs. 3 and 4 side by side, 0.15 s sooner. Where it cannot fork (other
+    threads) they are drawn here, one after the other; the first error is raised either way.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    written = []
-    for filename, draw in FIGURES.items():
-        if names is not None and filename not in names:
-            continue
-        try:
-            fig = draw(run)
-        except FigureSkipped as why:
-            log.warning("%s skipped: %s", filename, why)
-            continue
-        path = out_dir / filename
-        write_png(fig, path)
-        written.append(path)
-    return written
+    chosen = [filename for filename in FIGURES if names is None or filename in names]
+    helpers = []
+    if parallel and len(chosen) > 1:
+        from ..core.forked import InChildProcess
+
+        for filename in chosen[1:]:
+            helper = InChildProcess(partial(_write_figure, run, out_dir, filename))
+            helper.submit()
+            helpers.append(helper)
+        chosen = chosen[:1]
+    try:
+        written = [_write_figure(run, out_dir, filename) for filename in chosen]
+        for helper in helpers:
+            written += helper.result()
+    except BaseException:
+        for helper in helpers:      # the others' work is not wanted (a finished one: no-op)
+            helper.cancel()
+        raise
+    return [path for path in written if path is not None]
+
+
+def _write_figure(run, out_dir: Path, filename: str) -> Path | None:
+    """Draw and write one figure of ``FIGURES``; None, with a warning, where it is skipped."""
+    try:
+        fig = FIGURES[filename](run)
+    except FigureSkipped as why:
+        log.warning("%s skipped: %s", filename, why)
+        return None
+    path = out_dir / filename
+    write_png(fig, path)
+    return path
 
 
 def write_png(fig: Figure, path, dpi: float = DPI) -> None:
@@ -90,12 +115,13 @@ def write_png(fig: Figure, path, dpi: float = DPI) -> None:
     canvas = FigureCanvasAgg(fig)
     canvas.draw()
     path = Path(path)
-    partial = path.with_name(path.name + ".partial")
+    incomplete = path.with_name(path.name + ".partial")
     try:
-        imsave(partial, canvas.buffer_rgba(), format="png", origin="upper", dpi=dpi)
-        partial.replace(path)
+        imsave(incomplete, canvas.buffer_rgba(), format="png", origin="upper", dpi=dpi,
+               pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
+        incomplete.replace(path)
     finally:
-        partial.unlink(missing_ok=True)
+        incomplete.unlink(missing_ok=True)
 
 
 def import_matplotlib() -> None:
