@@ -121,6 +121,13 @@ def check_each_submit_is_a_call_in_order_and_the_first_error_ends_them(tmp: Path
     assert not marker.exists()      # the call after the failed one was not made
 
 
+def check_the_child_runs_at_the_niceness_asked(tmp: Path) -> None:
+    child = InChildProcess(os.nice, nice=7)
+    child.submit(0)
+    assert child.result() == [os.nice(0) + 7]
+    assert call(os.nice, 0) == os.nice(0)
+
+
 def check_an_error_of_the_child_is_raised_with_its_type_and_message(tmp: Path) -> None:
     error = ResultsFolderError("cannot draw the figures:\n  the folder is full")
     with pytest.raises(ResultsFolderError) as raised:

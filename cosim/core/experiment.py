@@ -201,9 +201,10 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
     if figures:
         from ..views import figures as views
 
-        # forked now, it imports matplotlib on the other core while this process simulates
+        # forked now, it imports matplotlib on the other core while this process simulates;
+        # niced, so that the simulation's helper threads come first there
         drawing = InChildProcess(partial(views.make_figures, parallel=True),
-                                 prepare=views.import_matplotlib)
+                                 prepare=views.import_matplotlib, nice=10)
     try:
         return _run_trial(cfg, seed, out_dir, plant_path=plant_path, port_map=port_map,
                           protocol=protocol, progress=progress, drawing=drawing,

@@ -8,6 +8,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing
 import multiprocessing.util
+import os
 import pickle
 import signal
 import threading
@@ -24,13 +25,18 @@ class InChildProcess:
     no fork on the platform), :meth:`result` makes the calls itself, so the work is done in the
     same order as without a child.
 
+    ``nice``: the child's niceness increment (``os.nice``). ``cosim run``'s figure child runs
+    at 10: where it competes for a core with the simulation's helper threads (the writer's,
+    the noise's), the scheduler runs them first rather than moving them onto the simulation's
+    core (a full trial's loop: 2.75 s instead of 3.1 s, 3 interleaved pairs).
+
     The child is not a daemon, so it may fork children of its own. It never outlives its work:
     :meth:`result` and :meth:`cancel` join it, and where neither is called (a caller that drops
     the object, or exits) the parent's end of the pipe is closed when the object is collected
     or the process exits, which ends a child still waiting for a call.
     """
 
-    def __init__(self, function, *, prepare=None):
+    def __init__(self, function, *, prepare=None, nice: int = 0):
         self._function = function
         self._calls = []
         self._child = None
@@ -39,7 +45,7 @@ class InChildProcess:
             context = multiprocessing.get_context("fork")
             self._conn, child_conn = context.Pipe()
             self._child = context.Process(target=_serve_calls, daemon=False,
-                                          args=(child_conn, self._conn, function, prepare))
+                                          args=(child_conn, self._conn, function, prepare, nice))
             self._child.start()
             child_conn.close()
             # before multiprocessing's exit joins the child (exitpriority >= 0 runs first)
@@ -90,13 +96,16 @@ def _name(function) -> str:
 _NO_MORE_CALLS = b"end"      # not a pickle
 
 
-def _serve_calls(conn, parent_conn, function, prepare) -> None:
-    """In the child of ``InChildProcess``: ``prepare()``, then a call of ``function`` with each
+def _serve_calls(conn, parent_conn, function, prepare, nice=0) -> None:
+    """In the child of ``InChildProcess``: ``os.nice(nice)``, ``prepare()``, then a call of ``function`` with each
     set of arguments received until ``_NO_MORE_CALLS``, answered with ``(True, [values])`` or
     ``(False, exception)`` of the first that failed, pickled (an exception that does not pickle
     goes as a RuntimeError of its text)."""
     parent_conn.close()     # so that the parent's end closing (it ended) reads here as EOF
     signal.signal(signal.SIGINT, signal.SIG_IGN)    # Ctrl-C is the parent's: it cancels this
+    if nice:
+        with contextlib.suppress(OSError):
+            os.nice(nice)
     if prepare is not None:
         with contextlib.suppress(Exception):
             prepare()       # an error here recurs in the call, which reports it
