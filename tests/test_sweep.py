@@ -5,7 +5,15 @@ import re
 import pytest
 
 from cosim.core.protocols import load_protocol
-from cosim.study.sweep import DONE_FILE, SeedListError, parse_seeds, run_sweep, seed_table, trial_dir
+from cosim.study.sweep import (
+    DONE_FILE,
+    LOCAL_CLUSTER_CONFIG,
+    SeedListError,
+    parse_seeds,
+    run_sweep,
+    seed_table,
+    trial_dir,
+)
 
 SHORT = dict(training_targets=1, training_presentation_s=2.0, center_out_repetitions=1,
              center_out_hold_s=0.5)
@@ -99,3 +107,23 @@ def test_workers_must_be_at_least_one(tmp_path):
     for workers in (0, -1):
         with pytest.raises(ValueError, match="workers must be an integer >= 1"):
             run_tasks([task], workers=workers, progress=False)
+
+
+def _worker_settings() -> dict:
+    import dask
+
+    return {key: dask.config.get(key) for key in LOCAL_CLUSTER_CONFIG}
+
+
+def test_the_local_cluster_runs_with_its_settings_and_leaves_the_callers(tmp_path):
+    """The workers of the local cluster have the dashboard's samplers slowed down (the profiler
+    off); the caller's Dask settings are as they were afterwards."""
+    import dask
+
+    from cosim.study.sweep import Task, run_tasks
+
+    before = {key: dask.config.get(key) for key in LOCAL_CLUSTER_CONFIG}
+    outcome = run_tasks([Task("settings", _worker_settings, (), tmp_path / "settings.json")],
+                        workers=1, progress=False)
+    assert outcome.results["settings"] == LOCAL_CLUSTER_CONFIG != before
+    assert {key: dask.config.get(key) for key in LOCAL_CLUSTER_CONFIG} == before

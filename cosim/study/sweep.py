@@ -18,6 +18,7 @@ Each call that finds earlier work reports it in one line on stderr: how many tas
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -174,22 +175,25 @@ def run_tasks(tasks, *, scheduler: str | None = None, workers: int = 2, progress
     if not todo:
         return outcome
 
+    import dask
     from dask.distributed import Client, LocalCluster, as_completed
 
-    if scheduler is None:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=":0")   # any free port: never 8787's clash
-        client = Client(cluster)
-    else:
-        cluster = None
-        client = Client(scheduler)
-    bar = None
-    try:
+    with contextlib.ExitStack() as cleanup:     # closed in reverse: client, cluster, settings
+        if scheduler is None:
+            cleanup.enter_context(dask.config.set(LOCAL_CLUSTER_CONFIG))  # the workers get it too
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0")   # any free port: never 8787's clash
+            cleanup.callback(cluster.close)
+            client = Client(cluster)
+        else:
+            client = Client(scheduler)
+        cleanup.callback(client.close)
         futures = {client.submit(task.function, *task.args, key=task.key, pure=False): task
                    for task in todo}
         if progress:
             from tqdm import tqdm
-            bar = tqdm(total=len(futures), desc=desc, unit="task", dynamic_ncols=True)
+            bar = cleanup.enter_context(tqdm(total=len(futures), desc=desc, unit="task",
+                                             dynamic_ncols=True))
         for future in as_completed(futures):
             task = futures[future]
             try:
@@ -200,18 +204,25 @@ def run_tasks(tasks, *, scheduler: str | None = None, workers: int = 2, progress
             else:
                 outcome.results[task.key] = result
                 outcome.ran.append(task.key)
-            if bar is not None:
+            if progress:
                 text = (f"{task.key} FAILED" if result is None
                         else describe(task, result) if describe is not None else task.key)
                 bar.set_postfix_str(text, refresh=False)
                 bar.update(1)
-    finally:
-        if bar is not None:
-            bar.close()
-        client.close()
-        if cluster is not None:
-            cluster.close()
     return outcome
+
+
+#: The Dask settings of the local cluster :func:`run_tasks` starts: its tasks are trials of
+#: seconds, one per single-threaded worker per core, so what feeds the dashboard runs rarely
+#: (every 1-2 s, not every 10-500 ms: the statistical profiler, off, sampled each worker's
+#: thread every 10 ms) and takes less of the cores the trials use. The work stealing that
+#: evens out tasks of unequal length stays on.
+LOCAL_CLUSTER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.admin.tick.interval": "1s",
+}
 
 
 def unpacked_unless_kept(protocol: Protocol, keep_run_files: bool) -> Protocol:
