@@ -127,3 +127,22 @@ def test_the_local_cluster_runs_with_its_settings_and_leaves_the_callers(tmp_pat
                         workers=1, progress=False)
     assert outcome.results["settings"] == LOCAL_CLUSTER_CONFIG != before
     assert {key: dask.config.get(key) for key in LOCAL_CLUSTER_CONFIG} == before
+
+
+def test_the_local_workers_log_no_heartbeat_errors_while_the_cluster_closes():
+    """dask/distributed#7105: a heartbeat meeting the closed scheduler logs an ERROR traceback
+    at the end of a sweep that succeeded; before closing, their heartbeat logger is silenced."""
+    import logging
+
+    from dask.distributed import Client, LocalCluster
+
+    from cosim.study.sweep import _quiet_closing_workers
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, \
+            Client(cluster) as client:
+        def level():
+            return logging.getLogger("distributed.worker").getEffectiveLevel()
+
+        assert list(client.run(level).values()) != [logging.CRITICAL]
+        _quiet_closing_workers(client)
+        assert list(client.run(level).values()) == [logging.CRITICAL]

@@ -188,6 +188,8 @@ def run_tasks(tasks, *, scheduler: str | None = None, workers: int = 2, progress
         else:
             client = Client(scheduler)
         cleanup.callback(client.close)
+        if scheduler is None:   # runs first: a heartbeat racing the close logs a traceback
+            cleanup.callback(_quiet_closing_workers, client)
         futures = {client.submit(task.function, *task.args, key=task.key, pure=False): task
                    for task in todo}
         if progress:
@@ -210,6 +212,20 @@ def run_tasks(tasks, *, scheduler: str | None = None, workers: int = 2, progress
                 bar.set_postfix_str(text, refresh=False)
                 bar.update(1)
     return outcome
+
+
+def _quiet_closing_workers(client) -> None:
+    """Before the local cluster closes: its workers' logger of heartbeats to CRITICAL, for a
+    heartbeat that meets the closed scheduler logs an ERROR with a traceback at the end of a
+    sweep that succeeded (dask/distributed#7105). Where a worker does not answer, nothing."""
+    with contextlib.suppress(Exception):
+        client.run(_silence_worker_log, on_error="ignore")
+
+
+def _silence_worker_log() -> None:
+    import logging
+
+    logging.getLogger("distributed.worker").setLevel(logging.CRITICAL)
 
 
 #: The Dask settings of the local cluster :func:`run_tasks` starts: its tasks are trials of
