@@ -225,6 +225,21 @@ def check_an_error_of_a_figure_drawn_beside_is_raised(tmp: Path) -> None:
     figures.update(drawn)
 
 
+def _fork_a_sleeper_then_die():
+    sleeper = InChildProcess(time.sleep)
+    sleeper.submit(6)
+    os._exit(3)
+
+
+def check_a_child_that_dies_is_seen_at_once_though_its_own_children_live_on(tmp: Path) -> None:
+    """A process the child forks (as make_figures(parallel=True) does) does not hold the
+    child's end of the pipe open: its death is seen at once, not when that process ends."""
+    started = time.monotonic()
+    with pytest.raises(RuntimeError, match="exit code 3"):
+        call(_fork_a_sleeper_then_die)
+    assert time.monotonic() - started < 4       # the sleeper lives 6 s
+
+
 def check_a_child_left_without_result_or_cancel_does_not_hold_up_the_exit(tmp: Path) -> None:
     """The child is not a daemon (it may fork children of its own); a parent that exits
     without result() or cancel() still exits at once, and the child with it."""

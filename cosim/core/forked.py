@@ -102,6 +102,9 @@ def _serve_calls(conn, parent_conn, function, prepare, nice=0) -> None:
     ``(False, exception)`` of the first that failed, pickled (an exception that does not pickle
     goes as a RuntimeError of its text)."""
     parent_conn.close()     # so that the parent's end closing (it ended) reads here as EOF
+    # a process this one forks (make_figures(parallel=True)) does not hold this end open: the
+    # parent sees this child's end as soon as it ends, not when the last of those does
+    multiprocessing.util.register_after_fork(conn, type(conn).close)
     signal.signal(signal.SIGINT, signal.SIG_IGN)    # Ctrl-C is the parent's: it cancels this
     if nice:
         with contextlib.suppress(OSError):
