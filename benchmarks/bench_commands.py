@@ -65,9 +65,10 @@ def summary(times: list[float]) -> str:
 
 
 def bench_run(args, scratch: Path) -> None:
-    times: dict[str, list[float]] = {name: [] for name in checkouts(args.baseline)}
+    timed = checkouts(args.baseline)
+    times: dict[str, list[float]] = {name: [] for name in timed}
     for _ in range(args.repeat):
-        for name, checkout in checkouts(args.baseline).items():
+        for name, checkout in timed.items():
             out = scratch / f"run_{name}"
             shutil.rmtree(out, ignore_errors=True)
             times[name].append(cosim(checkout, "run", "--config", "spinal", "--seed", "1",
@@ -79,9 +80,10 @@ def bench_run(args, scratch: Path) -> None:
 
 
 def bench_sweep(args, scratch: Path) -> None:
-    times = {(name, w): [] for name in checkouts(args.baseline) for w in (1, 2)}
+    timed = checkouts(args.baseline)
+    times = {(name, w): [] for name in timed for w in (1, 2)}
     for _ in range(args.rounds):
-        for name, checkout in checkouts(args.baseline).items():
+        for name, checkout in timed.items():
             for workers in (1, 2):
                 out = scratch / f"sweep_{name}_{workers}"
                 shutil.rmtree(out, ignore_errors=True)
@@ -89,7 +91,7 @@ def bench_sweep(args, scratch: Path) -> None:
                     checkout, "sweep", "--configs", "spinal", "--seeds", str(args.seeds),
                     "--workers", str(workers), "--no-run-files", "--no-figures", "--out", str(out),
                     "--no-progress"))
-    for name in checkouts(args.baseline):
+    for name in timed:
         one, two = times[name, 1], times[name, 2]
         print(f"cosim sweep, {args.seeds} seeds ({name}): 1 worker {summary(one)}; "
               f"2 workers {summary(two)}")
