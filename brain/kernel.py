@@ -98,6 +98,7 @@ class IntSeg(IntEnum):
     MON_DRIVES = 26       # per monitored row: 1 if that port also drives its unit
     DRIVE_SRC = 27        # per DRIVE_SYN entry: pre * 2L + L - delay (+ POS: first history read)
     MON_SRC = 28
+    SIG_UNITS = 29        # the sigmoid units, in unit order
 
 
 class FloatScalar(IntEnum):
@@ -161,6 +162,8 @@ class FloatSeg(IntEnum):
     TARGET = 40           # (substeps, U) scratch
     KICK = 41             # (substeps, U) scratch
     AFF_SUM = 42          # per IC post: sum |w| at its afferent port (kept by the IC update)
+    SIG_ARG = 43          # (sigmoid units, substeps) scratch: the arguments of eq:sig ...
+    SIG_VAL = 44          # ... and its values
 
 
 @njit(cache=True)
@@ -182,10 +185,121 @@ def _back_u(now, steps, ring_len):
     return r - ring_len if r >= ring_len else r
 
 
+# exp(x) as glibc (2.28 and later, x86-64 with FMA) computes it, bit for bit, in code that numba
+# inlines and vectorises: math.exp is a call per value through two wrappers, 4.6 ns with the
+# division of sigma(x), a fifth of the kernel (eq:sig runs for ~49 units x 16 substeps a block).
+# The algorithm is ARM's optimized-routines exp: x = k ln2/N + r with N = 128, so
+# exp(x) = 2^(k/N) e^r; 2^(j/N) (j = k mod N) from a table split into a double H_j and its
+# relative tail T_j; e^r - 1 ~ r + C2 r^2 + ... + C5 r^5 (minimax coefficients); the same fused
+# multiply-adds, in the same order, as that build. Outside 2^-54 <= |x| < 512 (underflow,
+# overflow, tiny arguments, NaN) math.exp takes over.
+_EXP_N = 128
+_EXP_INV_LN2_N = float.fromhex("0x1.71547652b82fep+7")       # N / ln 2
+_EXP_NEG_LN2_HI_N = float.fromhex("-0x1.62e42fefa0000p-8")   # -ln 2 / N, high part ...
+_EXP_NEG_LN2_LO_N = float.fromhex("-0x1.cf79abc9e3b3ap-47")  # ... and the rest
+_EXP_SHIFT = float.fromhex("0x1.8p52")                        # rounds k ln2/N to an integer k
+_EXP_C2 = float.fromhex("0x1.ffffffffffdbdp-2")
+_EXP_C3 = float.fromhex("0x1.555555555543cp-3")
+_EXP_C4 = float.fromhex("0x1.55555cf172b91p-5")
+_EXP_C5 = float.fromhex("0x1.1111167a4d017p-7")
+
+
+def _exp_table(n: int = _EXP_N, bits: int = 200):
+    """2^(j/n) = H_j (1 + T_j), j < n: (T_j as float64, bits(H_j) - j 2^52/n as uint64).
+
+    2^(j/n) in fixed point with ``bits`` fraction bits (2^(1/n) by repeated integer square roots,
+    then its powers, each product truncated: error < 2^-190); H_j and T_j correctly rounded."""
+    import numpy as np
+
+    root = 2 << bits
+    for _ in range(n.bit_length() - 1):   # n is a power of 2
+        root = math.isqrt(root << bits)
+    tails, scaled = np.empty(n), np.empty(n, np.uint64)
+    power = 1 << bits
+    for j in range(n):
+        high = math.ldexp(float(power), -bits)         # int -> float rounds correctly
+        numerator, denominator = high.as_integer_ratio()
+        exact_high = (numerator << bits) // denominator
+        tails[j] = (power - exact_high) / exact_high   # int / int rounds correctly
+        scaled[j] = (np.float64(high).view(np.uint64) - np.uint64((j << 52) // n))
+        power = (power * root) >> bits
+    return tails, scaled
+
+
+_EXP_TAIL, _EXP_SCALE_BITS = _exp_table()
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """a * b + c rounded once (llvm.fma: the instruction where the CPU has it)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+    return sig, codegen
+
+
+@intrinsic
+def _bits(typingctx, x):
+    """The IEEE-754 bits of a float64, as uint64."""
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.IntType(64))
+    return types.uint64(types.float64), codegen
+
+
+@intrinsic
+def _from_bits(typingctx, u):
+    """The float64 whose IEEE-754 bits are ``u``."""
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.DoubleType())
+    return types.float64(types.uint64), codegen
+
+
+@njit(cache=True)
+def _exp_outside(x):
+    """True where ``_exp_reduced`` does not apply: |x| < 2^-54, |x| >= 512, inf or NaN."""
+    return ((_bits(x) >> uint64(52)) & uint64(0x7FF)) - uint64(0x3C9) > uint64(0x3E)
+
+
+@njit(cache=True)
+def _exp_reduced(x):
+    """exp(x) for 2^-54 <= |x| < 512, without a branch (see _EXP_N)."""
+    kd = _fma(x, _EXP_INV_LN2_N, _EXP_SHIFT)
+    ki = _bits(kd)
+    kd -= _EXP_SHIFT
+    r = _fma(kd, _EXP_NEG_LN2_LO_N, _fma(kd, _EXP_NEG_LN2_HI_N, x))
+    j = ki & uint64(_EXP_N - 1)
+    scale = _from_bits(_EXP_SCALE_BITS[j] + (ki << uint64(45)))   # 2^(k/N) without T_j
+    r2 = r * r
+    tmp = _fma(r2 * r2, _fma(r, _EXP_C5, _EXP_C4), _fma(_fma(r, _EXP_C3, _EXP_C2), r2, r + _EXP_TAIL[j]))
+    return _fma(scale, tmp, scale)
+
+
+@njit(cache=True)
+def exp(x):
+    """e^x, bit for bit as glibc's exp on x86-64 with FMA (see _EXP_N)."""
+    return math.exp(x) if _exp_outside(x) else _exp_reduced(x)
+
+
 @njit(cache=True)
 def sigmoid(x):
     """sigma(x) = 1/(1 + exp(-x)): eq:sig with the sign the paper drops (notes §3.2)."""
-    return 1.0 / (1.0 + math.exp(-x))
+    return 1.0 / (1.0 + exp(-x))
+
+
+@njit(cache=True, error_model="numpy")   # no zero-divisor branch (1 + e^-x > 0): the loop vectorises
+def _sigmoid_all(x, out):
+    """``out[i] = sigmoid(x[i])`` for every i: one vectorised pass, then ``sigmoid`` where the
+    reduced exp does not apply."""
+    outside = uint64(0)
+    for i in range(x.size):
+        v = -x[i]
+        outside |= uint64(_exp_outside(v))
+        out[i] = 1.0 / (1.0 + _exp_reduced(v))
+    if outside:
+        for i in range(x.size):
+            if _exp_outside(-x[i]):
+                out[i] = sigmoid(x[i])
 
 
 @intrinsic
@@ -430,16 +544,7 @@ def _units(ints, floats, ih, fh, noise, k):
                     value = math.log(1.0 + max(0.0, d - e))                      # eq:log
                     last = d
                 tgt[j * n_units + u] = value
-        elif kind == Model.SIGMOID:
-            b, shift = beta[u], adapt_amp[u] * adapt[u]
-            last, value = math.nan, 0.0
-            for j in range(n_sub):
-                d = drv[row + j]
-                if d != last:  # most sigmoid units' input is constant over an interval
-                    value = sigmoid(b * (d - shift - e))                         # eq:unit, eq:sig
-                    last = d
-                tgt[j * n_units + u] = value
-        else:
+        elif kind != Model.SIGMOID:   # (sigmoid units: below, all at once)
             for j in range(n_sub):
                 tgt[j * n_units + u] = 0.0
         nr = noise_row[u]
@@ -447,6 +552,20 @@ def _units(ints, floats, ih, fh, noise, k):
         if amp != 0.0:  # the others' kicks are the 0.0 written above
             for j in range(n_sub):
                 kick[j * n_units + u] = amp * noise[nr, noise_base + j]
+    # eq:sig for every sigmoid unit and substep in one vectorised pass
+    sig_units = _seg(ints, ih, IntSeg.SIG_UNITS)
+    sig_arg = _seg(floats, fh, FloatSeg.SIG_ARG)
+    sig_val = _seg(floats, fh, FloatSeg.SIG_VAL)
+    for i in range(uint64(sig_units.size)):
+        u = uint64(sig_units[i])
+        b, shift, e = beta[u], adapt_amp[u] * adapt[u], eta[u]
+        for j in range(n_sub):
+            sig_arg[i * n_sub + j] = b * (drv[u * n_sub + j] - shift - e)          # eq:unit
+    _sigmoid_all(sig_arg, sig_val)
+    for i in range(uint64(sig_units.size)):
+        u = uint64(sig_units[i])
+        for j in range(n_sub):
+            tgt[j * n_units + u] = sig_val[i * n_sub + j]
     # Euler: x += dt/tau (target - x) + sigma dW (eq:langevin); dt/tau is 0 for ACT and sources
     for j in range(n_sub):
         off = j * n_units

@@ -162,6 +162,9 @@ class Network:
         fp.put(F.TARGET, np.zeros(tm.substeps * n_units))
         fp.put(F.KICK, np.zeros(tm.substeps * n_units))
         fp.put(F.AFF_SUM, np.zeros(n_units))
+        n_sig = int(np.count_nonzero(b.model == int(kernel.Model.SIGMOID)))
+        for seg in (F.SIG_ARG, F.SIG_VAL):
+            fp.put(seg, np.zeros(n_sig * tm.substeps))
         self._floats, self._fh = fp.pack()
         self._views()
         self._apply_settings()
@@ -287,6 +290,7 @@ class Network:
         ip.put(I.IC_ERR_ROW, ic_err_row)
         ip.put(I.AFF_UNITS, b.afferent_units)
         ip.put(I.ALPHA_UNITS, b.alpha_units)
+        ip.put(I.SIG_UNITS, np.flatnonzero(b.model == int(kernel.Model.SIGMOID)))
         self._ints, self._ih = ip.pack()
         self._ic_aff_port = ic_aff_port
         self._n_mon = len(mon_pairs)
