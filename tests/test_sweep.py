@@ -146,3 +146,50 @@ def test_the_local_workers_log_no_heartbeat_errors_while_the_cluster_closes():
         assert list(client.run(level).values()) != [logging.CRITICAL]
         _quiet_closing_workers(client)
         assert list(client.run(level).values()) == [logging.CRITICAL]
+
+
+def _worker_start() -> dict:
+    """What a local worker has before its task imports anything."""
+    import os
+    import sys
+
+    return {"numba_set_up": "numba.np.arraymath" in sys.modules,   # loaded by numba's first dispatch
+            "trial_imported": "cosim.core.experiment" in sys.modules,
+            "parent": os.getppid(), "marker": os.environ.get("COSIM_TEST_MARKER"),
+            "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"), "hash_seed": os.environ.get("PYTHONHASHSEED")}
+
+
+@pytest.mark.skipif("forkserver" not in __import__("multiprocessing").get_all_start_methods(),
+                    reason="no forkserver on this platform: the workers are spawned")
+def test_local_workers_are_forked_with_the_trials_modules_loaded_and_the_callers_environment(tmp_path, monkeypatch):
+    """The workers come from the forkserver (not this process), which imported the trial's modules
+    and set up numba before forking them; a variable the caller sets after the server started
+    still reaches them; BLAS threads and the hash seed are those Dask gives a spawned worker."""
+    import os
+
+    from cosim.study.sweep import Task, run_tasks, start_worker_forkserver
+
+    assert start_worker_forkserver() == "forkserver"
+    monkeypatch.setenv("COSIM_TEST_MARKER", "set after the server started")
+    tasks = [Task(f"start{k}", _worker_start, (), tmp_path / f"start{k}.json") for k in range(2)]
+    outcome = run_tasks(tasks, workers=2, progress=False)
+    for start in outcome.results.values():
+        assert start["numba_set_up"] and start["trial_imported"]
+        assert start["parent"] != os.getpid()
+        assert start["marker"] == "set after the server started"
+        assert start["blas_threads"] == os.environ.get("OPENBLAS_NUM_THREADS", "1")
+        assert start["hash_seed"] == os.environ.get("PYTHONHASHSEED", "6640")
+
+
+def test_local_workers_are_spawned_where_there_is_no_forkserver(tmp_path, monkeypatch):
+    """Without a forkserver (Windows) the workers are spawned by Dask, fresh interpreters that
+    import what their task needs."""
+    import multiprocessing
+
+    from cosim.study.sweep import Task, run_tasks, start_worker_forkserver
+
+    monkeypatch.setattr(multiprocessing, "get_all_start_methods", lambda: ["spawn"])
+    assert start_worker_forkserver() == "spawn"
+    outcome = run_tasks([Task("start", _worker_start, (), tmp_path / "start.json")], workers=1, progress=False)
+    assert not outcome.results["start"]["numba_set_up"]
+    assert not outcome.results["start"]["trial_imported"]

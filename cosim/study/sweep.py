@@ -175,14 +175,18 @@ def run_tasks(tasks, *, scheduler: str | None = None, workers: int = 2, progress
     if not todo:
         return outcome
 
+    if scheduler is None:   # first: the server imports the workers' modules while Dask is imported here
+        start_method = start_worker_forkserver()
     import dask
     from dask.distributed import Client, LocalCluster, as_completed
 
     with contextlib.ExitStack() as cleanup:     # closed in reverse: client, cluster, settings
         if scheduler is None:
-            cleanup.enter_context(dask.config.set(LOCAL_CLUSTER_CONFIG))  # the workers get it too
+            cleanup.enter_context(dask.config.set({**LOCAL_CLUSTER_CONFIG,   # the workers get it too
+                                                   "distributed.worker.multiprocessing-method": start_method}))
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=":0")   # any free port: never 8787's clash
+                                   dashboard_address=":0",   # any free port: never 8787's clash
+                                   env=dict(os.environ))     # a forked worker's is the server's
             cleanup.callback(cluster.close)
             client = Client(cluster)
         else:
@@ -239,6 +243,53 @@ LOCAL_CLUSTER_CONFIG = {
     "distributed.admin.system-monitor.interval": "2s",
     "distributed.admin.tick.interval": "1s",
 }
+
+
+#: The module the local workers' forkserver imports before forking any worker (``start_worker_forkserver``).
+WORKER_PRELOAD = "cosim.study.worker_preload"
+#: What Dask's nanny sets before it spawns a worker (the defaults of its
+#: ``distributed.nanny.pre-spawn-environ``: one thread for BLAS and OpenMP, whose libraries read it
+#: as they load, and glibc's trim threshold; and the hash seed it gives every worker), set for the
+#: forkserver, hence for every worker forked from it, where the environment does not set them.
+WORKER_ENVIRONMENT = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+                      "MALLOC_TRIM_THRESHOLD_": "65536", "PYTHONHASHSEED": "6640"}
+_forkserver_started = False
+
+
+def start_worker_forkserver() -> str:
+    """The start method for the local cluster's worker processes, the server started if need be.
+
+    Where the platform has one (Linux, macOS), a forkserver, started once per process: it imports
+    ``WORKER_PRELOAD`` (Dask's worker, the trial's modules, numba's compiler initialised: 0.8 s),
+    then forks every worker, which therefore starts with all of that done. Started here, it
+    imports on another core while this process imports Dask and starts the cluster; a worker
+    forked from it also exits without the interpreter's teardown. A 4-seed sweep takes 0.6 s less
+    on 1 worker and 0.8 s less on 2 (docs/paper.md). Elsewhere (Windows): "spawn", Dask's
+    default, each worker importing all of it itself.
+
+    The server's environment is ``os.environ`` as it was then, with ``WORKER_ENVIRONMENT``:
+    what the modules it imported read as they loaded (numba's cache folder, BLAS threads) stays
+    as it was for the life of this process. ``run_tasks`` gives each worker the caller's
+    environment of the moment on top (the nanny's ``env``).
+    """
+    global _forkserver_started
+    import multiprocessing
+
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return "spawn"
+    if not _forkserver_started:
+        from multiprocessing import forkserver
+
+        forkserver.set_forkserver_preload([WORKER_PRELOAD])
+        caller = dict(os.environ)
+        os.environ.update({k: v for k, v in WORKER_ENVIRONMENT.items() if k not in caller})
+        try:
+            forkserver.ensure_running()   # the server starts with this environment
+        finally:
+            os.environ.clear()
+            os.environ.update(caller)
+        _forkserver_started = True
+    return "forkserver"
 
 
 def unpacked_unless_kept(protocol: Protocol, keep_run_files: bool) -> Protocol:

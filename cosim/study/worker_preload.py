@@ -1,0 +1,13 @@
+"""Imported by the forkserver the local cluster's workers are forked from (``cosim.study.sweep.
+start_worker_forkserver``), once, before any worker exists: Dask's worker, the modules a trial
+runs, and numba's compiler initialised (its first dispatch, 0.3 s), so that every worker forked
+from it starts its first task with all of that done. Importing it anywhere else is harmless.
+"""
+import distributed  # noqa: F401  (the worker process's own modules)
+
+from brain import kernel
+
+from ..core import experiment, metrics, record  # noqa: F401  (a trial: brain, plant, loop, run file, summary)
+from . import sweep  # noqa: F401  (the tasks' functions)
+
+kernel.exp(0.0)   # the first call of a compiled function sets up numba's CPU target
