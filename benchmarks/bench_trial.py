@@ -177,8 +177,9 @@ def main() -> None:
           f"  {100 * rest / wall:5.1f} %")
     brain, plant_alone = split_of_the_compiled_loop(cfg, args.seed, 20000, parameters)
     compiled = timers["compiled loop"].seconds / exchanges
-    print(f"  compiled loop alone, in parts: brain kernel {1e6 * brain:.1f} us, plant (set, doStep, get, "
-          f"record) {1e6 * plant_alone:.1f} us, the rest of it {1e6 * (compiled - brain - plant_alone):.1f} us")
+    print(f"  its parts, each timed alone on inputs of its own: brain kernel {1e6 * brain:.1f} us, plant (set, "
+          f"doStep, get, record) {1e6 * plant_alone:.1f} us; together {1e6 * (brain + plant_alone):.1f} us, "
+          f"against {1e6 * compiled:.1f} us per exchange in the loop")
 
 
 if __name__ == "__main__":
