@@ -193,3 +193,21 @@ def test_local_workers_are_spawned_where_there_is_no_forkserver(tmp_path, monkey
     outcome = run_tasks([Task("start", _worker_start, (), tmp_path / "start.json")], workers=1, progress=False)
     assert not outcome.results["start"]["numba_set_up"]
     assert not outcome.results["start"]["trial_imported"]
+
+
+def _die() -> dict:
+    import os
+
+    os._exit(3)   # as a crashing FMU takes its worker down
+
+
+def test_a_task_whose_worker_dies_fails_alone_and_the_others_finish(tmp_path):
+    """A worker that dies (a crash in C) is replaced by its nanny (forked again, or spawned): the
+    task that killed it fails after Dask's retries, the others run to the end."""
+    from cosim.study.sweep import Task, run_tasks
+
+    tasks = [Task("dies", _die, (), tmp_path / "dies.json")]
+    tasks += [Task(f"start{k}", _worker_start, (), tmp_path / f"start{k}.json") for k in range(3)]
+    outcome = run_tasks(tasks, workers=2, progress=False)
+    assert list(outcome.failed) == ["dies"] and "KilledWorker" in outcome.failed["dies"]
+    assert sorted(outcome.ran) == ["start0", "start1", "start2"]
