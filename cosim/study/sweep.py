@@ -236,12 +236,16 @@ def _silence_worker_log() -> None:
 #: seconds, one per single-threaded worker per core, so what feeds the dashboard runs rarely
 #: (every 1-2 s, not every 10-500 ms: the statistical profiler, off, sampled each worker's
 #: thread every 10 ms) and takes less of the cores the trials use. The work stealing that
-#: evens out tasks of unequal length stays on.
+#: evens out tasks of unequal length stays on. A worker holds one task at a time (saturation 1,
+#: not 1.1, which queued a second one on it): a task that crashes its worker (a fault in an FMU)
+#: takes no other task down with it (Dask fails every task that was on a worker that died as
+#: often as ``allowed-failures`` permits).
 LOCAL_CLUSTER_CONFIG = {
     "distributed.worker.profile.enabled": False,
     "distributed.worker.memory.monitor-interval": "1s",
     "distributed.admin.system-monitor.interval": "2s",
     "distributed.admin.tick.interval": "1s",
+    "distributed.scheduler.worker-saturation": 1.0,
 }
 
 
