@@ -33,6 +33,14 @@ from cosim.paths import use_numba_cache  # standard library only: brain/ stays f
 # Compiled kernels are cached across processes in the user cache (an explicit NUMBA_CACHE_DIR wins).
 use_numba_cache()
 
+#: Compiled without numba's runtime (NRT): the kernel's functions take every array from their
+#: caller and make none, so nothing needs counting, and numba would otherwise count every view of
+#: the flat arrays (``_seg``), an atomic increment and decrement each, ~160 per interval: 11 % of
+#: the kernel. ``_nrt`` is numba's own switch for it (an underscored option; numba's maintainers
+#: give it as the way around refcount overhead, numba/numba#2345 and #2350);
+#: ``tests/test_kernel_exp.py`` checks that the compiled kernel counts nothing.
+NO_REFCOUNTS = {"_nrt": False}
+
 N_PORTS = 4
 
 
@@ -166,19 +174,19 @@ class FloatSeg(IntEnum):
     SIG_VAL = 44          # ... and its values
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always", **NO_REFCOUNTS)   # inlined: without NRT no call may return an array
 def _seg(a, header, k):
     return a[header[2 * k]: header[2 * k] + header[2 * k + 1]]
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNTS)
 def _back(now, steps, ring_len):
     """Ring slot ``steps`` intervals before slot ``now`` (0 <= steps < ring_len)."""
     r = now - steps
     return r + ring_len if r < 0 else r
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNTS)
 def _back_u(now, steps, ring_len):
     """``_back`` with unsigned slots (``now``, ``ring_len`` uint64; 0 <= steps < ring_len), no branch."""
     r = now + ring_len - uint64(steps)
@@ -255,13 +263,13 @@ def _from_bits(typingctx, u):
     return types.float64(types.uint64), codegen
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNTS)
 def _exp_outside(x):
     """True where ``_exp_reduced`` does not apply: |x| < 2^-54, |x| >= 512, inf or NaN."""
     return ((_bits(x) >> uint64(52)) & uint64(0x7FF)) - uint64(0x3C9) > uint64(0x3E)
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNTS)
 def _exp_reduced(x):
     """exp(x) for 2^-54 <= |x| < 512, without a branch (see _EXP_N)."""
     kd = _fma(x, _EXP_INV_LN2_N, _EXP_SHIFT)
@@ -275,19 +283,19 @@ def _exp_reduced(x):
     return _fma(scale, tmp, scale)
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNTS)
 def exp(x):
     """e^x, bit for bit as glibc's exp on x86-64 with FMA (see _EXP_N)."""
     return math.exp(x) if _exp_outside(x) else _exp_reduced(x)
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNTS)
 def sigmoid(x):
     """sigma(x) = 1/(1 + exp(-x)): eq:sig with the sign the paper drops (notes §3.2)."""
     return 1.0 / (1.0 + exp(-x))
 
 
-@njit(cache=True, error_model="numpy")   # no zero-divisor branch (1 + e^-x > 0): the loop vectorises
+@njit(cache=True, error_model="numpy", **NO_REFCOUNTS)   # no zero-divisor branch (1 + e^-x > 0): the loop vectorises
 def _sigmoid_all(x, out):
     """``out[i] = sigmoid(x[i])`` for every i: one vectorised pass, then ``sigmoid`` where the
     reduced exp does not apply."""
@@ -398,7 +406,7 @@ def _sum_rows8(typingctx, out, hist, syn, src, dst, w, n, upos):
     return sig, codegen
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNTS)
 def step_block(ints, floats, ih, fh, noise, afferents):
     """One block as the master runs it: keep ``afferents`` (the plant's sample at the block's
     start, in the slot of this block) and advance (``run_block``). ``alpha_out`` then holds the
@@ -413,7 +421,7 @@ def step_block(ints, floats, ih, fh, noise, afferents):
     run_block(ints, floats, ih, fh, noise)
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNTS)
 def run_block(ints, floats, ih, fh, noise):
     """Advance the network by one block; ``noise`` is (noisy units, block substeps) N(0, 1)."""
     si = _seg(ints, ih, IntSeg.SCALARS)
@@ -439,7 +447,7 @@ def run_block(ints, floats, ih, fh, noise):
         alpha_out[i] = hist[alpha_units[i] * 2 * hist_len + p_out]
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNTS)
 def _inputs(ints, floats, ih, fh, k):
     """Driving and monitored input sums of interval ``k`` of the block, every substep."""
     si = _seg(ints, ih, IntSeg.SCALARS)
@@ -502,7 +510,7 @@ def _inputs(ints, floats, ih, fh, k):
                 drv[d0 + j] += mon[m0 + j]
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNTS)
 def _units(ints, floats, ih, fh, noise, k):
     """Forward Euler (eq:unit, eq:log, eq:langevin, ACT) over the substeps of interval k.
 
@@ -592,7 +600,7 @@ def _units(ints, floats, ih, fh, noise, k):
             hist[base + p + hist_len] = x
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNTS)
 def _act_substeps(ints, floats, ih, fh, u, out):
     """ACT (eq:act1, eq:act2): integrates the S_PA error (port 0), reset by CHG (port 1).
 
@@ -630,7 +638,7 @@ def _act_substeps(ints, floats, ih, fh, u, out):
     return x
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNTS)
 def _update_filters(ints, floats, ih, fh):
     """Low-pass filters (exact exponential updates), their histories and I_adapt.
 
@@ -685,7 +693,7 @@ def _update_filters(ints, floats, ih, fh):
                 adapt[u] *= slow_prop[u]                         # eq:decay (exact update)
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNTS)
 def _update_synapses(ints, floats, ih, fh):
     """One update of every plastic synapse, all from the same (pre-update) weight sums.
 

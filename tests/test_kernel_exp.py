@@ -1,4 +1,5 @@
-"""The kernel's own exp (brain.kernel.exp) and the vectorised sigmoid built on it.
+"""The kernel's own exp (brain.kernel.exp) and the vectorised sigmoid built on it; and its compiled
+code without reference counting.
 
 Three properties: the table is 2^(j/N) to far more than double precision; every result is within
 the algorithm's 0.51 ulp of the exact value (Decimal at 50 digits); and where the platform's exp is
@@ -123,3 +124,35 @@ def test_sigmoid_is_one_over_one_plus_exp():
     with np.errstate(over="ignore"):
         expected = 1.0 / (1.0 + _exp_each(-x))
     assert _same_bits(_sigmoid_each(x), expected).all()
+
+
+def test_the_compiled_kernel_counts_no_references(tmp_path):
+    """The kernel runs without numba's runtime (``kernel.NO_REFCOUNTS``): its compiled code has no
+    reference-count call left (each view of the flat arrays otherwise costs an atomic increment
+    and decrement: 11 % of the kernel). Compiled afresh in a process with an empty cache, whose
+    functions then hold their LLVM code (loaded from a cache, they hold none)."""
+    import os
+    import subprocess
+    import sys
+
+    script = """
+import re, sys
+import numpy as np
+from brain import Network, kernel, load_config
+net = Network(load_config("spinal"), seed=1)
+noise, first, _ = net.noise_blocks()
+kernel.step_block(*net.kernel_arrays(), noise[first], np.zeros(18))
+for function in (kernel.step_block, kernel.run_block, kernel._inputs, kernel._units,
+                 kernel._update_filters, kernel._update_synapses, kernel._act_substeps):
+    for signature in function.signatures:
+        code = function.inspect_llvm(signature)
+        assert "define" in code, function.__name__
+        calls = re.findall(r"call \\w+ @NRT_(?:incref|decref)", code)
+        print(function.__name__, len(calls))
+net.close()
+"""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    counts = dict(line.split() for line in done.stdout.split("\n") if line)
+    assert len(counts) == 7 and set(counts.values()) == {"0"}, counts
