@@ -211,3 +211,21 @@ def test_a_task_whose_worker_dies_fails_alone_and_the_others_finish(tmp_path):
     outcome = run_tasks(tasks, workers=2, progress=False)
     assert list(outcome.failed) == ["dies"] and "KilledWorker" in outcome.failed["dies"]
     assert sorted(outcome.ran) == ["start0", "start1", "start2"]
+
+
+def _sleep(seconds: float) -> dict:
+    import time
+
+    time.sleep(seconds)
+    return {"slept": seconds}
+
+
+def test_results_come_in_the_order_of_the_tasks_not_the_order_they_finished_in(tmp_path):
+    """The first task finishes last; the results, the tasks run and the failures still follow the
+    task list (a report made of them reads the same every time)."""
+    from cosim.study.sweep import Task, run_tasks
+
+    tasks = [Task(f"t{k}", _sleep, (seconds,), tmp_path / f"t{k}.json")
+             for k, seconds in enumerate([1.0, 0.0, 0.0])]
+    outcome = run_tasks(tasks, workers=2, progress=False)
+    assert list(outcome.results) == ["t0", "t1", "t2"] == outcome.ran

@@ -110,7 +110,8 @@ class Task:
 class TaskRun:
     """What :func:`run_tasks` did: every finished task's result (done file or return value)
     by key, which keys ran now and which were skipped as finished, which of those to run were
-    redone (their folder existed without a done file) or new, and the errors of failed ones."""
+    redone (their folder existed without a done file) or new, and the errors of failed ones;
+    results, ``ran`` and ``failed`` in the order of the tasks, not the order they finished in."""
     results: dict = field(default_factory=dict)
     ran: list = field(default_factory=list)
     skipped: list = field(default_factory=list)
@@ -215,6 +216,11 @@ def run_tasks(tasks, *, scheduler: str | None = None, workers: int = 2, progress
                         else describe(task, result) if describe is not None else task.key)
                 bar.set_postfix_str(text, refresh=False)
                 bar.update(1)
+    # in the tasks' order, not the order they finished in: what is made of them is the same every time
+    order = {task.key: i for i, task in enumerate(tasks)}
+    outcome.results = dict(sorted(outcome.results.items(), key=lambda item: order[item[0]]))
+    outcome.failed = dict(sorted(outcome.failed.items(), key=lambda item: order[item[0]]))
+    outcome.ran.sort(key=order.__getitem__)
     return outcome
 
 
