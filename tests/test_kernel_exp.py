@@ -27,19 +27,20 @@ EDGES = np.array([0.0, -0.0, 5e-324, -5e-324, 1e-300, -1e-300, 2.0 ** -54, -(2.0
 
 
 @njit
+def _each(function, x):
+    """``function`` (a compiled scalar function) of every element of ``x``."""
+    out = np.empty_like(x)
+    for i in range(x.size):
+        out[i] = function(x[i])
+    return out
+
+
 def _exp_each(x):
-    out = np.empty_like(x)
-    for i in range(x.size):
-        out[i] = kernel.exp(x[i])
-    return out
+    return _each(kernel.exp, x)
 
 
-@njit
 def _sigmoid_each(x):
-    out = np.empty_like(x)
-    for i in range(x.size):
-        out[i] = kernel.sigmoid(x[i])
-    return out
+    return _each(kernel.sigmoid, x)
 
 
 def _samples(n: int, seed: int) -> np.ndarray:
