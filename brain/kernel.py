@@ -17,7 +17,9 @@ Hot loops index with unsigned integers: numba then skips negative-index wraparou
 input sums (most of step 1) run in an llvmlite intrinsic (``_sum_rows8``) that keeps a row's
 eight substep sums in vector registers: the same IEEE operations in the same order, so the
 results are bit for bit those of the plain loop (still used when the substeps per interval are
-not a multiple of 8).
+not a multiple of 8). eq:sig's exp is the kernel's own (``exp``: glibc's algorithm, bit for bit,
+which numba inlines and vectorises: ``_sigmoid_all``), and the kernel is compiled without
+numba's reference counting (``NO_REFCOUNTS``).
 """
 from __future__ import annotations
 

@@ -187,7 +187,7 @@ def run_tasks(tasks, *, scheduler: str | None = None, workers: int = 2, progress
                                                    "distributed.worker.multiprocessing-method": start_method}))
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                    dashboard_address=":0",   # any free port: never 8787's clash
-                                   env=dict(os.environ))     # a forked worker's is the server's
+                                   env=dict(os.environ))     # now's (a forked one has the server's)
             cleanup.callback(cluster.close)
             client = Client(cluster)
         else:
