@@ -162,7 +162,7 @@ class Network:
         fp.put(F.TARGET, np.zeros(tm.substeps * n_units))
         fp.put(F.KICK, np.zeros(tm.substeps * n_units))
         fp.put(F.AFF_SUM, np.zeros(n_units))
-        n_sig = int(np.count_nonzero(b.model == int(kernel.Model.SIGMOID)))
+        n_sig = int(self._ih[2 * I.SIG_UNITS + 1])    # the sigmoid units _pack_ints listed
         for seg in (F.SIG_ARG, F.SIG_VAL):
             fp.put(seg, np.zeros(n_sig * tm.substeps))
         self._floats, self._fh = fp.pack()
