@@ -183,6 +183,18 @@ ARM26_SEGMENTS = dict(L_upper=0.309, L_fore=0.333, m_upper=1.82, m_fore=1.43, co
 ARM26_JOINT_LIMITS = dict(q_shoulder_min=-math.pi / 2, q_shoulder_max=math.radians(135.0),
                           q_elbow_min=0.0, q_elbow_max=math.radians(155.0))
 
+#: Passive joint impedance of arm26, which MotorNet's arm does not have (``passive_joints`` false
+#: turns it off; docs/plant_swap.md, "Passive joints", has the measurements behind the values):
+#: viscous friction 3 N m s/rad per joint, the paper's "moderate viscous friction" of arm6 (the plant
+#: the brain was tuned on; about ten times human passive viscosity, 0.2-1 N m s/rad in Katayama &
+#: Kawato 1993 and MyoSuite), and a spring of 0.5 N m/rad per joint about MotorNet's reference pose
+#: (0, pi/2), enough to outweigh the elbow's negative muscle stiffness under co-contraction (-0.12
+#: to -0.28 N m/rad) and below relaxed human values (about 1-4 N m/rad, Katayama & Kawato 1993),
+#: which fight the far training targets.
+ARM26_PASSIVE_JOINTS = dict(passive_stiffness_shoulder=0.5, passive_stiffness_elbow=0.5,
+                            passive_rest_shoulder=0.0, passive_rest_elbow=math.pi / 2,
+                            friction_shoulder=3.0, friction_elbow=3.0)
+
 
 def arm26_musculotendon_length(muscle: Arm26Muscle, q_shoulder: float, q_elbow: float) -> float:
     """l_MT(q) of [MN-E]'s polynomial (see :class:`Arm26Muscle`)."""
@@ -201,10 +213,22 @@ def _arm26_arm_parameters() -> list[Variable]:
                     "Upper-arm mass m1 ([MN-E]); its inertia m1 k1^2 scales with it", "positive", True),
         _real_param("m_fore", seg["m_fore"], "kg",
                     "Forearm mass m2 ([MN-E]); its inertia m2 k2^2 scales with it", "positive", True),
-        _real_param("friction_shoulder", 0.0, "N.m.s/rad",
-                    "Viscous friction mu1 at the shoulder ([MN-E]: no joint damping)", "nonnegative"),
-        _real_param("friction_elbow", 0.0, "N.m.s/rad",
-                    "Viscous friction mu2 at the elbow ([MN-E]: no joint damping)", "nonnegative"),
+        _real_param("friction_shoulder", ARM26_PASSIVE_JOINTS["friction_shoulder"], "N.m.s/rad",
+                    "Viscous friction mu1 at the shoulder when passive_joints is true (arm6's; [MN-E] has none)",
+                    "nonnegative"),
+        _real_param("friction_elbow", ARM26_PASSIVE_JOINTS["friction_elbow"], "N.m.s/rad",
+                    "Viscous friction mu2 at the elbow when passive_joints is true (arm6's; [MN-E] has none)",
+                    "nonnegative"),
+        _real_param("passive_stiffness_shoulder", ARM26_PASSIVE_JOINTS["passive_stiffness_shoulder"], "N.m/rad",
+                    "Passive joint stiffness K1 at the shoulder: tau1 -= K1 (q1 - passive_rest_shoulder) "
+                    "(when passive_joints is true; docs/plant_swap.md)", "nonnegative", True),
+        _real_param("passive_stiffness_elbow", ARM26_PASSIVE_JOINTS["passive_stiffness_elbow"], "N.m/rad",
+                    "Passive joint stiffness K2 at the elbow: tau2 -= K2 (q2 - passive_rest_elbow) "
+                    "(when passive_joints is true; docs/plant_swap.md)", "nonnegative", True),
+        _real_param("passive_rest_shoulder", ARM26_PASSIVE_JOINTS["passive_rest_shoulder"], "rad",
+                    "Shoulder angle at which the passive joint torque is zero", "none", True),
+        _real_param("passive_rest_elbow", ARM26_PASSIVE_JOINTS["passive_rest_elbow"], "rad",
+                    "Elbow angle at which the passive joint torque is zero", "none", True),
         _real_param("q_shoulder_min", lim["q_shoulder_min"], "rad",
                     "Shoulder joint limit s_min (-90 deg: [MN-E]'s former limit; its current 0 excludes the "
                     "protocol's workspace)"),
@@ -514,6 +538,10 @@ def _build_table(muscle_model: str = "viscoelastic") -> list[Variable]:
                  "Let muscle tensions act on the arm (false: the muscles are computed but exert no torque)",
                  None, True),
     ]
+    if hill:
+        v.append(Variable("passive_joints", "Boolean", "parameter",
+                          "Passive joint impedance on: the springs passive_stiffness_* and the friction "
+                          "friction_* (false: none, MotorNet's arm; docs/plant_swap.md)", None, True))
     rest = "Fibre rest length l0 (reference pose q = (0, pi/2)), the bag fibres' reference" if hill else \
         "Rest length l0 (reference pose q = (0, pi/2))"
     v += _per_muscle("rest_length", rest, type="Real", causality="calculatedParameter", unit="m")
@@ -657,6 +685,7 @@ _UNITS = {
     "N/m": dict(kg=1, s=-2),
     "N.s/m": dict(kg=1, s=-1),
     "N.m.s/rad": dict(kg=1, m=2, s=-1, rad=-1),
+    "N.m/rad": dict(kg=1, m=2, s=-2, rad=-1),
     "s/rad": dict(s=1, rad=-1),
     "1/m": dict(m=-1),
     "1/s": dict(s=-1),

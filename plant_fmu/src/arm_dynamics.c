@@ -2,7 +2,7 @@
  *   M(q) qdd + C(q, qd) = tau - mu qd,  C1 = -h (2 qd1 qd2 + qd2^2),  C2 = h qd1^2,
  * with M(q2) and h(q2) from the plant model (arm6_mass_matrix: uniform rods for arm6, rigid bodies
  * with centres of mass for arm26), plus the repulsive joint-limit torques and viscosity of the
- * original's "bouncy" arm.
+ * original's "bouncy" arm, and the plant model's passive joint impedance (arm6_passive_joint_impedance).
  */
 #include <math.h>
 
@@ -30,11 +30,15 @@ void arm6_joint_limits(const Arm6Model *m, double q1, double q2, double tau_limi
 void arm6_accelerations(const Arm6Model *m, double q1, double q2, double qd1, double qd2,
                         const double tau[2], double qdd[2]) {
     double M11, M12, M22, h;
-    double mu1 = m->real[ARM6_VR_FRICTION_SHOULDER];
-    double mu2 = m->real[ARM6_VR_FRICTION_ELBOW];
-    double tau1 = tau[0];
-    double tau2 = tau[1];
+    double passive[2] = {tau[0], tau[1]};
+    double mu[2];
+    double mu1, mu2, tau1, tau2;
     double r1, r2, det;
+    arm6_passive_joint_impedance(m, q1, q2, passive, mu);
+    tau1 = passive[0];
+    tau2 = passive[1];
+    mu1 = mu[0];
+    mu2 = mu[1];
     arm6_mass_matrix(m, q2, &M11, &M12, &M22, &h);
     if (m->boolean[ARM6_VR_JOINT_LIMITS]) {
         double tau_limit[2], mu_limit[2];

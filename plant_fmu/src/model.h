@@ -89,6 +89,10 @@ void arm6_prepare_geometry(Arm6Model *m);
 void arm6_kinematics(const Arm6Model *m, double q1, double q2, double qd1, double qd2, Arm6Kinematics *k);
 /* Mass matrix M(q2) = [[M11, M12], [M12, M22]] and Coriolis factor h of arm_dynamics.c. */
 void arm6_mass_matrix(const Arm6Model *m, double q2, double *M11, double *M12, double *M22, double *h);
+/* The joints' passive impedance at (q1, q2): adds the elastic torque to tau and sets the viscous
+ * friction mu of each joint (arm6: friction_* and no spring; arm26: a linear spring about each
+ * joint's rest angle and friction_*, both off when passive_joints is false, MotorNet's arm). */
+void arm6_passive_joint_impedance(const Arm6Model *m, double q1, double q2, double tau[2], double mu[2]);
 /* Muscle i's own state (x[ARM6_X_MUSCLE + i]): its initial value, its time derivative, and the
  * tension it gives at kinematics k. */
 double arm6_muscle_initial_state(const Arm6Model *m, int i);

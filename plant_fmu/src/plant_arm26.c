@@ -62,6 +62,21 @@ void arm6_mass_matrix(const Arm6Model *m, double q2, double *M11, double *M12, d
     *h = coupling * sin(q2);
 }
 
+/* Passive joint impedance (variables.py, ARM26_PASSIVE_JOINTS), which MotorNet's arm leaves out:
+ * tau_j -= K_j (q_j - q_rest_j) and viscous friction mu_j; none when passive_joints is false. */
+void arm6_passive_joint_impedance(const Arm6Model *m, double q1, double q2, double tau[2], double mu[2]) {
+    const double *r = m->real;
+    if (!m->boolean[ARM6_VR_PASSIVE_JOINTS]) {
+        mu[0] = 0.0;
+        mu[1] = 0.0;
+        return;
+    }
+    tau[0] -= r[ARM6_VR_PASSIVE_STIFFNESS_SHOULDER] * (q1 - r[ARM6_VR_PASSIVE_REST_SHOULDER]);
+    tau[1] -= r[ARM6_VR_PASSIVE_STIFFNESS_ELBOW] * (q2 - r[ARM6_VR_PASSIVE_REST_ELBOW]);
+    mu[0] = r[ARM6_VR_FRICTION_SHOULDER];
+    mu[1] = r[ARM6_VR_FRICTION_ELBOW];
+}
+
 /* The muscle state is the activation, 0 at the start (a relaxed arm). */
 double arm6_muscle_initial_state(const Arm6Model *m, int i) {
     (void)m;

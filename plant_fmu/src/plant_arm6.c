@@ -47,6 +47,15 @@ void arm6_mass_matrix(const Arm6Model *m, double q2, double *M11, double *M12, d
     *h = 0.5 * m2 * L1 * L2 * sin(q2);
 }
 
+/* arm6's joints have viscous friction and no spring: the muscles' parallel springs K_PE give its stiffness. */
+void arm6_passive_joint_impedance(const Arm6Model *m, double q1, double q2, double tau[2], double mu[2]) {
+    (void)q1;
+    (void)q2;
+    (void)tau;
+    mu[0] = m->real[ARM6_VR_FRICTION_SHOULDER];
+    mu[1] = m->real[ARM6_VR_FRICTION_ELBOW];
+}
+
 /* The muscle state is the extrafusal tension T, 0 at the start (model-notes 1.1). */
 double arm6_muscle_initial_state(const Arm6Model *m, int i) {
     (void)m;
