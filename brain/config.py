@@ -311,8 +311,10 @@ def parse_config(text: str, path) -> BrainConfig:
     if "base" in data:
         return merge_overlay(data, path)
     plant = _validate_plant_table(data.pop("plant", {}), str(path))
+    motor = _validate_motor_table(data.pop("motor", {}), str(path))
     values = _validate_table(data, SCHEMA, str(path), prefix="")
     values["plant"] = plant
+    values["motor"] = motor
     _check_timing(values, str(path))
     return BrainConfig(name=values["name"], number=values["number"], path=path,
                        source_text=text, values=values)
@@ -354,7 +356,7 @@ def merge_overlay(data: dict, path: Path) -> BrainConfig:
     overrides = []
     marker = f"   # <- {path.parent.name}/{path.name}"
     for key, value in data.items():
-        expected = SCHEMA.get(key, {} if key == "plant" else None)
+        expected = SCHEMA.get(key, {} if key in ("plant", "motor") else None)
         if isinstance(value, dict):
             if not isinstance(expected, dict):
                 raise ConfigError("unknown table" if expected is None else "expected a value, "
@@ -427,6 +429,27 @@ def _validate_plant_table(table, file: str) -> dict:
             raise ConfigError("expected a finite number or a boolean", file=file,
                               key=f"plant.{name}", value=value)
     return out
+
+
+def _validate_motor_table(table, file: str) -> dict:
+    """The optional ``[motor]`` table: ``alpha_scale``, one positive factor per motoneuron α by
+    which the co-simulation master multiplies the motor command before the plant (through the port
+    map's input scale, so it works on every plant), e.g. configuration 4's own muscle gains relative
+    to the other configurations' (notes §2.1). The brain never reads it."""
+    if not isinstance(table, dict):
+        raise ConfigError("expected a table", file=file, key="motor", value=table)
+    for name in table:
+        if name != "alpha_scale":
+            raise ConfigError("unknown key (the [motor] table takes alpha_scale)", file=file, key=f"motor.{name}")
+    if "alpha_scale" not in table:
+        return {}
+    scale = table["alpha_scale"]
+    if not (isinstance(scale, list) and len(scale) == 6
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0
+                    for v in scale)):
+        raise ConfigError("expected a list of 6 finite numbers > 0, one per motoneuron", file=file,
+                          key="motor.alpha_scale", value=scale)
+    return {"alpha_scale": [float(v) for v in scale]}
 
 
 def _validate_table(data: dict, schema: dict, file: str, prefix: str) -> dict:

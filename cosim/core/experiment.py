@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 import platform
+import sys
 import time
 from functools import partial
 from importlib import metadata
@@ -23,6 +24,7 @@ import numpy as np
 from brain import Network, load_config
 from brain.config import with_overrides
 
+from .calibration import auto_calibrated
 from .checkpoint import (
     CHECKPOINT_FILE,
     ResultsFolderError,
@@ -35,9 +37,14 @@ from .checkpoint import (
 from .forked import InChildProcess
 from .loop import ClosedLoop, exchange_hold_compensation
 from .plant import Plant, rest_afferents
+from .portmap import config_port_map, port_map_toml
 from .protocols import DEFAULT_STAGES, Protocol, build_schedule, check_stages, load_protocol
 
 START_POSE = (0.0, math.pi / 2)
+
+
+def _stderr_line(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
 
 
 def package_versions() -> dict[str, str]:
@@ -194,6 +201,11 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
     # the configuration's own plant parameters (e.g. configuration 4's muscle gains), then the caller's
     plant_parameters = {**cfg.values.get("plant", {}), **(plant_parameters or {})}
     protocol = protocol or load_protocol()
+    # a plant whose map carries no calibration for it gets its calibrated map (cached; the reference
+    # plant arm6 never needs one): cosim.core.calibration
+    port_map = auto_calibrated(plant_path, port_map, plant_parameters, protocol,
+                               report=_stderr_line if progress else None)
+    port_map = config_port_map(cfg, port_map, plant_path)
     out_dir = Path(out_dir) if out_dir is not None else default_out_dir(cfg.name, seed)
     out_dir = prepare_results_folder(out_dir, resume=resume, overwrite=overwrite)
     created = not out_dir.exists()
@@ -250,8 +262,9 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
             "protocol": {k: v for k, v in protocol.__dict__.items() if k != "source"},
             "fmu": str(fmu_path),
             "port_map": plant.port_map.source,
+            "port_map_toml": port_map_toml(plant.port_map),
             "link_lengths": plant.link_lengths,
-            "plant_parameters": plant_parameters or {},
+            "plant_parameters": plant.parameters,
             "versions": package_versions(),
             "geometry": plant.geometry(),
             "block_dt": net.block_dt,
@@ -263,7 +276,7 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
             "config": cfg.name, "config_toml": cfg.source_text, "seed": seed,
             "ablate": sorted(ablate), "protocol": meta["protocol"],
             "plant": str(Path(fmu_path).resolve()), "plant_guid": plant.model_description.guid,
-            "port_map": str(plant.port_map.source), "plant_parameters": plant_parameters,
+            "port_map": str(plant.port_map.source), "plant_parameters": plant.parameters,
             "gain": gain_identity(gain_record), "stages": list(stages)})
         checkpoint = _checkpoint_to_resume(out_dir, plant, identity) if resume else None
         loop = ClosedLoop(plant, net)

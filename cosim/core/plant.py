@@ -35,6 +35,7 @@ from fmpy.fmi2 import (
 
 from plant_fmu.build import built_variant, ensure_fmu
 
+from .plant_parameters import check_parameters
 from .portmap import (  # noqa: F401 - the names are part of this module's API
     AFFERENT_NAMES,
     DRAWING_NAMES,
@@ -208,7 +209,7 @@ class Plant:
     # slots keep attribute access on the hot path specialised (an instance dict of this many keys
     # is no longer key-shared and every lookup gets slower)
     __slots__ = (
-        "fmu_path", "report", "port_map", "capabilities", "model_description", "link_lengths",
+        "fmu_path", "report", "port_map", "capabilities", "model_description", "link_lengths", "parameters",
         "_closed", "_states", "_variables", "_fixed_step", "_messages", "_fmu", "_logger", "_callbacks",
         "_dll", "_c", "_get_real", "_time",
         "_input_channel", "_inputs",
@@ -222,7 +223,7 @@ class Plant:
                  parameters: Mapping[str, float | bool | int] | None = None, instance_name: str = "arm"):
         self._closed = True
         self._states: list[PlantState] = []
-        self.fmu_path = _resolve_fmu_path(fmu_path)
+        self.fmu_path = resolve_fmu_path(fmu_path)
         if not self.fmu_path.is_file():
             raise PlantError(f"no FMU at {self.fmu_path}; build it with `cosim build-fmu` or check the path")
         unzip_dir, description = _extracted(self.fmu_path)
@@ -233,6 +234,9 @@ class Plant:
         self.port_map: PortMap = self.report.port_map
         self.capabilities: PlantCapabilities = self.report.capabilities
         self.model_description = description
+        # the map's [parameters] under the caller's, each checked against the FMU (one-line errors)
+        self.parameters: dict[str, float | bool | int] = check_parameters(
+            {**dict(self.port_map.parameters), **dict(parameters or {})}, description, self.fmu_path)
         self._variables = {v.name: v for v in description.modelVariables}
         self._fixed_step = None if self.capabilities.variable_step_size else math.nan
         self._messages: deque[str] = deque(maxlen=20)
@@ -255,7 +259,7 @@ class Plant:
             self._build_channels()
             self._time = 0.0
             self._check(self._dll.fmi2SetupExperiment(self._c, 0, 0.0, 0.0, 0, 0.0), "fmi2SetupExperiment")
-            values = dict(parameters or {})
+            values = dict(self.parameters)
             if start_pose is not None:
                 if self.port_map.start_pose is None:
                     raise PlantError(f"cannot start {self.fmu_path} at a pose: its port map "
@@ -632,7 +636,7 @@ def rest_afferents(pose: tuple[float, float], fmu_path: str | Path | None = None
 _WARNED: set[int] = set()  # ids of the (cached) reports whose warnings were emitted
 
 
-def _resolve_fmu_path(fmu_path: str | Path | None) -> Path:
+def resolve_fmu_path(fmu_path: str | Path | None) -> Path:
     """The FMU file; our own plants (``models/arm6.fmu``, ``models/arm6_alt.fmu``) are built first
     when missing or stale."""
     if fmu_path is None:

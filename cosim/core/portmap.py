@@ -60,6 +60,10 @@ _SECTIONS: dict[str, tuple[dict[str, int], tuple[str, ...]]] = {
     "geometry": ({"link_lengths": 2, "start_pose": 2}, ()),
 }
 _TOP_LEVEL_KEYS = ("format", "description")
+# tables that are not signal sections: FMU parameters the map sets, and what `cosim calibrate` chose
+_PARAMETERS = "parameters"
+_CALIBRATION = "calibration"
+_CALIBRATION_KEYS = ("version", "fmu_sha256", "plant_parameters", "key")
 _ENTRY_KEYS = ("variable", "variables", "scale", "offset")
 
 
@@ -142,6 +146,10 @@ class PortMap:
     drawing: tuple[Signal, ...] = ()
     link_lengths: tuple[Signal, Signal] | None = None
     start_pose: tuple[Signal, Signal] | None = None
+    #: ``[parameters]``: FMU parameters set before initialisation, under the caller's (name, value)
+    parameters: tuple[tuple[str, float | bool | int], ...] = ()
+    #: ``[calibration]``: what ``cosim calibrate`` wrote (``cosim.core.calibration``); empty if none
+    calibration: tuple[tuple[str, object], ...] = ()
 
     def signals(self) -> Iterable[tuple[str, Signal]]:
         """Every mapped signal with its role (section name)."""
@@ -223,11 +231,13 @@ def _signal_names(section: str, key: str, count: int) -> list[str]:
 def parse_port_map(data: dict, source: str = "<port map>") -> tuple[PortMap | None, list[Problem]]:
     """A port map from its TOML table, or None, and every structural problem found."""
     problems: list[Problem] = []
+    known = [*_SECTIONS, _PARAMETERS, _CALIBRATION, *_TOP_LEVEL_KEYS]
     for key in data:
-        if key not in _SECTIONS and key not in _TOP_LEVEL_KEYS:
+        if key not in known:
             problems.append(Problem("error", key, "unknown section or key",
-                                    _close(key, [*_SECTIONS, *_TOP_LEVEL_KEYS])
-                                    or f"sections: {', '.join(_SECTIONS)}"))
+                                    _close(key, known) or f"sections: {', '.join(known[:-2])}"))
+    parameters = _parse_parameters(data.get(_PARAMETERS, {}), problems)
+    calibration = _parse_calibration(data.get(_CALIBRATION, {}), problems)
     version = data.get("format", FORMAT_VERSION)
     if version != FORMAT_VERSION:
         problems.append(Problem("error", "format", f"port-map format {version!r} is not supported",
@@ -285,8 +295,113 @@ def parse_port_map(data: dict, source: str = "<port map>") -> tuple[PortMap | No
         inputs=ordered("inputs", INPUT_NAMES), afferents=ordered("afferents", AFFERENT_NAMES),
         kinematics=ordered("kinematics", RECORDED_OUTPUT_NAMES),
         drawing=ordered("drawing", tuple(n for n in DRAWING_NAMES if not n.startswith("hand"))),
-        link_lengths=pair("link_lengths"), start_pose=pair("start_pose"))
+        link_lengths=pair("link_lengths"), start_pose=pair("start_pose"),
+        parameters=parameters, calibration=calibration)
     return port_map, problems
+
+
+def with_alpha_scale(port_map: PortMap, factors) -> PortMap:
+    """``port_map`` with each motor input's scale multiplied by its factor (FMU value = scale *
+    factor * α + offset): a configuration's ``[motor] alpha_scale`` on any plant."""
+    inputs = tuple(Signal(s.name, s.variable, s.scale * float(f), s.offset, s.where)
+                   for s, f in zip(port_map.inputs, factors))
+    return PortMap(**{**port_map.__dict__, "inputs": inputs})
+
+
+def config_port_map(cfg, port_map=None, fmu_path=None):
+    """The port map a configuration drives the plant through: ``port_map`` itself, or, when the
+    configuration has a ``[motor] alpha_scale`` other than ones (configuration 4), the loaded map
+    with it composed onto the inputs (:func:`with_alpha_scale`)."""
+    factors = cfg.values.get("motor", {}).get("alpha_scale")
+    if not factors or all(f == 1.0 for f in factors):
+        return port_map
+    if fmu_path is not None:
+        from .plant import resolve_fmu_path
+
+        fmu_path = resolve_fmu_path(fmu_path)
+    return with_alpha_scale(load_port_map(port_map, fmu_path), factors)
+
+
+def _parse_parameters(table, problems: list[Problem]) -> tuple[tuple[str, float | bool | int], ...]:
+    """``[parameters]``: FMU parameter names with numbers or booleans (checked against the FMU when
+    a plant is opened, ``cosim.core.plant_parameters``)."""
+    if not isinstance(table, dict):
+        problems.append(Problem("error", _PARAMETERS, "must be a table", "write [parameters] on its own line"))
+        return ()
+    out = []
+    for name, value in table.items():
+        if isinstance(value, bool) or _finite_number(value):
+            out.append((name, value))
+        else:
+            problems.append(Problem("error", f"{_PARAMETERS}.{name}", f"{value!r} is not a finite number or a boolean",
+                                    "give the FMU parameter's value, e.g. m_fore = 1.2"))
+    return tuple(out)
+
+
+def _parse_calibration(table, problems: list[Problem]) -> tuple[tuple[str, object], ...]:
+    """``[calibration]``, written by ``cosim calibrate``: the FMU and parameters it was computed for."""
+    if not isinstance(table, dict):
+        problems.append(Problem("error", _CALIBRATION, "must be a table", "written by `cosim calibrate`"))
+        return ()
+    for key in table:
+        if key not in _CALIBRATION_KEYS:
+            hint = _close(key, _CALIBRATION_KEYS) or f"[calibration] takes {', '.join(_CALIBRATION_KEYS)}"
+            problems.append(Problem("error", f"{_CALIBRATION}.{key}", "unknown key", hint))
+    if table and not isinstance(table.get("fmu_sha256"), str):
+        problems.append(Problem("error", f"{_CALIBRATION}.fmu_sha256", "missing or not a string",
+                                "rerun `cosim calibrate`, which writes it"))
+    # hashable (a PortMap is): a nested table becomes its sorted (key, value) pairs
+    return tuple(sorted((k, tuple(sorted(v.items())) if isinstance(v, dict) else v) for k, v in table.items()))
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(float(value)) if isinstance(value, float) else str(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + " }"
+    raise TypeError(f"cannot write {value!r} to TOML")
+
+
+def port_map_toml(port_map: PortMap, *, header: str = "", calibration: dict | None = None) -> str:
+    """A complete port-map file for ``port_map`` (every signal with its scale and offset, the
+    parameters) and ``calibration`` as its ``[calibration]`` table; ``header`` becomes the
+    comment block at the top. :func:`parse_port_map` of the text gives ``port_map`` back."""
+    lines = [f"# {line}".rstrip() for line in header.splitlines()]
+    lines += [f"format = {FORMAT_VERSION}", f"description = {_toml_value(port_map.description)}"]
+    by_section: dict[str, list[Signal]] = {}
+    for role, signal in port_map.signals():
+        section = "geometry" if role in ("link_lengths", "start_pose") else role
+        by_section.setdefault(section, []).append(signal)
+    for section, (keys, _required) in _SECTIONS.items():
+        signals = {s.name: s for s in by_section.get(section, [])}
+        if not signals:
+            continue
+        lines += ["", f"[{section}]"]
+        for key, count in keys.items():
+            names = _signal_names(section, key, count)
+            group = [signals[n] for n in names if n in signals]
+            if len(group) != len(names):
+                continue
+            variables = [s.variable for s in group]
+            entry = {("variables" if count > 1 else "variable"): variables if count > 1 else variables[0]}
+            scales, offsets = [s.scale for s in group], [s.offset for s in group]
+            if any(v != 1.0 for v in scales):
+                entry["scale"] = scales if count > 1 else scales[0]
+            if any(v != 0.0 for v in offsets):
+                entry["offset"] = offsets if count > 1 else offsets[0]
+            value = entry if len(entry) > 1 else entry[next(iter(entry))]
+            lines.append(f"{key} = {_toml_value(value)}")
+    if port_map.parameters:
+        lines += ["", f"[{_PARAMETERS}]"] + [f"{k} = {_toml_value(v)}" for k, v in port_map.parameters]
+    if calibration:
+        lines += ["", f"[{_CALIBRATION}]"] + [f"{k} = {_toml_value(v)}" for k, v in calibration.items()]
+    return "\n".join(lines) + "\n"
 
 
 _LOADED: dict[tuple[str, int], tuple[PortMap | None, list[Problem]]] = {}

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.plant import Plant
+from ..core.portmap import config_port_map
 
 
 def libcosim_time(k: int, step_ns: int) -> float:
@@ -51,7 +52,8 @@ def master_reference(config, seed: int, target_xy, seconds: float, *, gain: floa
 
     cfg = loop_config(load_config(config))
     plant_parameters = dict(cfg.values.get("plant", {}))
-    with Plant(plant_fmu, start_pose=START_POSE, parameters=plant_parameters) as plant:
+    with Plant(plant_fmu, config_port_map(cfg, None, plant_fmu), start_pose=START_POSE,
+               parameters=plant_parameters) as plant:
         net = trial_network(cfg, seed, gain=gain)
         sp = target_pattern(net, plant, target_xy, plant_parameters)
         loop = ClosedLoop(plant, net)

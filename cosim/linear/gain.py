@@ -161,6 +161,7 @@ def choose_gain(config="spinal", *, plant_path=None, port_map=None, protocol=Non
 
     from ..core.experiment import loop_config
     from ..core.plant import Plant
+    from ..core.portmap import config_port_map
     from ..core.protocols import load_protocol
     from .operating import OperatingPointError
 
@@ -171,6 +172,7 @@ def choose_gain(config="spinal", *, plant_path=None, port_map=None, protocol=Non
     protocol = protocol or load_protocol()
     cfg = loop_config(load_config(config))
     parameters = dict(cfg.values.get("plant", {}))
+    port_map = config_port_map(cfg, port_map, plant_path)
     probe = Plant(plant_path, port_map, parameters=parameters)
     fmu_path, port_source = probe.fmu_path, probe.port_map.source
     probe.close()

@@ -31,6 +31,7 @@ from brain import Network, load_config
 from ..core.experiment import START_POSE, loop_config, target_patterns
 from ..core.loop import ClosedLoop
 from ..core.plant import Plant
+from ..core.portmap import config_port_map
 from ..core.protocols import Presentation, build_schedule, load_protocol
 from .brain_model import LinearisationError
 
@@ -144,6 +145,7 @@ def new_loop(config="static", seed: int = 1, *, pose=None, plant_path=None, port
     """A fresh brain (``loop_config``: the exchange-hold delay compensation of ``cosim.core.loop``)
     and plant at rest at ``pose`` (joint angles; default the start pose)."""
     cfg = loop_config(load_config(config))
+    port_map = config_port_map(cfg, port_map, plant_path)
     plant = LoopPlant(plant_path, port_map, start_pose=START_POSE if pose is None else tuple(pose),
                       parameters=cfg.values.get("plant", {}), force_replay=force_replay)
     net = Network(cfg, seed=seed)

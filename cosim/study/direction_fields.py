@@ -30,6 +30,7 @@ from brain.spec import INPUT_UNIT, isolated_cord_spec, spinal_sites
 from ..analysis import additivity, additivity_bootstrap
 from ..core.loop import ClosedLoop
 from ..core.plant import Plant
+from ..core.portmap import config_port_map
 from ..core.protocols import Protocol
 
 
@@ -72,6 +73,7 @@ def run_condition(config, sites, protocol: Protocol, *, seed: int = 1, plant_pat
     initial = net.get_state()
     n_blocks = max(1, round(protocol.fields_duration_s / net.block_dt))
     parameters = dict(cfg.values.get("plant", {}))
+    port_map = config_port_map(cfg, port_map, plant_path)
     pops = net.populations
     poses = grid_poses(protocol)
     start, final, alpha, ce_act, ci_act = [], [], [], [], []

@@ -1,0 +1,327 @@
+"""Calibration of a plant's interface terms from the FMU itself (``cosim calibrate``).
+
+The brain was tuned on one plant, arm6 (``models/arm6.fmu`` with ``models/portmaps/arm6.toml``,
+the *reference*): its A units' thresholds and S_A's slopes expect each afferent to move over
+arm6's range while the hand moves over the task's workspace. Another arm's spindles move over
+other ranges: on arm26 (MotorNet's arm) the biarticular II afferents change 2-3 times as much per
+radian as arm6's, the deltoids' half as much (docs/plant_swap.md, "Calibration"). The
+calibration measures both plants at rest with the hand on the workspace's poses (the protocol's
+center and its center-out targets, through each plant's own inverse kinematics) and maps each
+spindle afferent (Ia and II) of each muscle affinely so that its range over those poses is the
+reference's:
+
+    a_brain = s (a_map) + o,   s = (max_ref - min_ref) / (max_plant - min_plant),  o = min_ref - s min_plant
+
+(a_map: the afferent through the user's map, so a map's own scale and offset are kept and
+composed). The S_P target patterns are read through the same map, so targets and feedback stay
+consistent. Ib and the motor input α are left as the map has them, and the report says how the
+plant responds to co-contraction (the drift of the hand under equal α in 2 s), the symptom of a
+plant that lacks joint impedance, which no interface term can supply (docs/plant_swap.md).
+
+The calibrated map (a complete port map with a comment block of what was chosen and why) is
+cached in the user cache under a key of the FMU's bytes, the map's text, the plant parameters,
+the protocol's workspace and :data:`ALGORITHM_VERSION`; ``cosim run --plant X.fmu`` with a map
+that carries no ``[calibration]`` for that FMU computes or reads it (:func:`auto_calibrated`).
+The reference plant itself is never calibrated: its map is the identity by definition.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .portmap import (
+    AFFERENT_NAMES,
+    DEFAULT_PORT_MAP,
+    N_MUSCLES,
+    PlantError,
+    PortMap,
+    Signal,
+    load_port_map,
+    port_map_toml,
+)
+
+ALGORITHM_VERSION = 1
+"""Part of the cache key and of ``[calibration]``: bump it when the same inputs would give another map."""
+
+CALIBRATED_AFFERENTS = ("Ia", "II")
+"""The afferents whose workspace range is matched to the reference's (Ib is 0 at rest)."""
+
+MIN_RANGE = 1e-9
+"""An afferent whose range over the workspace is below this carries no position information."""
+
+DRIFT_ALPHA = 0.3
+DRIFT_S = 2.0
+"""The co-contraction probe: every muscle at brain α = DRIFT_ALPHA for DRIFT_S from rest at the center."""
+
+
+class CalibrationError(PlantError):
+    """The plant cannot be calibrated (the message says why, in one line)."""
+
+
+@dataclass
+class Calibration:
+    """What ``calibrate`` chose and measured (``as_dict`` is JSON-ready)."""
+    fmu: str
+    port_map_source: str
+    plant_parameters: dict
+    poses: list                      # (q_shoulder, q_elbow) of the plant, one per workspace point
+    points: list                     # hand (x, y) of each pose
+    afferents: dict                  # "Ia"/"II" -> {"scale": [6], "offset": [6], "plant_range": [[lo, hi]]*6,
+                                     #                "reference_range": [[lo, hi]]*6}
+    drift: dict = field(default_factory=dict)   # plant and reference: hand drift (m) under equal α
+    seconds: float = 0.0
+    key: str = ""
+    cache: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        from .jsonsafe import json_ready
+
+        return json_ready(self.__dict__)
+
+
+def _file_hash(path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def reference_fmu() -> Path:
+    """The reference plant, ``models/arm6.fmu`` (built when missing or stale)."""
+    from plant_fmu.build import ensure_fmu
+
+    return ensure_fmu()
+
+
+def is_reference(fmu_path) -> bool:
+    """Whether ``fmu_path`` is the reference plant (same bytes as ``models/arm6.fmu``)."""
+    return _file_hash(fmu_path) == _file_hash(reference_fmu())
+
+
+def workspace_points(protocol) -> list[tuple[float, float]]:
+    """The hand positions the ranges are measured at: the protocol's center and its center-out
+    targets (paper: (0.3, 0.3) and 8 targets 10 cm around it)."""
+    cx, cy = protocol.center
+    angles = 2 * np.pi * np.arange(protocol.center_out_targets) / protocol.center_out_targets
+    return [(float(cx), float(cy))] + [(float(cx + protocol.center_out_radius * np.cos(a)),
+                                        float(cy + protocol.center_out_radius * np.sin(a))) for a in angles]
+
+
+def _rest_afferents(fmu_path, port_map, parameters, points):
+    from .plant import Plant, rest_afferents
+
+    with Plant(fmu_path, port_map, parameters=parameters, instance_name="calibration") as plant:
+        poses = [plant.inverse_kinematics(*p) for p in points]
+    for (x, y), q in zip(points, poses):
+        if not np.all(np.isfinite(q)):
+            raise CalibrationError(f"{fmu_path}: the workspace point ({x:.3f}, {y:.3f}) m is out of the "
+                                   "arm's reach; move the protocol's center or use longer segments")
+    rows = np.array([rest_afferents(q, fmu_path, parameters=parameters, port_map=port_map) for q in poses])
+    return poses, rows
+
+
+def hand_drift(fmu_path, port_map, parameters, center, *, alpha: float = DRIFT_ALPHA,
+               seconds: float = DRIFT_S) -> float:
+    """How far (m) the hand moves in ``seconds`` from rest at ``center`` with every muscle at
+    brain α = ``alpha``: a few mm on a plant with joint impedance, tens of cm on one without."""
+    from .plant import Plant
+
+    with Plant(fmu_path, port_map, parameters=parameters, instance_name="drift") as probe:
+        pose = probe.inverse_kinematics(*center)
+    with Plant(fmu_path, port_map, start_pose=pose, parameters=parameters, instance_name="drift") as plant:
+        x0 = plant.kinematics()["hand"].copy()      # NaN where the map gives no hand position
+        alpha_in = np.full(N_MUSCLES, float(alpha))
+        for _ in range(int(round(seconds / 0.01))):
+            plant.exchange(alpha_in, 0.01)
+        return float(np.linalg.norm(plant.kinematics()["hand"] - x0))
+
+
+def calibrate(fmu_path, port_map=None, plant_parameters=None, protocol=None) -> Calibration:
+    """The interface terms of ``fmu_path`` (through ``port_map``) against the reference plant
+    (module docstring); raises :class:`CalibrationError` naming the afferent that cannot be mapped."""
+    from .protocols import load_protocol
+
+    started = time.perf_counter()
+    protocol = protocol or load_protocol()
+    parameters = dict(plant_parameters or {})
+    pm = load_port_map(port_map, fmu_path)
+    points = workspace_points(protocol)
+    poses, plant_rows = _rest_afferents(fmu_path, pm, parameters, points)
+    _ref_poses, ref_rows = _rest_afferents(reference_fmu(), DEFAULT_PORT_MAP, {}, points)
+    afferents = {}
+    for kind in CALIBRATED_AFFERENTS:
+        cols = [AFFERENT_NAMES.index(f"{kind}_{i}") for i in range(N_MUSCLES)]
+        lo, hi = plant_rows[:, cols].min(0), plant_rows[:, cols].max(0)
+        ref_lo, ref_hi = ref_rows[:, cols].min(0), ref_rows[:, cols].max(0)
+        for i in range(N_MUSCLES):
+            if not hi[i] - lo[i] > MIN_RANGE:
+                raise CalibrationError(
+                    f"{fmu_path}: afferent {kind}_{i} ({pm.afferents[cols[i]].variable}) does not change over "
+                    f"the workspace ({lo[i]:.4g} at every pose); check the port map's {kind} entry")
+        scale = (ref_hi - ref_lo) / (hi - lo)
+        offset = ref_lo - scale * lo
+        afferents[kind] = {"scale": scale.tolist(), "offset": offset.tolist(),
+                           "plant_range": np.stack([lo, hi], 1).tolist(),
+                           "reference_range": np.stack([ref_lo, ref_hi], 1).tolist()}
+    calibration = Calibration(fmu=str(fmu_path), port_map_source=pm.source, plant_parameters=parameters,
+                              poses=[list(map(float, q)) for q in poses], points=[list(p) for p in points],
+                              afferents=afferents)
+    calibrated = apply(pm, calibration)
+    calibration.drift = {
+        "alpha": DRIFT_ALPHA, "seconds": DRIFT_S,
+        "plant_m": hand_drift(fmu_path, calibrated, parameters, protocol.center),
+        "reference_m": hand_drift(reference_fmu(), DEFAULT_PORT_MAP, {}, protocol.center)}
+    calibration.seconds = time.perf_counter() - started
+    return calibration
+
+
+def apply(port_map: PortMap, calibration: Calibration) -> PortMap:
+    """``port_map`` with the calibration's afferent maps composed onto its own scales and offsets."""
+    afferents = []
+    for signal in port_map.afferents:
+        kind, _, index = signal.name.partition("_")
+        if kind in calibration.afferents:
+            s = calibration.afferents[kind]["scale"][int(index)]
+            o = calibration.afferents[kind]["offset"][int(index)]
+            signal = Signal(signal.name, signal.variable, s * signal.scale, s * signal.offset + o, signal.where)
+        afferents.append(signal)
+    return PortMap(**{**port_map.__dict__, "afferents": tuple(afferents)})
+
+
+def _fmt(values, digits: int = 4) -> str:
+    return ", ".join(f"{v:.{digits}f}" for v in values)
+
+
+def report_lines(calibration: Calibration) -> list[str]:
+    """The short report ``cosim calibrate`` prints and the calibrated map's comment block holds."""
+    lines = [f"calibration of {calibration.fmu} (port map {calibration.port_map_source}) against the "
+             f"reference plant arm6, algorithm {ALGORITHM_VERSION}",
+             "plant parameters: " + (json.dumps(calibration.plant_parameters) if calibration.plant_parameters
+                                     else "defaults"),
+             f"workspace: {len(calibration.points)} hand positions (protocol center and center-out targets)",
+             "spindle afferents, per muscle 0..5: range at rest over the workspace, plant -> reference, "
+             "and the affine map s a + o that matches them:"]
+    for kind, entry in calibration.afferents.items():
+        plant = " ".join(f"[{lo:.3f},{hi:.3f}]" for lo, hi in entry["plant_range"])
+        ref = " ".join(f"[{lo:.3f},{hi:.3f}]" for lo, hi in entry["reference_range"])
+        lines += [f"  {kind} plant     {plant}", f"  {kind} reference {ref}",
+                  f"  {kind} scale s = {_fmt(entry['scale'])}", f"  {kind} offset o = {_fmt(entry['offset'])}"]
+    drift = calibration.drift
+    if drift:
+        lines.append(f"co-contraction probe (every muscle at alpha {drift['alpha']} for {drift['seconds']:g} s from "
+                     f"rest at the center): the hand moves {100 * drift['plant_m']:.1f} cm "
+                     f"(reference {100 * drift['reference_m']:.1f} cm)")
+        if drift["plant_m"] > 5 * max(drift["reference_m"], 0.005):
+            lines.append("  warning: the plant drifts under co-contraction much faster than the reference: it "
+                         "likely lacks joint impedance, which no interface term supplies (docs/plant_swap.md)")
+    lines.append(f"calibrated in {calibration.seconds:.1f} s")
+    return lines
+
+
+def calibrated_map_text(port_map: PortMap, calibration: Calibration, fmu_sha256: str) -> str:
+    """The complete calibrated port map, the report as its comment block."""
+    header = "\n".join(["Port map calibrated by `cosim calibrate` (cosim.core.calibration); what it chose and why:",
+                        *report_lines(calibration),
+                        "Ia and II below are the original map's entries with the affine maps composed onto them."])
+    return port_map_toml(apply(port_map, calibration), header=header, calibration={
+        "version": ALGORITHM_VERSION, "fmu_sha256": fmu_sha256,
+        "plant_parameters": dict(calibration.plant_parameters), "key": calibration.key})
+
+
+def cache_key(fmu_path, port_map: PortMap, port_map_text: str, plant_parameters: dict, protocol) -> str:
+    payload = json.dumps({
+        "fmu": _file_hash(fmu_path), "port_map": port_map_text,
+        "plant_parameters": {k: plant_parameters[k] for k in sorted(plant_parameters)},
+        "workspace": workspace_points(protocol), "reference": _file_hash(reference_fmu()),
+        "version": ALGORITHM_VERSION}, sort_keys=True, default=str)
+    return hashlib.sha256(payload.encode()).hexdigest()
+
+
+def cache_dir() -> Path:
+    """``calibration/`` in the user cache (``cosim.paths.cache_dir``)."""
+    from ..paths import cache_dir as user_cache
+
+    return user_cache() / "calibration"
+
+
+def _map_text(port_map: PortMap) -> str:
+    path = Path(port_map.source)
+    return path.read_text() if path.is_file() else port_map_toml(port_map)
+
+
+def needs_calibration(fmu_path, port_map: PortMap, plant_parameters: dict) -> bool:
+    """False for the reference plant and for a map whose ``[calibration]`` was computed for this
+    FMU's bytes and these plant parameters; True otherwise."""
+    cal = dict(port_map.calibration)
+    if cal:
+        return not (cal.get("fmu_sha256") == _file_hash(fmu_path)
+                    and dict(cal.get("plant_parameters", {})) == dict(plant_parameters))
+    return not is_reference(fmu_path)
+
+
+def calibrate_to_file(fmu_path, port_map=None, plant_parameters=None, protocol=None, *, out=None,
+                      use_cache: bool = True) -> tuple[Path, Calibration | None]:
+    """The calibrated map's path (``out``, else the cache's file) and the calibration (None when it
+    was read from the cache). Writes atomically; an existing ``out`` is the caller's to refuse."""
+    from .plant import resolve_fmu_path
+    from .protocols import load_protocol
+
+    fmu_path = resolve_fmu_path(fmu_path)
+    protocol = protocol or load_protocol()
+    parameters = dict(plant_parameters or {})
+    pm = load_port_map(port_map, fmu_path)
+    parameters = {**dict(pm.parameters), **parameters}
+    text = _map_text(pm)
+    key = cache_key(fmu_path, pm, text, parameters, protocol)
+    cached = cache_dir() / f"{key[:32]}.toml"
+    if use_cache and out is None and cached.is_file():
+        return cached, None
+    calibration = calibrate(fmu_path, pm, parameters, protocol)
+    calibration.key = key
+    result = calibrated_map_text(pm, calibration, _file_hash(fmu_path))
+    target = Path(out) if out is not None else cached
+    target.parent.mkdir(parents=True, exist_ok=True)
+    handle, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(handle, "w") as stream:
+            stream.write(result)
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    if out is not None and use_cache:
+        cache_dir().mkdir(parents=True, exist_ok=True)
+        handle, tmp = tempfile.mkstemp(dir=cache_dir(), suffix=".tmp")
+        with os.fdopen(handle, "w") as stream:
+            stream.write(result)
+        os.replace(tmp, cached)
+    return target, calibration
+
+
+def auto_calibrated(fmu_path, port_map=None, plant_parameters=None, protocol=None, *, report=None):
+    """The port map a run should use: ``port_map`` itself when it needs no calibration
+    (:func:`needs_calibration`), else the cached or freshly computed calibrated map's path.
+    ``report`` (a callable taking one line) is told which, in one line."""
+    from .plant import resolve_fmu_path
+
+    if fmu_path is None:
+        return port_map
+    fmu_path = resolve_fmu_path(fmu_path)
+    pm = load_port_map(port_map, fmu_path)
+    parameters = {**dict(pm.parameters), **dict(plant_parameters or {})}
+    if not needs_calibration(fmu_path, pm, parameters):
+        return port_map
+    path, calibration = calibrate_to_file(fmu_path, pm, parameters, protocol)
+    if report is not None:
+        how = f"computed in {calibration.seconds:.1f} s" if calibration is not None else "read from the cache"
+        report(f"calibrated the interface of {fmu_path} to the brain's reference plant ({how}): {path} "
+               f"(`cosim calibrate` for the report)")
+    return str(path)
