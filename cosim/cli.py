@@ -5,6 +5,7 @@
     cosim paper [--configs 1,2,3,4,5] [--seeds 20] [--scheduler ADDR] [--out DIR]  the study
     cosim validate-plant FMU [--port-map TOML]                            check a plant
     cosim linear [--config NAME] [--pose Q1 Q2] [--target-phase-margin DEG] loop gain, margins
+    cosim calibrate --plant FMU [--port-map TOML] [--out TOML] [--plant-param NAME=VALUE]  interface terms
     cosim animate RESULTS [--from S] [--to S] [--speed X] [--fps N] [--out FILE.mp4|.gif]  arm animation
     cosim info --config NAME [--json]                                     network summary
     cosim build-fmu [--force] [--out FMU]                                 build the plant FMU
@@ -135,10 +136,54 @@ def _gain_from_args(args, protocol) -> tuple[float, dict | None]:
     return gain, None
 
 
+def add_plant_param_option(cmd) -> None:
+    """``--plant-param NAME=VALUE`` (repeatable): FMU parameters of the plant for this command."""
+    cmd.add_argument("--plant-param", action="append", default=None, metavar="NAME=VALUE",
+                     help="set a parameter of the plant FMU (repeatable), e.g. --plant-param m_fore=1.2; "
+                          "checked against the FMU; it joins the port map's [parameters]")
+
+
+def apply_plant_args(args, protocol=None, *, calibrate: bool = True) -> None:
+    """Resolve ``--plant``, ``--port-map`` and ``--plant-param`` into ``args.port_map``: the
+    parameters, checked against the FMU (one line naming a bad one), are written with the map as
+    its ``[parameters]`` (``cosim.core.calibration.map_with_parameters``), so every process of the
+    command (sweep workers included) opens the plant with them; then, unless ``calibrate`` is off,
+    the calibrated map when the plant needs one (``cosim.core.calibration.auto_calibrated``, one
+    line on stderr)."""
+    from .core.calibration import auto_calibrated, map_with_parameters
+    from .core.plant_parameters import parse_assignments
+
+    params = parse_assignments(getattr(args, "plant_param", None))
+    if params:
+        args.port_map = str(map_with_parameters(args.plant, args.port_map, params))
+    if calibrate and args.plant is not None:
+        quiet = getattr(args, "no_progress", False) or getattr(args, "quiet", False)
+        args.port_map = auto_calibrated(args.plant, args.port_map, None, protocol,
+                                        report=None if quiet else (lambda line: print(line, file=sys.stderr)))
+
+
+def _cmd_calibrate(args) -> int:
+    from .core.calibration import calibrate_to_file, report_lines
+
+    if args.out is not None and Path(args.out).exists() and not args.overwrite:
+        raise FileExistsError(f"{args.out} exists; use --overwrite to replace it")
+    protocol = _protocol_from_args(args)
+    apply_plant_args(args, protocol, calibrate=False)
+    path, calibration = calibrate_to_file(args.plant, args.port_map, None, protocol, out=args.out,
+                                          use_cache=not args.no_cache)
+    if calibration is None:
+        print(f"read from the cache: {path}")
+    else:
+        print("\n".join(report_lines(calibration)))
+        print(f"calibrated port map: {path}")
+    return 0
+
+
 def _cmd_run(args) -> int:
     from .core.experiment import run_trial
 
     protocol = _protocol_from_args(args)
+    apply_plant_args(args, protocol)
     gain, choice = _gain_from_args(args, protocol)
     summary = run_trial(args.config, args.seed, args.out, plant_path=args.plant,
                         port_map=args.port_map, protocol=protocol, progress=not args.no_progress,
@@ -164,6 +209,7 @@ def _cmd_sweep(args) -> int:
     from .study.sweep import parse_seeds, run_sweep, seed_table
 
     check_folder_path(args.out)
+    apply_plant_args(args, _protocol_from_args(args))
     configs = [c.strip() for c in args.configs.split(",") if c.strip()]
     summaries = run_sweep(configs, parse_seeds(args.seeds), args.out,
                           protocol=_protocol_from_args(args), plant_path=args.plant,
@@ -191,6 +237,7 @@ def add_plant_protocol_options(cmd, hold_help: str = "override the center-out ho
     cmd.add_argument("--center-out-reps", type=count, default=None,
                      help="override the repetitions of each center-out target")
     cmd.add_argument("--hold-s", type=float, default=None, help=hold_help)
+    add_plant_param_option(cmd)
 
 
 def _add_protocol_options(cmd) -> None:
@@ -213,7 +260,7 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 #: The subcommands, in the order of ``cosim --help``.
-COMMANDS = ("run", "sweep", "paper", "linear", "animate", "validate-plant", "info", "build-fmu",
+COMMANDS = ("run", "sweep", "paper", "linear", "calibrate", "animate", "validate-plant", "info", "build-fmu",
             "export-brain", "demo")
 
 
@@ -287,6 +334,22 @@ def _add_linear_parser(sub) -> None:
     add_linear_parser(sub)
 
 
+def _add_calibrate_parser(sub) -> None:
+    cal = sub.add_parser("calibrate", help="compute a plant's interface terms (afferent maps) against the "
+                                           "brain's reference plant; write a calibrated port map")
+    cal.add_argument("--plant", required=True, help="plant FMU")
+    cal.add_argument("--port-map", default=None,
+                     help="port map TOML (default: models/portmaps/<FMU name>.toml, else arm6.toml)")
+    cal.add_argument("--out", default=None,
+                     help="calibrated port map to write (default: the user cache, where cosim run finds it)")
+    cal.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    cal.add_argument("--no-cache", action="store_true", help="compute even when the cache holds this case")
+    cal.add_argument("--protocol", default=None, help="protocol TOML whose workspace is measured")
+    add_plant_param_option(cal)
+    cal.set_defaults(func=_cmd_calibrate, train_targets=None, presentation_s=None, center_out_reps=None,
+                     hold_s=None)
+
+
 def _add_animate_parser(sub) -> None:
     from .views.animate import add_animate_parser
 
@@ -348,7 +411,7 @@ def _add_demo_parser(sub) -> None:
 
 
 _SUBPARSERS = {"run": _add_run_parser, "sweep": _add_sweep_parser, "paper": _add_paper_parser,
-               "linear": _add_linear_parser, "animate": _add_animate_parser,
+               "linear": _add_linear_parser, "calibrate": _add_calibrate_parser, "animate": _add_animate_parser,
                "validate-plant": _add_validate_parser, "info": _add_info_parser,
                "build-fmu": _add_build_parser, "export-brain": _add_export_parser,
                "demo": _add_demo_parser}

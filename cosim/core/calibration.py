@@ -263,8 +263,9 @@ def needs_calibration(fmu_path, port_map: PortMap, plant_parameters: dict) -> bo
     cal = dict(port_map.calibration)
     if cal:
         return not (cal.get("fmu_sha256") == _file_hash(fmu_path)
-                    and dict(cal.get("plant_parameters", {})) == dict(plant_parameters))
-    return not is_reference(fmu_path)
+                    and dict(cal.get("plant_parameters", ())) == dict(plant_parameters))
+    # the reference plant as built is the brain's own; with other parameters it is another arm
+    return bool(plant_parameters) or not is_reference(fmu_path)
 
 
 def calibrate_to_file(fmu_path, port_map=None, plant_parameters=None, protocol=None, *, out=None,
@@ -288,22 +289,52 @@ def calibrate_to_file(fmu_path, port_map=None, plant_parameters=None, protocol=N
     calibration.key = key
     result = calibrated_map_text(pm, calibration, _file_hash(fmu_path))
     target = Path(out) if out is not None else cached
+    _write_atomic(target, result)
+    if out is not None and use_cache:
+        _write_atomic(cached, result)
+    return target, calibration
+
+
+def map_with_parameters(fmu_path, port_map, parameters: dict) -> Path:
+    """A port-map file: ``port_map`` (for ``fmu_path``) with ``parameters`` (text or numbers,
+    checked against the FMU and converted, ``cosim.core.plant_parameters``) joined to its
+    ``[parameters]``, the caller's winning; written once per content in the user cache
+    (``portmaps/``), so worker processes open the plant with the same values."""
+    from fmpy import read_model_description
+
+    from .plant import resolve_fmu_path
+    from .plant_parameters import check_parameters
+
+    fmu_path = resolve_fmu_path(fmu_path)
+    if not fmu_path.is_file():
+        raise PlantError(f"no FMU at {fmu_path}; build it with `cosim build-fmu` or check the path")
+    pm = load_port_map(port_map, fmu_path)
+    checked = check_parameters(parameters, read_model_description(str(fmu_path)), fmu_path,
+                               where="--plant-param: ")
+    merged = PortMap(**{**pm.__dict__, "parameters": tuple({**dict(pm.parameters), **checked}.items())})
+    header = (f"Port map {pm.source} with the plant parameters given on the command line "
+              f"(--plant-param) joined to its [parameters]; written by cosim.core.calibration.map_with_parameters")
+    text = port_map_toml(merged, header=header, calibration=_calibration_table(pm))
+    target = cache_dir().parent / "portmaps" / f"{hashlib.sha256(text.encode()).hexdigest()[:32]}.toml"
+    if not target.is_file():
+        _write_atomic(target, text)
+    return target
+
+
+def _calibration_table(port_map: PortMap) -> dict:
+    return {k: dict(v) if isinstance(v, tuple) else v for k, v in port_map.calibration}
+
+
+def _write_atomic(target: Path, text: str) -> None:
     target.parent.mkdir(parents=True, exist_ok=True)
     handle, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
     try:
         with os.fdopen(handle, "w") as stream:
-            stream.write(result)
+            stream.write(text)
         os.replace(tmp, target)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-    if out is not None and use_cache:
-        cache_dir().mkdir(parents=True, exist_ok=True)
-        handle, tmp = tempfile.mkstemp(dir=cache_dir(), suffix=".tmp")
-        with os.fdopen(handle, "w") as stream:
-            stream.write(result)
-        os.replace(tmp, cached)
-    return target, calibration
 
 
 def auto_calibrated(fmu_path, port_map=None, plant_parameters=None, protocol=None, *, report=None):

@@ -64,6 +64,9 @@ def add_linear_parser(subparsers):
                      help="write the Bode, Nyquist, singular-value, pole and spectral-radius plots "
                           "(also written when --out is given)")
     cmd.add_argument("--quiet", action="store_true", help="no per-stage lines on stderr")
+    from ..cli import add_plant_param_option
+
+    add_plant_param_option(cmd)
     cmd.set_defaults(func=main_linear)
     return cmd
 
@@ -77,6 +80,9 @@ def main_linear(args) -> int:
     from .plots import loop_plots
 
     warnings.simplefilter("ignore", UserWarning)     # python-control's FRD interpolation notes
+    from ..cli import apply_plant_args
+
+    apply_plant_args(args)
     start = new_loop(args.config, args.seed, pose=args.pose, plant_path=args.plant,
                      port_map=args.port_map)
     try:

@@ -844,6 +844,9 @@ def main_paper(args) -> int:
 
     try:
         check_folder_path(args.out)
+        from ..cli import apply_plant_args
+
+        apply_plant_args(args)
         plan = plan_from_args(args)
     except ValueError as error:      # ConfigError and ProtocolError are ValueErrors too
         print(f"cosim paper: error: {error}", file=sys.stderr)
