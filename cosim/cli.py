@@ -156,7 +156,7 @@ def apply_plant_args(args, protocol=None, *, calibrate: bool = True) -> None:
     params = parse_assignments(getattr(args, "plant_param", None))
     if params:
         args.port_map = str(map_with_parameters(args.plant, args.port_map, params))
-    if calibrate and args.plant is not None:
+    if calibrate and args.plant is not None and not getattr(args, "no_calibrate", False):
         quiet = getattr(args, "no_progress", False) or getattr(args, "quiet", False)
         args.port_map = auto_calibrated(args.plant, args.port_map, None, protocol,
                                         report=None if quiet else (lambda line: print(line, file=sys.stderr)))
@@ -188,7 +188,7 @@ def _cmd_run(args) -> int:
     summary = run_trial(args.config, args.seed, args.out, plant_path=args.plant,
                         port_map=args.port_map, protocol=protocol, progress=not args.no_progress,
                         ablate=frozenset(args.ablate or ()), gain=gain, gain_choice=choice,
-                        resume=args.resume, overwrite=args.overwrite)
+                        resume=args.resume, overwrite=args.overwrite, calibrate=not args.no_calibrate)
     keys = ("config", "seed", "learned", "error_last4_m", "failed_reaches",
             "center_out_error_cm", "simulated_s", "wall_s")
     print(json.dumps({**{k: summary.get(k) for k in keys},
@@ -217,7 +217,8 @@ def _cmd_sweep(args) -> int:
                           ablate=tuple(args.ablate or ()), scheduler=args.scheduler,
                           workers=args.workers, keep_run_files=not args.no_run_files,
                           figures=not args.no_figures, progress=not args.no_progress,
-                          gain=args.gain, margin_deg=args.gain_margin_target)
+                          gain=args.gain, margin_deg=args.gain_margin_target,
+                          calibrate=not args.no_calibrate)
     table = seed_table(summaries)
     Path(args.out, "seeds.md").write_text(table + "\n")
     print(table)
@@ -238,6 +239,8 @@ def add_plant_protocol_options(cmd, hold_help: str = "override the center-out ho
                      help="override the repetitions of each center-out target")
     cmd.add_argument("--hold-s", type=float, default=None, help=hold_help)
     add_plant_param_option(cmd)
+    cmd.add_argument("--no-calibrate", action="store_true",
+                     help="use the port map as it is: no automatic calibration of --plant (cosim calibrate)")
 
 
 def _add_protocol_options(cmd) -> None:

@@ -107,9 +107,11 @@ def test_moment_arms_and_fibre_lengths_are_motornets_polynomials(fmu, pose):
 
 
 def test_energy_is_conserved_without_muscle_torques_friction_or_limits(fmu):
-    """A free two-segment arm: kinetic energy 1/2 qd' M(q) qd, with MotorNet's M, stays constant
-    to the integrator's tolerance (rel_tol = abs_tol = 1e-8) over 2 s of large swings."""
-    parameters = dict(muscle_torques=False, joint_limits=False, qd_shoulder_start=2.0, qd_elbow_start=-3.0)
+    """A free two-segment arm (passive_joints false: MotorNet's arm, no spring, no friction):
+    kinetic energy 1/2 qd' M(q) qd, with MotorNet's M, stays constant to the integrator's
+    tolerance (rel_tol = abs_tol = 1e-8) over 2 s of large swings."""
+    parameters = dict(muscle_torques=False, joint_limits=False, passive_joints=False,
+                      qd_shoulder_start=2.0, qd_elbow_start=-3.0)
     with Plant(fmu, RAW_MAP, start_pose=(0.2, 1.4), parameters=parameters) as plant:
         rows = run(plant, np.zeros(6), 2.0)
     energy = [0.5 * qd @ mass_matrix(q[1]) @ qd for q, qd in zip(rows[:, 2:4], rows[:, 4:6])]
@@ -117,15 +119,40 @@ def test_energy_is_conserved_without_muscle_torques_friction_or_limits(fmu):
     assert np.ptp(energy) / energy[0] < 1e-6
 
 
+def test_passive_joint_springs_store_energy_and_friction_dissipates_it(fmu):
+    """passive_joints (the default): with friction 0 the joint springs K (q - q_rest) make kinetic
+    plus elastic energy 1/2 K1 (q1 - r1)^2 + 1/2 K2 (q2 - r2)^2 constant (same tolerance as above);
+    with the default friction 3 N m s/rad the energy falls."""
+    K1, K2, r1, r2 = 0.7, 1.3, 0.1, 1.5
+    springs = dict(passive_stiffness_shoulder=K1, passive_stiffness_elbow=K2, passive_rest_shoulder=r1,
+                   passive_rest_elbow=r2)
+    base = dict(muscle_torques=False, joint_limits=False, qd_shoulder_start=2.0, qd_elbow_start=-3.0, **springs)
+
+    def energies(parameters):
+        with Plant(fmu, RAW_MAP, start_pose=(0.2, 1.4), parameters=parameters) as plant:
+            rows = run(plant, np.zeros(6), 2.0)
+        return np.array([0.5 * qd @ mass_matrix(q[1]) @ qd + 0.5 * K1 * (q[0] - r1) ** 2 + 0.5 * K2 * (q[1] - r2) ** 2
+                         for q, qd in zip(rows[:, 2:4], rows[:, 4:6])]), rows
+
+    conserved, rows = energies(dict(base, friction_shoulder=0.0, friction_elbow=0.0))
+    kinetic = [0.5 * qd @ mass_matrix(q[1]) @ qd for q, qd in zip(rows[:, 2:4], rows[:, 4:6])]
+    assert np.ptp(kinetic) / conserved[0] > 0.05      # the springs exchanged energy with the motion
+    assert np.ptp(conserved) / conserved[0] < 1e-6
+    damped, _ = energies(base)
+    assert variables.ARM26_PASSIVE_JOINTS["friction_elbow"] == 3.0
+    assert damped[-1] < 0.05 * damped[0]
+
+
 @pytest.mark.parametrize("muscle", range(6))
 def test_each_muscle_alone_moves_the_arm_as_its_moment_arms_predict(fmu, muscle):
     """From rest at (0, pi/2) (no passive force there), excitation 0.5 of one muscle: the torque r F
     accelerates the joints by M^-1 r F (the inertial coupling can turn a joint the muscle does
     not cross, or even against its own moment arm, as the biceps' elbow torque does the shoulder),
-    so the joints and the hand J dq start in those directions."""
+    so the joints and the hand J dq start in those directions. MotorNet's arm (passive_joints false):
+    friction would add its own coupling through M^-1."""
     alpha = np.zeros(6)
     alpha[muscle] = 0.5
-    with Plant(fmu, RAW_MAP, start_pose=REFERENCE) as plant:
+    with Plant(fmu, RAW_MAP, start_pose=REFERENCE, parameters=dict(passive_joints=False)) as plant:
         start = plant.record()
         rows = run(plant, alpha, 0.05)
     q1, q2 = REFERENCE
@@ -168,7 +195,8 @@ def test_force_length_curve_peaks_at_the_optimal_fibre_length(fmu):
 
 @pytest.mark.parametrize("elbow_speed", [1.0, 3.0])
 def test_force_falls_when_shortening_and_rises_when_lengthening(fmu, elbow_speed):
-    """Brachioradialis at full activation on a freely swinging arm (muscle torques off): its force
+    """Brachioradialis at full activation on a freely swinging arm (muscle torques and passive joints
+    off): its force
     over F_max f_L(l) (the isometric force at the same length) is Hill's hyperbola
     (f_L b + a_r v_n)/(f_L (b - v_n)) while shortening, and between 1 and 1.5 while lengthening."""
     muscle = 4
@@ -177,7 +205,8 @@ def test_force_falls_when_shortening_and_rises_when_lengthening(fmu, elbow_speed
     k = BRAIN_TO_MN[muscle]
     ratios = {}
     for sign in (1.0, -1.0):  # elbow flexing: the flexor shortens; extending: it lengthens
-        parameters = dict(muscle_torques=False, joint_limits=False, qd_elbow_start=sign * elbow_speed)
+        parameters = dict(muscle_torques=False, joint_limits=False, passive_joints=False,
+                          qd_elbow_start=sign * elbow_speed)
         with Plant(fmu, RAW_MAP, start_pose=(0.0, 1.2 - sign * 0.3), parameters=parameters) as plant:
             row = run(plant, alpha, 0.3, dt=0.3)[-1]  # activation is 1 - 1e-4 after 0.3 s
         l_n, v_n = row[6 + muscle] / MN_L_OPT[k], row[12 + muscle] / MN_L_OPT[k]

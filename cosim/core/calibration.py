@@ -56,6 +56,11 @@ CALIBRATED_AFFERENTS = ("Ia", "II")
 MIN_RANGE = 1e-9
 """An afferent whose range over the workspace is below this carries no position information."""
 
+ALPHA_PROBE = 0.2
+ALPHA_PROBE_S = 0.3
+"""The motor probe: one muscle at brain α = ALPHA_PROBE for ALPHA_PROBE_S from rest at the center,
+the others at 0; the joints' displacement |Δq| is the muscle's response per unit α."""
+
 DRIFT_ALPHA = 0.3
 DRIFT_S = 2.0
 """The co-contraction probe: every muscle at brain α = DRIFT_ALPHA for DRIFT_S from rest at the center."""
@@ -75,6 +80,7 @@ class Calibration:
     points: list                     # hand (x, y) of each pose
     afferents: dict                  # "Ia"/"II" -> {"scale": [6], "offset": [6], "plant_range": [[lo, hi]]*6,
                                      #                "reference_range": [[lo, hi]]*6}
+    alpha: dict = field(default_factory=dict)   # {"scale": [6], "plant_response": [6], "reference_response": [6]}
     drift: dict = field(default_factory=dict)   # plant and reference: hand drift (m) under equal α
     seconds: float = 0.0
     key: str = ""
@@ -144,6 +150,37 @@ def hand_drift(fmu_path, port_map, parameters, center, *, alpha: float = DRIFT_A
         return float(np.linalg.norm(plant.kinematics()["hand"] - x0))
 
 
+def motor_response(fmu_path, port_map, parameters, center, *, alpha: float = ALPHA_PROBE,
+                   seconds: float = ALPHA_PROBE_S) -> np.ndarray:
+    """Δq (rad) of the joints after ``seconds`` of each muscle alone at brain α = ``alpha`` from
+    rest at ``center``, per unit α, (6, 2) (NaN where the map gives no joint angles)."""
+    from .plant import Plant
+
+    with Plant(fmu_path, port_map, parameters=parameters, instance_name="probe") as probe:
+        pose = probe.inverse_kinematics(*center)
+    out = np.full((N_MUSCLES, 2), np.nan)
+    for i in range(N_MUSCLES):
+        drive = np.zeros(N_MUSCLES)
+        drive[i] = alpha
+        with Plant(fmu_path, port_map, start_pose=pose, parameters=parameters, instance_name="probe") as plant:
+            q0 = plant.kinematics()["q"].copy()
+            for _ in range(int(round(seconds / 0.01))):
+                plant.exchange(drive, 0.01)
+            out[i] = (plant.kinematics()["q"] - q0) / alpha
+    return out
+
+
+def motor_factor(plant_response: np.ndarray, reference_response: np.ndarray) -> tuple[float, np.ndarray]:
+    """The factor c on every motor input's scale, and the per-muscle ratios r_i it comes from:
+    r_i = |R_ref,i| / |R_i| (how much less muscle i moves this arm per unit α than the reference's
+    muscle i moves arm6), c = their geometric mean. One common factor, not r_i each: it matches the
+    loop's motor authority while keeping the map's balance of flexors and extensors (per-muscle
+    factors measured from rest change the torque of equal α: on arm26 the hand then drifts
+    4 cm in 2 s of co-contraction instead of 0.5 cm, docs/plant_swap.md)."""
+    ratios = np.linalg.norm(reference_response, axis=1) / np.linalg.norm(plant_response, axis=1)
+    return float(np.exp(np.mean(np.log(ratios)))), ratios
+
+
 def calibrate(fmu_path, port_map=None, plant_parameters=None, protocol=None) -> Calibration:
     """The interface terms of ``fmu_path`` (through ``port_map``) against the reference plant
     (module docstring); raises :class:`CalibrationError` naming the afferent that cannot be mapped."""
@@ -174,6 +211,19 @@ def calibrate(fmu_path, port_map=None, plant_parameters=None, protocol=None) -> 
     calibration = Calibration(fmu=str(fmu_path), port_map_source=pm.source, plant_parameters=parameters,
                               poses=[list(map(float, q)) for q in poses], points=[list(p) for p in points],
                               afferents=afferents)
+    if pm.kinematics and {"q_shoulder", "q_elbow"} <= {sig.name for sig in pm.kinematics}:
+        plant_response = motor_response(fmu_path, pm, parameters, protocol.center)
+        reference_response = motor_response(reference_fmu(), DEFAULT_PORT_MAP, {}, protocol.center)
+        size = np.linalg.norm(plant_response, axis=1)
+        if not np.all(size > 1e-9):
+            i = int(np.argmin(size))
+            raise CalibrationError(f"{fmu_path}: muscle {i} ({pm.inputs[i].variable}) does not move the arm "
+                                   f"(|dq| = {size[i] * ALPHA_PROBE:.3g} rad after {ALPHA_PROBE_S:g} s at alpha "
+                                   f"{ALPHA_PROBE:g}); check the port map's inputs")
+        factor, ratios = motor_factor(plant_response, reference_response)
+        calibration.alpha = {"factor": factor, "ratios": ratios.tolist(),
+                             "plant_response": plant_response.tolist(),
+                             "reference_response": reference_response.tolist()}
     calibrated = apply(pm, calibration)
     calibration.drift = {
         "alpha": DRIFT_ALPHA, "seconds": DRIFT_S,
@@ -193,7 +243,12 @@ def apply(port_map: PortMap, calibration: Calibration) -> PortMap:
             o = calibration.afferents[kind]["offset"][int(index)]
             signal = Signal(signal.name, signal.variable, s * signal.scale, s * signal.offset + o, signal.where)
         afferents.append(signal)
-    return PortMap(**{**port_map.__dict__, "afferents": tuple(afferents)})
+    inputs = port_map.inputs
+    if calibration.alpha:
+        from .portmap import with_alpha_scale
+
+        inputs = with_alpha_scale(port_map, [calibration.alpha["factor"]] * N_MUSCLES).inputs
+    return PortMap(**{**port_map.__dict__, "afferents": tuple(afferents), "inputs": inputs})
 
 
 def _fmt(values, digits: int = 4) -> str:
@@ -214,6 +269,18 @@ def report_lines(calibration: Calibration) -> list[str]:
         ref = " ".join(f"[{lo:.3f},{hi:.3f}]" for lo, hi in entry["reference_range"])
         lines += [f"  {kind} plant     {plant}", f"  {kind} reference {ref}",
                   f"  {kind} scale s = {_fmt(entry['scale'])}", f"  {kind} offset o = {_fmt(entry['offset'])}"]
+    if calibration.alpha:
+        a = calibration.alpha
+        plant, ref = np.asarray(a["plant_response"]), np.asarray(a["reference_response"])
+        lines += [f"motor inputs: joint displacement |dq| per unit alpha (rad) after {ALPHA_PROBE_S:g} s of one muscle "
+                  f"at alpha {ALPHA_PROBE:g} from rest at the center, plant -> reference:",
+                  f"  plant     {_fmt(np.linalg.norm(plant, axis=1))}",
+                  f"  reference {_fmt(np.linalg.norm(ref, axis=1))}",
+                  f"  ratio reference / plant {_fmt(a['ratios'])}",
+                  f"  factor on every input scale (their geometric mean, keeping the map's flexor/extensor "
+                  f"balance): {a['factor']:.4f}"]
+    else:
+        lines.append("motor inputs: as the map has them (the map gives no joint angles to measure the response)")
     drift = calibration.drift
     if drift:
         lines.append(f"co-contraction probe (every muscle at alpha {drift['alpha']} for {drift['seconds']:g} s from "

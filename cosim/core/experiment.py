@@ -161,7 +161,8 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
               protocol: Protocol | None = None, progress: bool = True, figures: bool = True,
               ablate=frozenset(), plant_parameters=None, stages=DEFAULT_STAGES,
               analyse: bool = False, gain: float = 1.0, gain_choice: dict | None = None,
-              resume: bool = False, overwrite: bool = False, helper_threads: bool = True) -> dict:
+              resume: bool = False, overwrite: bool = False, helper_threads: bool = True,
+              calibrate: bool = True) -> dict:
     """Run the ``stages`` of the protocol for one configuration and seed; return the summary.
 
     Default: training + center-out (``cosim run``). Later stages (``drift``, ``light``,
@@ -183,6 +184,10 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
     nothing (a 4-seed sweep on 2 workers: 8.7 s without, 9.0 s with them, means of 3
     interleaved runs) and only add GIL hand-overs.
 
+    ``calibrate``: a plant other than the reference (arm6) whose port map carries no calibration
+    for it runs through its calibrated map (``cosim.core.calibration.auto_calibrated``, cached);
+    False uses the map as it is.
+
     ``gain``: the slope multiplier k of M and S_A (``Network.set_gain(k, k)``, the paper's gain
     knob; S_P's target patterns follow it), 1 = the configuration's own slopes. ``gain_choice``:
     how k was chosen (``cosim.linear.gain.GainChoice.as_dict``), stored in the metadata and summary.
@@ -203,8 +208,9 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
     protocol = protocol or load_protocol()
     # a plant whose map carries no calibration for it gets its calibrated map (cached; the reference
     # plant arm6 never needs one): cosim.core.calibration
-    port_map = auto_calibrated(plant_path, port_map, plant_parameters, protocol,
-                               report=_stderr_line if progress else None)
+    if calibrate:
+        port_map = auto_calibrated(plant_path, port_map, plant_parameters, protocol,
+                                   report=_stderr_line if progress else None)
     port_map = config_port_map(cfg, port_map, plant_path)
     out_dir = Path(out_dir) if out_dir is not None else default_out_dir(cfg.name, seed)
     out_dir = prepare_results_folder(out_dir, resume=resume, overwrite=overwrite)
@@ -403,6 +409,9 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
         writer.pack()
     summary = summarize(run)
     summary.update(config=cfg.name, seed=seed, ablate=sorted(ablate), gain=gain_record,
+                   plant=str(fmu_path), port_map=str(plant.port_map.source),
+                   plant_parameters=meta["plant_parameters"],
+                   calibration={k: (dict(v) if isinstance(v, tuple) else v) for k, v in plant.port_map.calibration},
                    wall_s=wall_before + time.perf_counter() - wall_start, versions=meta["versions"])
     if extra:
         summary["stages"] = {stage: summarize(stage_run) for stage, stage_run in extra.items()}

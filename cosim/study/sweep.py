@@ -311,7 +311,7 @@ def unpacked_unless_kept(protocol: Protocol, keep_run_files: bool) -> Protocol:
 
 def _run_task(config: str, seed: int, out: str, protocol_fields: dict, plant_path, port_map,
               ablate: tuple, keep_run_file: bool, figures: bool, gain: float = 1.0,
-              gain_choice: dict | None = None) -> dict:
+              gain_choice: dict | None = None, calibrate: bool = True) -> dict:
     """One trial in a worker process; returns its summary. Its done file (``DONE_FILE``, the
     summary) is written last, after summary.json, figures and the run file's removal."""
     from ..core.experiment import run_trial
@@ -319,7 +319,7 @@ def _run_task(config: str, seed: int, out: str, protocol_fields: dict, plant_pat
     protocol = unpacked_unless_kept(Protocol(**protocol_fields), keep_run_file)
     summary = run_trial(config, seed, out, plant_path=plant_path, port_map=port_map, protocol=protocol,
                         progress=False, figures=figures, ablate=frozenset(ablate), gain=gain, helper_threads=False,
-                        gain_choice=gain_choice)
+                        gain_choice=gain_choice, calibrate=calibrate)
     if not keep_run_file:
         (Path(out) / "run.h5").unlink(missing_ok=True)
     write_done(Path(out) / DONE_FILE, summary)
@@ -341,12 +341,14 @@ def ensure_plant(plant_path) -> str:
 def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, port_map=None, ablate=(),
               scheduler: str | None = None, workers: int = 2, keep_run_files: bool = True,
               figures: bool = True, progress: bool = True, gain="1",
-              margin_deg: float | None = None) -> list[dict]:
+              margin_deg: float | None = None, calibrate: bool = True) -> list[dict]:
     """Run every (configuration, seed) trial not already finished; return all their summaries.
 
     Finished trials (``done.json`` present, written last) are read back, not rerun. A trial
     whose folder exists without it (killed mid-way, even while drawing its figures) is started
-    again from scratch. ``gain``: a fixed
+    again from scratch. ``calibrate``: the plant's calibrated map when it needs one
+    (``cosim.core.calibration.auto_calibrated``, here, once, before the trials); False: the map as
+    it is. ``gain``: a fixed
     slope multiplier, or "auto" (``cosim.linear.gain.choose_gain``, once per configuration here, before
     the trials, and reused for every seed; cached on disk).
     """
@@ -357,6 +359,11 @@ def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, p
     names = [study_config(c) for c in configs]  # validate every configuration up front
     fields = asdict(protocol)
     plant = ensure_plant(plant_path)
+    if calibrate and plant_path is not None:
+        from ..core.calibration import auto_calibrated
+
+        port_map = auto_calibrated(plant, port_map, None, protocol,
+                                   report=(lambda line: print(line, file=sys.stderr)) if progress else None)
     port_map = str(port_map) if port_map is not None else None
     from ..linear.gain import choose_gain, parse_gain, stderr_report
 
@@ -373,7 +380,7 @@ def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, p
                 multiplier, choice = picked.multiplier, picked.as_dict()
             tasks.append(Task(f"trial-{folder.name}", _run_task,
                               (config_source(name), seed, str(folder), fields, plant, port_map, tuple(ablate),
-                               keep_run_files, figures, multiplier or 1.0, choice),
+                               keep_run_files, figures, multiplier or 1.0, choice, False),
                               folder / DONE_FILE, folder))
     outcome = run_tasks(tasks, scheduler=scheduler, workers=workers, progress=progress,
                         desc="trials", describe=_describe_trial)
