@@ -127,7 +127,9 @@ def test_plant_table_is_validated_and_passed_through(tmp_path):
                        tmp_path / "p.toml")
     assert cfg["plant"] == {"muscle_gain_1": 60.0, "legacy_forearm_velocity": True}
     assert load_config("spinal")["plant"] == {}
-    assert load_config("synergistic")["plant"]["muscle_gain_5"] == 69.0
+    # configuration 4's own muscle gains are a motor scale the master applies on any plant
+    assert load_config("synergistic")["plant"] == {}
+    assert load_config("synergistic")["motor"]["alpha_scale"][5] == 69.0 / 75.0
     with pytest.raises(ConfigError, match="plant.muscle_gain_1") as info:
         parse_config(base + "\n[plant]\nmuscle_gain_1 = 'strong'\n", tmp_path / "p.toml")
     assert "p.toml" in str(info.value)

@@ -62,8 +62,11 @@ ALPHA_PROBE_S = 0.3
 the others at 0; the joints' displacement |Δq| is the muscle's response per unit α."""
 
 DRIFT_ALPHA = 0.3
-DRIFT_S = 2.0
-"""The co-contraction probe: every muscle at brain α = DRIFT_ALPHA for DRIFT_S from rest at the center."""
+DRIFT_S = 5.0
+DRIFT_WARNING = 3.0
+"""The co-contraction probe: every muscle at brain α = DRIFT_ALPHA for DRIFT_S from rest at the
+center. Measured: arm6 0.8 cm, arm26 1.3 cm, MotorNet's arm26 (no joint impedance) 6.3 cm; the
+report warns above DRIFT_WARNING times the reference's drift (at least 0.5 cm)."""
 
 
 class CalibrationError(PlantError):
@@ -137,7 +140,7 @@ def _rest_afferents(fmu_path, port_map, parameters, points):
 def hand_drift(fmu_path, port_map, parameters, center, *, alpha: float = DRIFT_ALPHA,
                seconds: float = DRIFT_S) -> float:
     """How far (m) the hand moves in ``seconds`` from rest at ``center`` with every muscle at
-    brain α = ``alpha``: a few mm on a plant with joint impedance, tens of cm on one without."""
+    brain α = ``alpha`` (see :data:`DRIFT_S`)."""
     from .plant import Plant
 
     with Plant(fmu_path, port_map, parameters=parameters, instance_name="drift") as probe:
@@ -286,7 +289,7 @@ def report_lines(calibration: Calibration) -> list[str]:
         lines.append(f"co-contraction probe (every muscle at alpha {drift['alpha']} for {drift['seconds']:g} s from "
                      f"rest at the center): the hand moves {100 * drift['plant_m']:.1f} cm "
                      f"(reference {100 * drift['reference_m']:.1f} cm)")
-        if drift["plant_m"] > 5 * max(drift["reference_m"], 0.005):
+        if drift["plant_m"] > DRIFT_WARNING * max(drift["reference_m"], 0.005):
             lines.append("  warning: the plant drifts under co-contraction much faster than the reference: it "
                          "likely lacks joint impedance, which no interface term supplies (docs/plant_swap.md)")
     lines.append(f"calibrated in {calibration.seconds:.1f} s")

@@ -55,7 +55,7 @@ def _convert(name: str, raw, type_name: str, where: str):
     except (TypeError, ValueError):
         raise PlantParameterError(f"{where}{name} = {raw!r}: {name} is a Real; give a number") from None
     if not math.isfinite(value):
-        raise PlantParameterError(f"{where}{name} = {raw!r}: the value must be finite")
+        raise PlantParameterError(f"{where}{name} must be finite, got {'NaN' if math.isnan(value) else 'infinity'}")
     return value
 
 
@@ -73,7 +73,10 @@ def check_parameters(values: Mapping[str, object], model_description, fmu_path: 
             close = difflib.get_close_matches(name, parameters, n=3, cutoff=0.5)
             hint = f"closest: {', '.join(close)}" if close else \
                 f"`cosim validate-plant {fmu_path} --variables` lists them"
-            raise PlantParameterError(f"{where}{fmu_path} has no parameter {name!r} ({hint})")
+            raise PlantParameterError(f"{where}{fmu_path} has no variable named {name!r} ({hint})")
+        if variable.causality in ("output", "local", "calculatedParameter", "independent"):
+            raise PlantParameterError(f"{where}{name} is computed by the FMU (causality {variable.causality}); "
+                                      "it cannot be set")
         if variable.causality != "parameter" or variable.variability == "constant":
             raise PlantParameterError(f"{where}{name} is not a settable parameter of {fmu_path} "
                                       f"(causality {variable.causality}, variability {variable.variability})")

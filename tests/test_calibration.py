@@ -1,0 +1,224 @@
+"""Calibration of a plant's interface terms (cosim.core.calibration, `cosim calibrate`), plant
+parameters from the user (`--plant-param`, a port map's [parameters]) and configuration 4 on any plant.
+
+The known answers: the reference plant arm6 seen through a map that scales and offsets its spindle
+afferents (a_map = g a + h) must be calibrated back exactly (s = 1/g, o = -h/g); through a map that
+halves its motor inputs, the motor factor must be about 2 (the probe's response is linear in α to a
+few per cent over 0.3 s).
+"""
+from __future__ import annotations
+
+import json
+import tomllib
+
+import numpy as np
+import pytest
+
+from brain import ConfigError, load_config
+from cosim.cli import main
+from cosim.core import calibration as cal
+from cosim.core.plant import Plant
+from cosim.core.plant_parameters import PlantParameterError, parse_assignments
+from cosim.core.portmap import DEFAULT_PORT_MAP, PORTMAP_DIR, config_port_map, load_port_map, parse_port_map
+from cosim.core.protocols import load_protocol
+from plant_fmu.build import ensure_fmu, variant_fmu_path
+
+
+@pytest.fixture(scope="module")
+def arm26():
+    return ensure_fmu(variant_fmu_path("arm26"))
+
+
+@pytest.fixture(scope="module")
+def arm6():
+    return ensure_fmu()
+
+
+@pytest.fixture(autouse=True)
+def private_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("COSIM_CACHE_DIR", str(tmp_path / "cache"))
+
+
+def arm6_map(tmp_path, afferent_scale=None, afferent_offset=None, alpha_scale=None):
+    """The arm6 map with Ia and II (and alpha) through the given scale and offset."""
+    text = DEFAULT_PORT_MAP.read_text()
+    for kind in ("Ia", "II"):
+        if afferent_scale is not None:
+            names = ", ".join(f'"{kind}_{i}"' for i in range(6))
+            text = text.replace(f"{kind} = [{names}]",
+                                f"{kind} = {{ variables = [{names}], scale = {afferent_scale}, "
+                                f"offset = {afferent_offset} }}")
+    if alpha_scale is not None:
+        names = ", ".join(f'"alpha_{i}"' for i in range(6))
+        text = text.replace(f"alpha = [{names}]", f"alpha = {{ variables = [{names}], scale = {alpha_scale} }}")
+    path = tmp_path / "map.toml"
+    path.write_text(text)
+    return path
+
+
+def test_calibration_undoes_a_known_affine_map_of_the_reference_afferents(tmp_path, arm6):
+    path = arm6_map(tmp_path, afferent_scale=2.0, afferent_offset=0.1)
+    result = cal.calibrate(arm6, path)
+    for kind in ("Ia", "II"):
+        np.testing.assert_allclose(result.afferents[kind]["scale"], 0.5, rtol=1e-12)
+        np.testing.assert_allclose(result.afferents[kind]["offset"], -0.05, atol=1e-12)
+    assert result.alpha["factor"] == pytest.approx(1.0, rel=1e-12)   # same plant, same inputs
+    # composed onto the map: the calibrated afferents are the reference's own, bit for bit up to round-off
+    calibrated = cal.apply(load_port_map(path, arm6), result)
+    for signal in calibrated.afferents[6:]:
+        assert signal.scale == pytest.approx(1.0, rel=1e-12) and signal.offset == pytest.approx(0.0, abs=1e-12)
+
+
+def test_motor_factor_restores_the_reference_authority(tmp_path, arm6):
+    """Inputs halved by the map: each muscle moves the arm about half as far per unit α, and the
+    common factor (geometric mean of the per-muscle ratios) is about 2."""
+    result = cal.calibrate(arm6, arm6_map(tmp_path, alpha_scale=0.5))
+    np.testing.assert_allclose(result.alpha["ratios"], 2.0, rtol=0.05)
+    assert result.alpha["factor"] == pytest.approx(2.0, rel=0.05)
+
+
+def test_co_contraction_probe_tells_a_plant_without_joint_impedance(arm26):
+    """arm26 with its passive joints (the default) holds still under equal α about as the reference
+    does; MotorNet's arm (passive_joints false) drifts several times farther, and the report says so."""
+    center = load_protocol().center
+    reference = cal.hand_drift(cal.reference_fmu(), DEFAULT_PORT_MAP, {}, center)
+    with_joints = cal.hand_drift(arm26, None, {}, center)
+    motornet = cal.hand_drift(arm26, None, {"passive_joints": False}, center)
+    assert reference < 0.01 and with_joints < 0.02
+    assert motornet > 3 * with_joints
+    result = cal.calibrate(arm26, None, {"passive_joints": False})
+    assert any("lacks joint impedance" in line for line in cal.report_lines(result))
+
+
+def test_calibrated_map_is_complete_and_marks_what_it_was_computed_for(tmp_path, arm26):
+    out = tmp_path / "arm26_calibrated.toml"
+    path, result = cal.calibrate_to_file(arm26, out=out)
+    assert path == out and result is not None
+    text = out.read_text()
+    assert text.startswith("# Port map calibrated by `cosim calibrate`")
+    parsed, problems = parse_port_map(tomllib.loads(text), str(out))
+    assert not problems
+    table = dict(parsed.calibration)
+    assert table["version"] == cal.ALGORITHM_VERSION and table["fmu_sha256"] == cal._file_hash(arm26)
+    original = load_port_map(None, arm26)
+    for before, after in zip(original.afferents[6:12], parsed.afferents[6:12]):   # Ia
+        s = result.afferents["Ia"]["scale"][int(before.name[-1])]
+        assert after.scale == pytest.approx(s * before.scale, rel=1e-15)
+    factor = result.alpha["factor"]
+    for before, after in zip(original.inputs, parsed.inputs):
+        assert after.scale == pytest.approx(factor * before.scale, rel=1e-15)
+    assert not cal.needs_calibration(arm26, parsed, {})
+    assert cal.needs_calibration(arm26, parsed, {"m_fore": 1.2})      # computed for other parameters
+    assert cal.needs_calibration(variant_fmu_path("arm6_alt"), parsed, {})   # and for another FMU
+
+
+def test_cache_key_depends_on_fmu_map_and_parameters(arm26):
+    protocol = load_protocol()
+    pm = load_port_map(None, arm26)
+    text = (PORTMAP_DIR / "arm26.toml").read_text()
+    key = cal.cache_key(arm26, pm, text, {}, protocol)
+    assert key == cal.cache_key(arm26, pm, text, {}, protocol)
+    others = {cal.cache_key(ensure_fmu(variant_fmu_path("arm6_alt")), pm, text, {}, protocol),
+              cal.cache_key(arm26, pm, text + "\n# edited", {}, protocol),
+              cal.cache_key(arm26, pm, text, {"m_fore": 1.2}, protocol),
+              cal.cache_key(arm26, pm, text, {}, load_protocol(center_out_radius=0.08))}
+    assert key not in others and len(others) == 4
+
+
+def test_auto_calibration_leaves_the_reference_alone_and_caches_the_rest(arm6, arm26):
+    lines = []
+    assert cal.auto_calibrated(arm6, None, None, report=lines.append) is None
+    assert cal.auto_calibrated(None, "x.toml") == "x.toml"
+    assert lines == []
+    first = cal.auto_calibrated(arm26, None, None, report=lines.append)
+    second = cal.auto_calibrated(arm26, None, None, report=lines.append)
+    assert first == second and "computed in" in lines[0] and "read from the cache" in lines[1]
+    # a calibrated map is used as it is; the reference with other parameters is another arm
+    assert cal.auto_calibrated(arm26, first, None) == first
+    assert cal.needs_calibration(arm6, load_port_map(None, arm6), {"L_fore": 0.32})
+
+
+def test_plant_parameters_are_checked_against_the_fmu(arm26):
+    with pytest.raises(PlantParameterError, match=r"no variable named 'm_for' \(closest: m_fore"):
+        Plant(arm26, parameters={"m_for": 1.0})
+    with pytest.raises(PlantParameterError, match="m_fore is a Real; give a number"):
+        Plant(arm26, parameters={"m_fore": "heavy"})
+    with pytest.raises(PlantParameterError, match="passive_joints is a Boolean"):
+        Plant(arm26, parameters={"passive_joints": "maybe"})
+    with pytest.raises(PlantParameterError, match="hand_x is computed by the FMU"):
+        Plant(arm26, parameters={"hand_x": 0.1})
+    with pytest.raises(PlantParameterError, match="m_fore must be finite, got NaN"):
+        Plant(arm26, parameters={"m_fore": "nan"})
+    with pytest.raises(PlantParameterError, match="write NAME=VALUE"):
+        parse_assignments(["m_fore"])
+    with Plant(arm26, parameters={"m_fore": "2", "passive_joints": "false"}) as plant:
+        assert plant.parameters == {"m_fore": 2.0, "passive_joints": False}
+        assert tuple(plant.get("m_fore")) == (2.0,)
+
+
+@pytest.mark.parametrize("argument, message", [
+    ("L_for=0.3", "has no variable named 'L_for' (closest: L_fore"),
+    ("m_fore=abc", "m_fore is a Real"),
+    ("m_fore=-1", "m_fore must be positive"),
+    ("m_fore", "write NAME=VALUE"),
+])
+def test_plant_param_errors_are_one_line(capsys, arm26, argument, message):
+    assert main(["calibrate", "--plant", str(arm26), "--plant-param", argument]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1 and "Traceback" not in err
+
+
+def test_port_map_parameters_table_is_validated_and_applied(tmp_path, arm26):
+    text = (PORTMAP_DIR / "arm26.toml").read_text()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text + '\n[parameters]\nm_fore = "heavy"\n')
+    with pytest.raises(Exception, match="parameters.m_fore"):
+        Plant(arm26, bad)
+    unknown = tmp_path / "unknown.toml"
+    unknown.write_text(text + "\n[calibration]\nfmu_sha256 = \"x\"\nsalt = 1\n")
+    with pytest.raises(Exception, match="calibration.salt"):
+        Plant(arm26, unknown)
+    good = tmp_path / "good.toml"
+    good.write_text(text + "\n[parameters]\nm_fore = 1.6\n")
+    with Plant(arm26, good) as plant:
+        assert tuple(plant.get("m_fore")) == (1.6,)
+    with Plant(arm26, good, parameters={"m_fore": 1.7}) as plant:     # the caller's win
+        assert tuple(plant.get("m_fore")) == (1.7,)
+
+
+def test_cli_plant_param_reaches_the_run_and_its_summary(tmp_path, arm26, capsys):
+    out = tmp_path / "run"
+    status = main(["run", "--plant", str(arm26), "--plant-param", "m_fore=1.6", "--train-targets", "1",
+                   "--presentation-s", "1", "--center-out-reps", "0", "--out", str(out), "--no-progress"])
+    assert status == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["plant_parameters"] == {"m_fore": 1.6}
+    assert summary["calibration"]["plant_parameters"] == {"m_fore": 1.6}
+    assert summary["calibration"]["fmu_sha256"] == cal._file_hash(arm26)
+
+
+def test_synergistic_runs_on_arm26_with_its_alpha_scale_in_the_map(tmp_path, arm26):
+    from cosim.core.experiment import run_trial
+
+    cfg = load_config("synergistic")
+    assert cfg.values["motor"]["alpha_scale"] == [1.0, 0.8, 0.8, 1.0, 0.88, 0.92]
+    base = load_port_map(None, arm26)
+    scaled = config_port_map(cfg, None, arm26)
+    factors = cfg.values["motor"]["alpha_scale"]
+    assert [s.scale for s in scaled.inputs] == [b.scale * f for b, f in zip(base.inputs, factors)]
+    assert config_port_map(load_config("spinal"), "same", arm26) == "same"
+    summary = run_trial("synergistic", 1, tmp_path / "syn", plant_path=arm26, progress=False, figures=False,
+                        protocol=load_protocol(training_targets=1, training_presentation_s=2.0,
+                                               center_out_repetitions=0))
+    assert summary["simulated_s"] == pytest.approx(2.0) and np.isfinite(summary["error_last4_m"])
+
+
+def test_motor_table_of_a_configuration_is_validated(tmp_path):
+    from brain.config import parse_config
+
+    text = (load_config("spinal").path).read_text()
+    for table, match in (("[motor]\nalpha_scale = [1, 1]\n", "motor.alpha_scale"),
+                         ("[motor]\nalpha_scale = [1, 1, 1, 1, 1, -1]\n", "motor.alpha_scale"),
+                         ("[motor]\ngain = 1\n", "motor.gain")):
+        with pytest.raises(ConfigError, match=match):
+            parse_config(text + "\n" + table, tmp_path / "c.toml")
