@@ -249,7 +249,10 @@ def config_variants(variant: str | None = None) -> tuple[str, ...]:
 
 def load_config(name) -> BrainConfig:
     """Load and validate a configuration (``"spinal"``, ``3``, ``"3"``, ``"static@as-run"`` or a
-    .toml path, which may be an overlay naming its ``base``)."""
+    .toml path, which may be an overlay naming its ``base``); a ``BrainConfig`` is returned as it is
+    (a configuration built in memory, e.g. one of ``cosim tune``'s candidates)."""
+    if isinstance(name, BrainConfig):
+        return name
     path = resolve_config_path(name)
     try:
         text = path.read_text(encoding="utf-8")

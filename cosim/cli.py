@@ -6,6 +6,7 @@
     cosim validate-plant FMU [--port-map TOML]                            check a plant
     cosim linear [--config NAME] [--pose Q1 Q2] [--target-phase-margin DEG] loop gain, margins
     cosim calibrate --plant FMU [--port-map TOML] [--out TOML] [--plant-param NAME=VALUE]  interface terms
+    cosim tune SPACE.toml --out DIR [--budget N] [--algorithm ga+pso|ga|pso|cmaes] [--resume]  parameter search
     cosim animate RESULTS [--from S] [--to S] [--speed X] [--fps N] [--out FILE.mp4|.gif]  arm animation
     cosim info --config NAME [--json]                                     network summary
     cosim build-fmu [--force] [--out FMU]                                 build the plant FMU
@@ -263,7 +264,7 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 #: The subcommands, in the order of ``cosim --help``.
-COMMANDS = ("run", "sweep", "paper", "linear", "calibrate", "animate", "validate-plant", "info", "build-fmu",
+COMMANDS = ("run", "sweep", "paper", "linear", "calibrate", "tune", "animate", "validate-plant", "info", "build-fmu",
             "export-brain", "demo")
 
 
@@ -353,6 +354,44 @@ def _add_calibrate_parser(sub) -> None:
                      hold_s=None)
 
 
+def _cmd_tune(args) -> int:
+    from .core.checkpoint import check_folder_path
+    from .study.tune import load_space, run_tune
+
+    check_folder_path(args.out)
+    space = load_space(args.space)
+    result = run_tune(space, args.out, budget=args.budget, algorithm=args.algorithm, seed=args.seed,
+                      workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                      progress=not args.no_progress, overwrite=args.overwrite)
+    print(json.dumps({"best_cm": round(100 * result.best["score"], 4), "parameters": result.best["values"],
+                      "evaluations": len(result.evaluations), "run_now": result.ran,
+                      "from_journal": result.reused, "best_toml": str(Path(args.out) / "best.toml"),
+                      "wall_s": round(result.wall_s, 1)}, indent=2))
+    return 0
+
+
+def _add_tune_parser(sub) -> None:
+    from .study.tune import ALGORITHMS
+
+    tune = sub.add_parser("tune", help="the paper's parameter search (GA, then PSO) over a space file, on Dask, "
+                                       "resumable")
+    tune.add_argument("space", help="space TOML: configuration, [objective], [[parameter]] (docs/tune.md)")
+    tune.add_argument("--out", required=True, help="folder of the journal and the results")
+    tune.add_argument("--budget", type=at_least_one, default=200, help="evaluations at most (default 200)")
+    tune.add_argument("--algorithm", choices=ALGORITHMS, default="ga+pso",
+                      help="ga+pso (the paper's, default), ga, pso or cmaes (pymoo)")
+    tune.add_argument("--seed", type=count, default=1, help="seed of the search (default 1)")
+    where = tune.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=at_least_one, default=2, help="local worker processes (default 2)")
+    where.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
+    again = tune.add_mutually_exclusive_group()
+    again.add_argument("--resume", action="store_true",
+                       help="continue the search in --out from its journal (same arguments)")
+    again.add_argument("--overwrite", action="store_true", help="start anew in an --out that holds a search")
+    tune.add_argument("--no-progress", action="store_true", help="no progress bar")
+    tune.set_defaults(func=_cmd_tune)
+
+
 def _add_animate_parser(sub) -> None:
     from .views.animate import add_animate_parser
 
@@ -414,7 +453,8 @@ def _add_demo_parser(sub) -> None:
 
 
 _SUBPARSERS = {"run": _add_run_parser, "sweep": _add_sweep_parser, "paper": _add_paper_parser,
-               "linear": _add_linear_parser, "calibrate": _add_calibrate_parser, "animate": _add_animate_parser,
+               "linear": _add_linear_parser, "calibrate": _add_calibrate_parser, "tune": _add_tune_parser,
+               "animate": _add_animate_parser,
                "validate-plant": _add_validate_parser, "info": _add_info_parser,
                "build-fmu": _add_build_parser, "export-brain": _add_export_parser,
                "demo": _add_demo_parser}
@@ -431,7 +471,8 @@ def _user_errors() -> tuple[type[BaseException], ...]:
                          ("cosim.core.protocols", "ProtocolError"), ("cosim.core.loop", "CoSimulationError"),
                          ("cosim.linear.gain", "GainError"), ("cosim.views.animate", "AnimationError"),
                          ("cosim.core.checkpoint", "ResultsFolderError"), ("cosim.core.record", "RunFileError"),
-                         ("cosim.study.sweep", "SeedListError"), ("cosim.fmi_export.exporter", "ExportError")):
+                         ("cosim.study.sweep", "SeedListError"), ("cosim.fmi_export.exporter", "ExportError"),
+                         ("cosim.study.tune", "SpaceError"), ("cosim.study.tune", "JournalError")):
         try:
             errors.append(getattr(__import__(module, fromlist=[name]), name))
         except (ImportError, AttributeError):

@@ -140,15 +140,49 @@ def read_done(task: Task) -> dict | None:
         return None     # a half-written done file: the task runs again
 
 
+@contextlib.contextmanager
+def task_client(scheduler: str | None = None, workers: int = 2):
+    """A Dask client for :func:`run_tasks`: a local cluster of ``workers`` single-threaded worker
+    processes (forked from the forkserver, ``start_worker_forkserver``), or the existing scheduler
+    at ``scheduler``; closed, cluster and settings with it, on leaving. ``cosim tune`` holds one for
+    the whole search, so its workers keep their compiled kernels from one generation to the next."""
+    if not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    if scheduler is None:   # first: the server imports the workers' modules while Dask is imported here
+        start_method = start_worker_forkserver()
+    import dask
+    from dask.distributed import Client, LocalCluster
+
+    with contextlib.ExitStack() as cleanup:     # closed in reverse: client, cluster, settings
+        if scheduler is None:
+            cleanup.enter_context(dask.config.set({**LOCAL_CLUSTER_CONFIG,   # the workers get it too
+                                                   "distributed.worker.multiprocessing-method": start_method}))
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0",   # any free port: never 8787's clash
+                                   env=dict(os.environ))     # now's (a forked one has the server's)
+            cleanup.callback(cluster.close)
+            client = Client(cluster)
+        else:
+            client = Client(scheduler)
+        cleanup.callback(client.close)
+        if scheduler is None:   # runs first: a heartbeat racing the close logs a traceback
+            cleanup.callback(_quiet_closing_workers, client)
+        yield client
+
+
 def run_tasks(tasks, *, scheduler: str | None = None, workers: int = 2, progress: bool = True,
               desc: str = "tasks", describe: Callable[[Task, dict], str] | None = None,
-              report: bool = True) -> TaskRun:
+              report: bool = True, client=None,
+              on_result: Callable[[Task, dict | None, str | None], None] | None = None) -> TaskRun:
     """Run every task whose done file is missing, on Dask distributed; collect all results.
 
     Finished tasks are read back, not rerun. A failing task does not stop the others: its error
     is kept in ``TaskRun.failed`` (and the next call runs it again). ``describe(task, result)``
     gives the progress bar's postfix after each task. With ``report``, a call that finds earlier
     work (complete or half-done tasks) says so in one line on stderr (``TaskRun.resume_line``).
+    ``client``: a client of :func:`task_client` to run on (else one is made for this call, from
+    ``scheduler`` and ``workers``). ``on_result(task, result, error)`` is called in this process as
+    each task ends (``cosim tune`` journals each evaluation then).
     """
     if not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
@@ -176,25 +210,11 @@ def run_tasks(tasks, *, scheduler: str | None = None, workers: int = 2, progress
     if not todo:
         return outcome
 
-    if scheduler is None:   # first: the server imports the workers' modules while Dask is imported here
-        start_method = start_worker_forkserver()
-    import dask
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import as_completed
 
-    with contextlib.ExitStack() as cleanup:     # closed in reverse: client, cluster, settings
-        if scheduler is None:
-            cleanup.enter_context(dask.config.set({**LOCAL_CLUSTER_CONFIG,   # the workers get it too
-                                                   "distributed.worker.multiprocessing-method": start_method}))
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=":0",   # any free port: never 8787's clash
-                                   env=dict(os.environ))     # now's (a forked one has the server's)
-            cleanup.callback(cluster.close)
-            client = Client(cluster)
-        else:
-            client = Client(scheduler)
-        cleanup.callback(client.close)
-        if scheduler is None:   # runs first: a heartbeat racing the close logs a traceback
-            cleanup.callback(_quiet_closing_workers, client)
+    with contextlib.ExitStack() as cleanup:
+        if client is None:
+            client = cleanup.enter_context(task_client(scheduler, workers))
         futures = {client.submit(task.function, *task.args, key=task.key, pure=False): task
                    for task in todo}
         if progress:
@@ -211,6 +231,8 @@ def run_tasks(tasks, *, scheduler: str | None = None, workers: int = 2, progress
             else:
                 outcome.results[task.key] = result
                 outcome.ran.append(task.key)
+            if on_result is not None:
+                on_result(task, result, outcome.failed.get(task.key))
             if progress:
                 text = (f"{task.key} FAILED" if result is None
                         else describe(task, result) if describe is not None else task.key)
