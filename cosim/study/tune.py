@@ -239,7 +239,7 @@ def _check_key(path, where, key, cfg) -> None:
         raise _error(path, f"{where}.key", key, f"the configuration {cfg.name} has no such key")
     value = table[m["name"]]
     if m["index"] is not None:
-        if not isinstance(value, list) or int(m["index"]) >= len(value) or not _number(value[int(m["index"])]):
+        if not isinstance(value, (list, tuple)) or int(m["index"]) >= len(value) or not _number(value[int(m["index"])]):
             raise _error(path, f"{where}.key", key, f"{m['section']}.{m['name']} is not a list of numbers that long")
     elif not _number(value):
         raise _error(path, f"{where}.key", key, f"{m['section']}.{m['name']} is not a number")
