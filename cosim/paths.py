@@ -16,6 +16,7 @@ plant_fmu.build, cosim.core.portmap and cosim.core.protocols are fixed at import
 """
 from __future__ import annotations
 
+import hashlib
 import os
 from pathlib import Path
 
@@ -91,3 +92,12 @@ def build_dir() -> Path:
 
 
 MODELS_DIR = models_dir()
+
+
+def file_sha256(path) -> str:
+    """SHA-256 of a file's bytes, read in 1 MiB blocks (cache keys of FMUs: the gain choice, the calibration)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()

@@ -21,6 +21,7 @@ from cosim.core.plant import Plant
 from cosim.core.plant_parameters import PlantParameterError, parse_assignments
 from cosim.core.portmap import DEFAULT_PORT_MAP, PORTMAP_DIR, config_port_map, load_port_map, parse_port_map
 from cosim.core.protocols import load_protocol
+from cosim.paths import file_sha256
 from plant_fmu.build import ensure_fmu, variant_fmu_path
 
 
@@ -99,7 +100,7 @@ def test_calibrated_map_is_complete_and_marks_what_it_was_computed_for(tmp_path,
     parsed, problems = parse_port_map(tomllib.loads(text), str(out))
     assert not problems
     table = dict(parsed.calibration)
-    assert table["version"] == cal.ALGORITHM_VERSION and table["fmu_sha256"] == cal._file_hash(arm26)
+    assert table["version"] == cal.ALGORITHM_VERSION and table["fmu_sha256"] == file_sha256(arm26)
     original = load_port_map(None, arm26)
     for before, after in zip(original.afferents[6:12], parsed.afferents[6:12]):   # Ia
         s = result.afferents["Ia"]["scale"][int(before.name[-1])]
@@ -194,7 +195,7 @@ def test_cli_plant_param_reaches_the_run_and_its_summary(tmp_path, arm26, capsys
     summary = json.loads((out / "summary.json").read_text())
     assert summary["plant_parameters"] == {"m_fore": 1.6}
     assert summary["calibration"]["plant_parameters"] == {"m_fore": 1.6}
-    assert summary["calibration"]["fmu_sha256"] == cal._file_hash(arm26)
+    assert summary["calibration"]["fmu_sha256"] == file_sha256(arm26)
 
 
 def test_synergistic_runs_on_arm26_with_its_alpha_scale_in_the_map(tmp_path, arm26):

@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..paths import file_sha256
 from .portmap import (
     AFFERENT_NAMES,
     DEFAULT_PORT_MAP,
@@ -95,14 +96,6 @@ class Calibration:
         return json_ready(self.__dict__)
 
 
-def _file_hash(path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def reference_fmu() -> Path:
     """The reference plant, ``models/arm6.fmu`` (built when missing or stale)."""
     from plant_fmu.build import ensure_fmu
@@ -112,7 +105,7 @@ def reference_fmu() -> Path:
 
 def is_reference(fmu_path) -> bool:
     """Whether ``fmu_path`` is the reference plant (same bytes as ``models/arm6.fmu``)."""
-    return _file_hash(fmu_path) == _file_hash(reference_fmu())
+    return file_sha256(fmu_path) == file_sha256(reference_fmu())
 
 
 def workspace_points(protocol) -> list[tuple[float, float]]:
@@ -308,9 +301,9 @@ def calibrated_map_text(port_map: PortMap, calibration: Calibration, fmu_sha256:
 
 def cache_key(fmu_path, port_map: PortMap, port_map_text: str, plant_parameters: dict, protocol) -> str:
     payload = json.dumps({
-        "fmu": _file_hash(fmu_path), "port_map": port_map_text,
+        "fmu": file_sha256(fmu_path), "port_map": port_map_text,
         "plant_parameters": {k: plant_parameters[k] for k in sorted(plant_parameters)},
-        "workspace": workspace_points(protocol), "reference": _file_hash(reference_fmu()),
+        "workspace": workspace_points(protocol), "reference": file_sha256(reference_fmu()),
         "version": ALGORITHM_VERSION}, sort_keys=True, default=str)
     return hashlib.sha256(payload.encode()).hexdigest()
 
@@ -332,7 +325,7 @@ def needs_calibration(fmu_path, port_map: PortMap, plant_parameters: dict) -> bo
     FMU's bytes and these plant parameters; True otherwise."""
     cal = dict(port_map.calibration)
     if cal:
-        return not (cal.get("fmu_sha256") == _file_hash(fmu_path)
+        return not (cal.get("fmu_sha256") == file_sha256(fmu_path)
                     and dict(cal.get("plant_parameters", ())) == dict(plant_parameters))
     # the reference plant as built is the brain's own; with other parameters it is another arm
     return bool(plant_parameters) or not is_reference(fmu_path)
@@ -357,7 +350,7 @@ def calibrate_to_file(fmu_path, port_map=None, plant_parameters=None, protocol=N
         return cached, None
     calibration = calibrate(fmu_path, pm, parameters, protocol)
     calibration.key = key
-    result = calibrated_map_text(pm, calibration, _file_hash(fmu_path))
+    result = calibrated_map_text(pm, calibration, file_sha256(fmu_path))
     target = Path(out) if out is not None else cached
     _write_atomic(target, result)
     if out is not None and use_cache:

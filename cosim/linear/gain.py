@@ -53,6 +53,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.jsonsafe import json_ready
+from ..paths import file_sha256
 
 DEFAULT_MARGIN_DEG = 10.0
 """Target multiloop disk phase margin (deg). 10° is the margin at which the static network on
@@ -127,20 +128,12 @@ def cache_dir() -> Path:
     return user_cache() / "gain"
 
 
-def _file_hash(path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def cache_key(cfg, fmu_path, port_map_source: str, plant_parameters: dict, protocol,
               margin_deg: float, ablate=()) -> str:
     """SHA-256 of everything the choice depends on: FMU bytes, configuration text, port map text,
     plant parameters, protocol text and fields, target margin, ablations, algorithm version."""
     parts = {
-        "fmu": _file_hash(fmu_path), "config": cfg.source_text, "port_map": port_map_source,
+        "fmu": file_sha256(fmu_path), "config": cfg.source_text, "port_map": port_map_source,
         "plant_parameters": plant_parameters, "protocol": protocol.source,
         "protocol_fields": {k: v for k, v in dataclasses.asdict(protocol).items() if k != "source"},
         "margin_deg": float(margin_deg), "ablate": sorted(ablate),
