@@ -137,8 +137,8 @@ def load_space(path) -> Space:
     if not isinstance(config, (str, int)) or isinstance(config, bool):
         raise _error(path, "config", config, "a configuration name, number or TOML path")
     config = str(config)
-    if config.endswith(".toml") and not Path(config).is_absolute():
-        config = str((path.parent / config).resolve()) if (path.parent / config).is_file() else config
+    if config.endswith(".toml") and not Path(config).is_absolute():    # paths are relative to the space file
+        config = str((path.parent / config).resolve())
     from brain import ConfigError, load_config
 
     try:
@@ -150,7 +150,7 @@ def load_space(path) -> Space:
         value = data.get(key)
         if value is not None and not isinstance(value, str):
             raise _error(path, key, value, "a file path")
-        if value is not None and not Path(value).is_absolute() and (path.parent / value).exists():
+        if value is not None and not Path(value).is_absolute():
             value = str((path.parent / value).resolve())
         strings[key] = value
     plant_param = data.get("plant_param", {})
@@ -641,6 +641,7 @@ def _figures(space: Space, result: TuneResult) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import ScalarFormatter
 
     gens = result.generations
     step = np.arange(len(gens))
@@ -656,6 +657,7 @@ def _figures(space: Space, result: TuneResult) -> None:
     ax.set_xlabel("generation (all phases)")
     ax.set_ylabel("score: mean hand-target distance (cm)")
     ax.set_yscale("log")
+    ax.yaxis.set_major_formatter(ScalarFormatter())
     ax.legend()
     ax.set_title("cosim tune: convergence")
     fig.tight_layout()
@@ -672,6 +674,7 @@ def _figures(space: Space, result: TuneResult) -> None:
         ax.axhline(p.high, color="r", lw=0.8)
         if p.log:
             ax.set_yscale("log")
+            ax.yaxis.set_major_formatter(ScalarFormatter())
         ax.set_ylabel(p.key)
     axes[-1, 0].set_xlabel("generation (all phases); red: bounds")
     fig.tight_layout()
