@@ -37,7 +37,9 @@ def arm6():
 
 @pytest.fixture(autouse=True)
 def private_cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("COSIM_CACHE_DIR", str(tmp_path / "cache"))
+    """Calibrations and parameter maps in a cache of the test's own (numba's stays where it is: a
+    cache dir of its own would compile the kernels anew, ~20 s)."""
+    monkeypatch.setattr(cal, "cache_dir", lambda: tmp_path / "cache" / "calibration")
 
 
 def arm6_map(tmp_path, afferent_scale=None, afferent_offset=None, alpha_scale=None):
