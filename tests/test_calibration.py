@@ -112,7 +112,7 @@ def test_calibrated_map_is_complete_and_marks_what_it_was_computed_for(tmp_path,
         assert after.scale == pytest.approx(factor * before.scale, rel=1e-15)
     assert not cal.needs_calibration(arm26, parsed, {})
     assert cal.needs_calibration(arm26, parsed, {"m_fore": 1.2})      # computed for other parameters
-    assert cal.needs_calibration(variant_fmu_path("arm6_alt"), parsed, {})   # and for another FMU
+    assert cal.needs_calibration(ensure_fmu(variant_fmu_path("arm6_alt")), parsed, {})   # and for another FMU
 
 
 def test_cache_key_depends_on_fmu_map_and_parameters(arm26):

@@ -323,6 +323,9 @@ def _map_text(port_map: PortMap) -> str:
 def needs_calibration(fmu_path, port_map: PortMap, plant_parameters: dict) -> bool:
     """False for the reference plant and for a map whose ``[calibration]`` was computed for this
     FMU's bytes and these plant parameters; True otherwise."""
+    from .plant import resolve_fmu_path
+
+    fmu_path = resolve_fmu_path(fmu_path)
     cal = dict(port_map.calibration)
     if cal:
         return not (cal.get("fmu_sha256") == file_sha256(fmu_path)
