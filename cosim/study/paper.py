@@ -190,6 +190,7 @@ class PaperPlan:
     short: bool = False
     gain: str = "1"                  # "1" (the configurations' own slopes), a multiplier, or "auto"
     margin_deg: float | None = None  # --gain-margin-target for "auto"
+    calibrate: bool = True           # the plant's calibrated map when it needs one (--no-calibrate: off)
 
     @property
     def mass_seed(self) -> int:
@@ -258,7 +259,7 @@ def trial_task(config: str, seed: int, folder: str, protocol_fields: dict, plant
                         protocol=unpacked_unless_kept(Protocol(**protocol_fields), keep_run_files),
                         progress=False, figures=figures, helper_threads=False,
                         ablate=frozenset(ablate), stages=stages, analyse=analyse, gain=gain,
-                        gain_choice=gain_choice)
+                        gain_choice=gain_choice, calibrate=False)   # plan_tasks resolved the map
     if not keep_run_files:
         for name in RUN_FILES:
             (Path(folder) / name).unlink(missing_ok=True)
@@ -286,7 +287,13 @@ def plan_tasks(plan: PaperPlan, progress: bool = True) -> list[Task]:
     dirs = _folders(plan)
     fields = asdict(plan.protocol)
     plant = ensure_plant(plan.plant_path)
-    port_map = str(plan.port_map) if plan.port_map is not None else None
+    port_map = plan.port_map
+    if plan.calibrate and plan.plant_path is not None:
+        from ..core.calibration import auto_calibrated
+
+        port_map = auto_calibrated(plant, port_map, None, plan.protocol,
+                                   report=(lambda line: print(line, file=sys.stderr)) if progress else None)
+    port_map = str(port_map) if port_map is not None else None
     gains = _plan_gains(plan, plant, port_map, progress)
     label = _gain_label(plan)
     tasks: list[Task] = []
@@ -834,7 +841,7 @@ def plan_from_args(args) -> PaperPlan:
                      ablations=ablations, mass=not args.no_mass, fields=not args.no_fields,
                      plant_path=args.plant, port_map=args.port_map,
                      keep_run_files=args.keep_run_files, short=bool(args.short or overrides),
-                     gain=args.gain, margin_deg=args.gain_margin_target)
+                     gain=args.gain, margin_deg=args.gain_margin_target, calibrate=not args.no_calibrate)
 
 
 def main_paper(args) -> int:
