@@ -14,9 +14,12 @@ reference's:
 
 (a_map: the afferent through the user's map, so a map's own scale and offset are kept and
 composed). The S_P target patterns are read through the same map, so targets and feedback stay
-consistent. Ib and the motor input α are left as the map has them, and the report says how the
-plant responds to co-contraction (the drift of the hand under equal α in 2 s), the symptom of a
-plant that lacks joint impedance, which no interface term can supply (docs/plant_swap.md).
+consistent. The motor inputs get one common factor on their scales (:func:`motor_factor`: the
+geometric mean over muscles of how much less this arm moves per unit α than arm6), which keeps
+the map's balance of flexors and extensors. Ib is left as the map has it, and the report says how
+the plant responds to co-contraction (the hand's drift under equal α, :data:`DRIFT_S`), the
+symptom of a plant that lacks joint impedance, which no interface term can supply
+(docs/plant_swap.md).
 
 The calibrated map (a complete port map with a comment block of what was chosen and why) is
 cached in the user cache under a key of the FMU's bytes, the map's text, the plant parameters,
@@ -84,7 +87,7 @@ class Calibration:
     points: list                     # hand (x, y) of each pose
     afferents: dict                  # "Ia"/"II" -> {"scale": [6], "offset": [6], "plant_range": [[lo, hi]]*6,
                                      #                "reference_range": [[lo, hi]]*6}
-    alpha: dict = field(default_factory=dict)   # {"scale": [6], "plant_response": [6], "reference_response": [6]}
+    alpha: dict = field(default_factory=dict)   # "factor", "ratios" [6], "plant/reference_response" [6][2]
     drift: dict = field(default_factory=dict)   # plant and reference: hand drift (m) under equal α
     seconds: float = 0.0
     key: str = ""
