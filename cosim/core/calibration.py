@@ -383,14 +383,15 @@ def map_with_parameters(fmu_path, port_map, parameters: dict) -> Path:
     merged = PortMap(**{**pm.__dict__, "parameters": tuple({**dict(pm.parameters), **checked}.items())})
     header = (f"Port map {pm.source} with the plant parameters given on the command line "
               f"(--plant-param) joined to its [parameters]; written by cosim.core.calibration.map_with_parameters")
-    text = port_map_toml(merged, header=header, calibration=_calibration_table(pm))
+    text = port_map_toml(merged, header=header, calibration=calibration_table(pm))
     target = cache_dir().parent / "portmaps" / f"{hashlib.sha256(text.encode()).hexdigest()[:32]}.toml"
     if not target.is_file():
         _write_atomic(target, text)
     return target
 
 
-def _calibration_table(port_map: PortMap) -> dict:
+def calibration_table(port_map: PortMap) -> dict:
+    """A map's ``[calibration]`` as a plain dict (its nested plant parameters a dict again)."""
     return {k: dict(v) if isinstance(v, tuple) else v for k, v in port_map.calibration}
 
 

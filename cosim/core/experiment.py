@@ -24,7 +24,7 @@ import numpy as np
 from brain import Network, load_config
 from brain.config import with_overrides
 
-from .calibration import auto_calibrated
+from .calibration import auto_calibrated, calibration_table
 from .checkpoint import (
     CHECKPOINT_FILE,
     ResultsFolderError,
@@ -411,7 +411,7 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
     summary.update(config=cfg.name, seed=seed, ablate=sorted(ablate), gain=gain_record,
                    plant=str(fmu_path), port_map=str(plant.port_map.source),
                    plant_parameters=meta["plant_parameters"],
-                   calibration={k: (dict(v) if isinstance(v, tuple) else v) for k, v in plant.port_map.calibration},
+                   calibration=calibration_table(plant.port_map),
                    wall_s=wall_before + time.perf_counter() - wall_start, versions=meta["versions"])
     if extra:
         summary["stages"] = {stage: summarize(stage_run) for stage, stage_run in extra.items()}

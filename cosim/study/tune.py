@@ -520,7 +520,6 @@ def run_tune(space: Space, out_dir, *, budget: int = 200, algorithm: str = "ga+p
 
         bar = tqdm(total=sum(p.population * p.generations for p in phases), desc="tune", unit="eval",
                    dynamic_ncols=True)
-    best: dict | None = None
     with task_client(scheduler, workers) as client:
         start = None
         problem = _problem(space)
@@ -596,7 +595,7 @@ def run_tune(space: Space, out_dir, *, budget: int = 200, algorithm: str = "ga+p
 
 def write_outputs(space: Space, result: TuneResult, base_map, header: dict) -> None:
     """best.toml (and best_portmap.toml), best.json, convergence.png, parameters.png, report.md."""
-    from ..core.calibration import _calibration_table, _write_atomic
+    from ..core.calibration import _write_atomic, calibration_table
     from ..core.portmap import port_map_toml
 
     out = result.out_dir
@@ -608,7 +607,7 @@ def write_outputs(space: Space, result: TuneResult, base_map, header: dict) -> N
     tuned_map = candidate_port_map(base_map, best["values"])
     if tuned_map is not base_map:
         _write_atomic(out / "best_portmap.toml", port_map_toml(tuned_map, header=note.strip("# \n"),
-                                                               calibration=_calibration_table(base_map)))
+                                                               calibration=calibration_table(base_map)))
     summary = {"score_m": best["score"], "score_cm": 100 * best["score"], "parameters": best["values"],
                "evaluation": best["key"], "evaluations": len(result.evaluations), "run_now": result.ran,
                "from_journal": result.reused, "failed": sum(e["error"] is not None for e in result.evaluations),
