@@ -160,7 +160,8 @@ SCHEMA: dict[str, Any] = {
             "init": _nonneg(10.0, required=False), **_PLASTIC},
     "A_M": {"rule": Field("str", choices=("ic", "static")),
             "w_max_frac": _nonneg(1.0, required=False),
-            "init": _nonneg(10.0, required=False), **_PLASTIC},
+            "init": _nonneg(10.0, required=False), **_PLASTIC,
+            "w_sum": _nonneg(100.0)},   # every rule: M's threshold includes A_M.w_sum/2 (notes §3.2)
     "CHG_syn": {"lrate": _nonneg(1e5), "init": _nonneg(10.0)},
 }
 
@@ -223,7 +224,7 @@ def resolve_config_path(name) -> Path:
         return path
     if isinstance(name, bool):
         raise ConfigError(f"unknown configuration {name!r}")
-    if isinstance(name, int) or (isinstance(name, str) and name.strip().isdigit()):
+    if isinstance(name, int) or (isinstance(name, str) and name.strip().isdecimal()):   # not "²": int() refuses it
         number = int(name)
         if not 1 <= number <= len(CONFIG_NAMES):
             raise ConfigError(f"configuration number must be 1..5, got {name!r}")
@@ -258,6 +259,8 @@ def load_config(name) -> BrainConfig:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"cannot read configuration: {exc.strerror}", file=str(path)) from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"not UTF-8 text (byte {exc.start})", file=str(path)) from None
     return parse_config(text, path)
 
 
@@ -319,6 +322,7 @@ def parse_config(text: str, path) -> BrainConfig:
     values["plant"] = plant
     values["motor"] = motor
     _check_timing(values, str(path))
+    _check_rules(values, str(path))
     return BrainConfig(name=values["name"], number=values["number"], path=path,
                        source_text=text, values=values)
 
@@ -346,6 +350,9 @@ def merge_overlay(data: dict, path: Path) -> BrainConfig:
         base_data = tomllib.loads(base_text)
     except OSError as exc:
         raise ConfigError(f"cannot read the base configuration: {exc.strerror}", file=file,
+                          key="base", value=base) from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"the base configuration is not UTF-8 text (byte {exc.start})", file=file,
                           key="base", value=base) from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"invalid TOML: {exc}", file=str(base_path)) from None
@@ -416,6 +423,17 @@ def _set_line(lines: list, section: str, key: str, value, marker: str, file: str
         lines += ["", f"[{section}]", text]
 
 
+def _finite(value) -> bool:
+    """A number (not a boolean) that is finite as a float: not NaN or an infinity, nor an integer
+    beyond the float range (tomllib reads integers of any size)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
 def _validate_plant_table(table, file: str) -> dict:
     """The optional ``[plant]`` table: plant FMU parameters this configuration needs (FMU variable
     name -> number or boolean), e.g. configuration 4's own muscle gains (notes §2.1). The brain
@@ -426,7 +444,7 @@ def _validate_plant_table(table, file: str) -> dict:
     for name, value in table.items():
         if isinstance(value, bool):
             out[name] = value
-        elif isinstance(value, (int, float)) and math.isfinite(value):
+        elif _finite(value):
             out[name] = float(value)
         else:
             raise ConfigError("expected a finite number or a boolean", file=file,
@@ -448,8 +466,7 @@ def _validate_motor_table(table, file: str) -> dict:
         return {}
     scale = table["alpha_scale"]
     if not (isinstance(scale, list) and len(scale) == 6
-            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0
-                    for v in scale)):
+            and all(_finite(v) and v > 0 for v in scale)):
         raise ConfigError("expected a list of 6 finite numbers > 0, one per motoneuron", file=file,
                           key="motor.alpha_scale", value=scale)
     return {"alpha_scale": [float(v) for v in scale]}
@@ -483,9 +500,9 @@ def _validate_value(value, spec: Field, file: str, key: str):
     def number(v):
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise bad("expected a number")
-        v = float(v)
-        if not math.isfinite(v):
+        if not _finite(v):
             raise bad("expected a finite number")
+        v = float(v)
         below = v <= spec.low if spec.low_open else v < spec.low
         if below or v > spec.high:
             lo = "(" if spec.low_open else "["
@@ -527,6 +544,15 @@ def _validate_value(value, spec: Field, file: str, key: str):
         return tuple(tuple(_validate_value(v, element, file, f"{key}[{r}][{c}]")
                            for c, v in enumerate(row)) for r, row in enumerate(value))
     raise ValueError(f"schema kind {spec.kind!r} unknown")  # a bug in SCHEMA, not in the file
+
+
+def _check_rules(values: dict, file: str) -> None:
+    """Keys that the network cannot be built from together: the static A->C matrices are the
+    hand-set [antag | antag/2] of Ib and Ia (brain/spec.py, notes §3.5), so they take no II."""
+    a_c = values["A_C"]
+    if a_c["rule"] == "static" and a_c["sources"] != "Ib_Ia":
+        raise ConfigError('the static (hand-set) A->C matrices take Ib and Ia only; use sources = "Ib_Ia" '
+                          'or rule = "ic"', file=file, key="A_C.sources", value=a_c["sources"])
 
 
 def _check_timing(values: dict, file: str) -> None:

@@ -75,6 +75,17 @@ def positive(text: str) -> float:
     return value
 
 
+def phase_margin(text: str) -> float:
+    """A disk phase margin in degrees, in (0, 90) (``cosim linear --target-phase-margin``)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0 < value < 90:
+        raise argparse.ArgumentTypeError(f"must lie in (0, 90) deg, got {text}")
+    return value
+
+
 def _cmd_export_brain(args) -> int:
     from .fmi_export.exporter import ExportError, export_brain, write_ssp
 
@@ -120,18 +131,25 @@ def _gain_from_args(args, protocol) -> tuple[float, dict | None]:
     """(slope multiplier, how it was chosen) for ``--gain``: a fixed K as given (with the
     one-line instability warning when ``--plant`` is another plant), or ``auto``
     (``cosim.linear.gain.choose_gain``, cached)."""
+    from .core.plant_watch import supervised
     from .linear.gain import choose_gain, fixed_gain_warning, parse_gain, stderr_report
 
     gain = parse_gain(args.gain)
+    # both simulate the plant: in a watched child, so that a crashing or hanging one is one line
+    watched = {"fmu": str(args.plant or "models/arm6.fmu"),
+               "timeout": getattr(args, "plant_timeout", None)}
     if gain == "auto":
-        choice = choose_gain(args.config, plant_path=args.plant, port_map=args.port_map,
-                             protocol=protocol, margin_deg=args.gain_margin_target,
-                             ablate=tuple(args.ablate or ()),
-                             report=stderr_report(not args.no_progress))
+        choice = supervised(lambda: choose_gain(args.config, plant_path=args.plant,
+                                                port_map=args.port_map, protocol=protocol,
+                                                margin_deg=args.gain_margin_target,
+                                                ablate=tuple(args.ablate or ()),
+                                                report=stderr_report(not args.no_progress)),
+                            **watched)
         return choice.multiplier, choice.as_dict()
     if args.plant is not None:
-        warning = fixed_gain_warning(args.config, gain, plant_path=args.plant,
-                                     port_map=args.port_map, center=protocol.center)
+        warning = supervised(lambda: fixed_gain_warning(args.config, gain, plant_path=args.plant,
+                                                        port_map=args.port_map,
+                                                        center=protocol.center), **watched)
         if warning:
             print(f"cosim {args.command}: warning: {warning}", file=sys.stderr)
     return gain, None
@@ -156,6 +174,12 @@ def apply_plant_args(args, protocol=None, *, calibrate: bool = True) -> None:
 
     params = parse_assignments(getattr(args, "plant_param", None))
     if params:
+        if args.plant is not None and Path(args.plant).is_file():
+            from .core.plant import resolve_fmu_path
+            from .core.portmap import validate_plant
+
+            # a file that is no FMU (not a zip, no modelDescription.xml): one line, before its parameters are read
+            validate_plant(resolve_fmu_path(args.plant), args.port_map)
         args.port_map = str(map_with_parameters(args.plant, args.port_map, params))
     if calibrate and args.plant is not None and not getattr(args, "no_calibrate", False):
         quiet = getattr(args, "no_progress", False) or getattr(args, "quiet", False)
@@ -180,6 +204,34 @@ def _cmd_calibrate(args) -> int:
     return 0
 
 
+_LOCKED_FOLDERS = {"run": "results folder", "sweep": "sweep folder", "paper": "paper study folder",
+                   "tune": "tune folder"}
+
+
+def _folder_in_use(command: str | None, argv: list[str]) -> str | None:
+    """The refusal of a ``--out`` another live process writes (``cosim.core.folder_lock``), read
+    from ``argv`` as typed, or None."""
+    if command not in _LOCKED_FOLDERS:
+        return None
+    out = None
+    for i, word in enumerate(argv):
+        if word == "--out" and i + 1 < len(argv):
+            out = argv[i + 1]
+        elif word.startswith("--out="):
+            out = word.split("=", 1)[1]
+    if not out:
+        return None
+    from .core.folder_lock import FolderLockedError, refuse_if_locked
+
+    try:
+        refuse_if_locked(out, _LOCKED_FOLDERS[command])
+    except FolderLockedError as error:
+        return str(error)
+    except OSError:
+        return None     # the command's own checks name what is wrong with the path
+    return None
+
+
 def _cmd_run(args) -> int:
     from .core.experiment import run_trial
 
@@ -189,7 +241,8 @@ def _cmd_run(args) -> int:
     summary = run_trial(args.config, args.seed, args.out, plant_path=args.plant,
                         port_map=args.port_map, protocol=protocol, progress=not args.no_progress,
                         ablate=frozenset(args.ablate or ()), gain=gain, gain_choice=choice,
-                        resume=args.resume, overwrite=args.overwrite, calibrate=not args.no_calibrate)
+                        resume=args.resume, overwrite=args.overwrite, calibrate=not args.no_calibrate,
+                        plant_timeout=args.plant_timeout)
     keys = ("config", "seed", "learned", "error_last4_m", "failed_reaches",
             "center_out_error_cm", "simulated_s", "wall_s")
     print(json.dumps({**{k: summary.get(k) for k in keys},
@@ -209,9 +262,19 @@ def _cmd_sweep(args) -> int:
     from .core.checkpoint import check_folder_path
     from .study.sweep import parse_seeds, run_sweep, seed_table
 
-    check_folder_path(args.out)
-    apply_plant_args(args, _protocol_from_args(args))
     configs = [c.strip() for c in args.configs.split(",") if c.strip()]
+    if not configs:
+        from brain import ConfigError
+
+        raise ConfigError(f"--configs {args.configs!r} names no configuration; give names or numbers, "
+                          "e.g. --configs spinal,2")
+    check_folder_path(args.out)
+    if args.plant is not None:      # a missing or broken plant in one line here, not in every trial
+        from .core.plant import resolve_fmu_path
+        from .core.portmap import validate_plant
+
+        validate_plant(resolve_fmu_path(args.plant), args.port_map)
+    apply_plant_args(args, _protocol_from_args(args))
     summaries = run_sweep(configs, parse_seeds(args.seeds), args.out,
                           protocol=_protocol_from_args(args), plant_path=args.plant,
                           port_map=args.port_map,
@@ -219,7 +282,7 @@ def _cmd_sweep(args) -> int:
                           workers=args.workers, keep_run_files=not args.no_run_files,
                           figures=not args.no_figures, progress=not args.no_progress,
                           gain=args.gain, margin_deg=args.gain_margin_target,
-                          calibrate=not args.no_calibrate)
+                          calibrate=not args.no_calibrate, plant_timeout=args.plant_timeout)
     table = seed_table(summaries)
     Path(args.out, "seeds.md").write_text(table + "\n")
     print(table)
@@ -242,6 +305,9 @@ def add_plant_protocol_options(cmd, hold_help: str = "override the center-out ho
     add_plant_param_option(cmd)
     cmd.add_argument("--no-calibrate", action="store_true",
                      help="use the port map as it is: no automatic calibration of --plant (cosim calibrate)")
+    cmd.add_argument("--plant-timeout", type=positive, default=None, metavar="S",
+                     help="end a trial whose plant FMU does not return from a call within S seconds "
+                          "(default: 10 s or 100x its slowest call, whichever is longer)")
 
 
 def _add_protocol_options(cmd) -> None:
@@ -472,7 +538,8 @@ def _user_errors() -> tuple[type[BaseException], ...]:
                          ("cosim.linear.gain", "GainError"), ("cosim.views.animate", "AnimationError"),
                          ("cosim.core.checkpoint", "ResultsFolderError"), ("cosim.core.record", "RunFileError"),
                          ("cosim.study.sweep", "SeedListError"), ("cosim.fmi_export.exporter", "ExportError"),
-                         ("cosim.study.tune", "SpaceError"), ("cosim.study.tune", "JournalError")):
+                         ("cosim.study.tune", "SpaceError"), ("cosim.study.tune", "JournalError"),
+                         ("cosim.core.folder_lock", "FolderLockedError")):
         try:
             errors.append(getattr(__import__(module, fromlist=[name]), name))
         except (ImportError, AttributeError):
@@ -484,6 +551,10 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     # a known subcommand first: only its parser (and modules); else all (`cosim --help`, errors)
     command = argv[0] if argv and argv[0] in COMMANDS else None
+    refused = _folder_in_use(command, argv)
+    if refused:     # before the parser: building it imports python-control (seconds)
+        print(f"cosim {command}: error: {refused}", file=sys.stderr)
+        return 2
     args = build_parser(command).parse_args(argv)
     try:
         status = args.func(args)
@@ -494,6 +565,13 @@ def main(argv: list[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141    # 128 + SIGPIPE, the shell's status for a command whose pipe closed
+    except _stops() as exc:     # SIGTERM / SIGINT: stopped cleanly, with what was kept
+        again = f"; continue with: {_resume_command(args.command, argv)}" if args.command in _RESUMABLE else ""
+        print(f"cosim {args.command}: {_one_line(exc)}{again}", file=sys.stderr)
+        return exc.exit_status
+    except _run_failures() as exc:     # the run failed (disk full, a crashing plant): status 1
+        print(f"cosim {args.command}: error: {_one_line(exc)}", file=sys.stderr)
+        return 1
     except _user_errors() as exc:
         print(f"cosim {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
@@ -501,6 +579,33 @@ def main(argv: list[str] | None = None) -> int:
         resume = " (`--resume` continues it from its last checkpoint)" if args.command == "run" else ""
         print(f"cosim {args.command}: interrupted{resume}", file=sys.stderr)
         return 130    # 128 + SIGINT, the shell's status for an interrupted command
+
+
+# commands that continue where they stopped: run with --resume, sweep and paper by running again
+_RESUMABLE = {"run": "--resume", "sweep": None, "paper": None, "tune": "--resume"}
+
+
+def _resume_command(command: str, argv: list[str]) -> str:
+    """The command line that continues a stopped ``command`` (``argv`` as typed)."""
+    import shlex
+
+    words = [word for word in argv if word not in ("--overwrite", "--resume")]
+    flag = _RESUMABLE.get(command)
+    return shlex.join(["cosim", *words] + ([flag] if flag else []))
+
+
+def _stops() -> tuple[type[BaseException], ...]:
+    from .core.stopping import StopRequested
+
+    return (StopRequested,)
+
+
+def _run_failures() -> tuple[type[BaseException], ...]:
+    """Exception types of a run that failed for a reason outside the command line (exit 1)."""
+    from .core.checkpoint import ResultsWriteError
+    from .core.plant_watch import PlantCrashed, PlantHung, TrialKilled
+
+    return (ResultsWriteError, PlantCrashed, PlantHung, TrialKilled)
 
 
 def console_main() -> None:

@@ -114,13 +114,21 @@ def _variant_sources(variant: str) -> list[Path]:
     return [SRC_DIR / name for name in variables.c_source_files(variant) if name != variables.GENERATED_TABLES]
 
 
-def _compile(work: Path, library: Path, variant: str) -> None:
+# Preprocessor macros ``build_fmu(defines=...)`` accepts: a faulty plant for the tests of a trial's
+# supervision (cosim.core.plant_watch), crashing (kind 1, SIGSEGV) or hanging (kind 2) in fmi2DoStep
+# from simulated time COSIM_TEST_FAULT_AT on. Never set for the shipped FMUs.
+TEST_DEFINES = frozenset({"COSIM_TEST_FAULT_AT", "COSIM_TEST_FAULT_KIND"})
+
+
+def _compile(work: Path, library: Path, variant: str, defines: dict | None = None) -> None:
     gcc = shutil.which("gcc")
     if gcc is None:
         raise BuildError("gcc was not found on PATH; install gcc to build the FMU")
     sources = [str(p) for p in _variant_sources(variant)] + [str(work / variables.GENERATED_TABLES)]
-    command = [gcc, *CFLAGS, "-shared", "-I", str(SRC_DIR), "-I", str(work), "-I", str(fmi_header_dir()),
-               *sources, "-o", str(library), "-lm"]
+    macros = [f"-D{name}={float(value) if name.endswith('_AT') else int(value)}"
+              for name, value in sorted((defines or {}).items())]
+    command = [gcc, *CFLAGS, *macros, "-shared", "-I", str(SRC_DIR), "-I", str(work),
+               "-I", str(fmi_header_dir()), *sources, "-o", str(library), "-lm"]
     result = subprocess.run(command, capture_output=True, text=True)
     if result.returncode != 0:
         raise BuildError("gcc failed:\n" + " ".join(command) + "\n" + result.stdout + result.stderr)
@@ -150,12 +158,15 @@ def is_up_to_date(fmu_path: Path) -> bool:
     return fmu_path.stat().st_mtime_ns >= newest_source
 
 
-def build_fmu(fmu_path: Path | None = None, force: bool = False, variant: str | None = None) -> Path:
+def build_fmu(fmu_path: Path | None = None, force: bool = False, variant: str | None = None,
+              defines: dict | None = None) -> Path:
     """Build the FMU of ``variant`` at ``fmu_path`` and return its path.
 
     ``variant`` None means the one whose default path ``fmu_path`` is (``models/arm6_alt.fmu`` ->
     ``arm6_alt``), else ``arm6``; ``fmu_path`` None means the variant's default path. Without
-    ``force`` an FMU newer than all its sources is kept. The zip holds ``modelDescription.xml``,
+    ``force`` an FMU newer than all its sources is kept. ``defines``: the test macros of
+    :data:`TEST_DEFINES` (a faulty plant; built only with ``force`` and an explicit
+    ``fmu_path``). The zip holds ``modelDescription.xml``,
     ``binaries/linux64/<model_identifier>.so`` and ``sources/`` (C files, the generated variable
     files and the FMI headers, enough to rebuild it).
     """
@@ -165,6 +176,9 @@ def build_fmu(fmu_path: Path | None = None, force: bool = False, variant: str | 
         identifier = variables.plant_variant(variant).model_identifier
     except ValueError as error:
         raise BuildError(str(error)) from None
+    if defines and (set(defines) - TEST_DEFINES or fmu_path is None or not force):
+        raise BuildError(f"defines must be among {sorted(TEST_DEFINES)}, with force and an fmu_path "
+                         f"of their own; got {sorted(defines)}")
     fmu_path = Path(fmu_path) if fmu_path is not None else variant_fmu_path(variant)
     folder, extension = _platform_folder()
     with _build_lock():
@@ -174,7 +188,7 @@ def build_fmu(fmu_path: Path | None = None, force: bool = False, variant: str | 
         try:
             _write_generated(work, variant)
             library = work / f"{identifier}{extension}"
-            _compile(work, library, variant)
+            _compile(work, library, variant, defines)
             exported = exported_symbols(library)
             if exported != FMI2_CS_FUNCTIONS:
                 raise BuildError(

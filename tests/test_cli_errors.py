@@ -164,8 +164,9 @@ def test_ctrl_c_ends_a_run_in_one_line_and_resume_finishes_it(tmp_path):
     process.send_signal(signal.SIGINT)
     _, err = process.communicate(timeout=120)
     assert process.returncode == 130, err
-    assert err.decode().strip() == ("cosim run: interrupted (`--resume` continues it from its last "
-                                    "checkpoint)"), err
+    lines = err.decode().strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("cosim run: stopped by SIGINT at t = "), err
+    assert "checkpoint at t = " in lines[0] and lines[0].endswith("--presentation-s 20 --resume"), err
     assert not (out / "run.h5.packing").exists()
     resumed = cosim("run", "--out", out, "--no-progress", "--train-targets", "4", "--presentation-s", "20",
                     "--resume")

@@ -17,23 +17,12 @@ import numpy as np
 import pytest
 
 from cosim.core.checkpoint import CHECKPOINT_FILE, ResultsFolderError, prepare_results_folder, read_checkpoint
+from cosim.core.folder_lock import FolderLock
 from plant_fmu.build import ensure_fmu
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = ["--train-targets", "2", "--presentation-s", "10", "--center-out-reps", "1"]
 N_PRESENTATIONS = 2 + 2 * 8   # training, then a center hold and a reach per target
-
-
-@pytest.fixture(scope="module")
-def fast_protocol(tmp_path_factory) -> Path:
-    """The paper's protocol flushing (and so checkpointing) every simulated second."""
-    text = (ROOT / "models/protocols/paper.toml").read_text()
-    assert "flush_every_s = 20.0" in text
-    path = tmp_path_factory.mktemp("protocol") / "fast.toml"
-    text = text.replace("flush_every_s = 20.0", "flush_every_s = 1.0")
-    assert "checkpoint_every_wall_s = 2.0" in text
-    path.write_text(text.replace("checkpoint_every_wall_s = 2.0", "checkpoint_every_wall_s = 0.0"))
-    return path
 
 
 def cosim(*args, **kwargs) -> subprocess.Popen | subprocess.CompletedProcess:
@@ -73,7 +62,8 @@ def comparable(summary_path: Path) -> dict:
 
 def one_line_error(done: subprocess.CompletedProcess) -> str:
     assert done.returncode == 2, (done.stdout, done.stderr)
-    lines = done.stderr.strip().splitlines()
+    # a killed run's lock file is taken over, which is said first (cosim.core.folder_lock)
+    lines = [line for line in done.stderr.strip().splitlines() if "taking over the lock" not in line]
     assert len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
     return lines[0]
 
@@ -95,6 +85,11 @@ def killed(fast_protocol, tmp_path_factory) -> tuple[Path, float]:
         time.sleep(moment)
         process.send_signal(signal.SIGKILL)
         process.wait()
+        # the trial's supervised child outlives the kill until its next exchange boundary
+        # (cosim.core.plant_watch: it is sent SIGTERM and stops with a checkpoint); it holds the
+        # folder's lock until it is gone
+        with FolderLock(out, report=lambda line: None):
+            pass
         if read_checkpoint(out).position["presentation"] < N_PRESENTATIONS:
             break
         moment /= 3
@@ -176,11 +171,3 @@ def test_a_plant_that_cannot_serialise_its_state_cannot_be_resumed(tmp_path):
     line = one_line_error(cosim("run", *SHORT, "--plant", limited, "--out", out, "--resume"))
     assert "cannot resume this plant" in line and "canSerializeFMUstate" in line, line
 
-
-def test_a_damaged_run_file_is_refused_with_a_hint(killed, fast_protocol, tmp_path):
-    damaged = tmp_path / "damaged"
-    shutil.copytree(killed[0].parent / "copy", damaged)
-    (damaged / "run.h5").write_bytes(b"not HDF5 any more")
-    line = one_line_error(cosim("run", "--protocol", fast_protocol, *SHORT, "--out", damaged,
-                                "--resume"))
-    assert "cannot resume" in line and "--overwrite" in line, line

@@ -354,7 +354,11 @@ def calibrate_to_file(fmu_path, port_map=None, plant_parameters=None, protocol=N
     cached = cache_dir() / f"{key[:32]}.toml"
     if use_cache and out is None and cached.is_file():
         return cached, None
-    calibration = calibrate(fmu_path, pm, parameters, protocol)
+    # in a watched child process: a plant that crashes or hangs in the probes gives one line
+    # (cosim.core.plant_watch), not the end of the process that asked
+    from .plant_watch import supervised
+
+    calibration = supervised(lambda: calibrate(fmu_path, pm, parameters, protocol), fmu=str(fmu_path))
     calibration.key = key
     result = calibrated_map_text(pm, calibration, file_sha256(fmu_path))
     target = Path(out) if out is not None else cached

@@ -24,16 +24,22 @@ import numpy as np
 from brain import Network, load_config
 from brain.config import with_overrides
 
+from . import plant_watch, stopping
 from .calibration import auto_calibrated, calibration_table
 from .checkpoint import (
     CHECKPOINT_FILE,
+    PREVIOUS_CHECKPOINT_FILE,
     ResultsFolderError,
+    ResultsWriteError,
+    check_folder_path,
     holds_run,
     json_ready,
     prepare_results_folder,
     read_checkpoint,
     write_checkpoint,
+    write_text_atomic,
 )
+from .folder_lock import FolderLock
 from .forked import InChildProcess
 from .loop import ClosedLoop, exchange_hold_compensation
 from .plant import Plant, rest_afferents
@@ -162,7 +168,8 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
               ablate=frozenset(), plant_parameters=None, stages=DEFAULT_STAGES,
               analyse: bool = False, gain: float = 1.0, gain_choice: dict | None = None,
               resume: bool = False, overwrite: bool = False, helper_threads: bool = True,
-              calibrate: bool = True) -> dict:
+              calibrate: bool = True, plant_timeout: float | None = None,
+              supervise: bool = True) -> dict:
     """Run the ``stages`` of the protocol for one configuration and seed; return the summary.
 
     Default: training + center-out (``cosim run``). Later stages (``drift``, ``light``,
@@ -199,7 +206,122 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
     (``checkpoint.npz``, written at every flush when the plant can serialise its state) and
     ends bit-identical to an uninterrupted run; the arguments must be those of the checkpointed
     run. The checkpoint is removed once summary, figures and analyses are written.
+
+    Never losing a result (docs/results.md): the folder is locked for this process
+    (``cosim.core.folder_lock``; a second writer is refused at once); SIGTERM and SIGINT stop the
+    trial at its next exchange boundary with a checkpoint (``cosim.core.stopping.StopRequested``);
+    a failed write (disk full) raises ``ResultsWriteError`` saying which checkpoint is kept.
+    ``supervise``: the trial runs in a forked child watched by this process
+    (``cosim.core.plant_watch``), so that a plant FMU that crashes, or whose call does not return
+    within ``plant_timeout`` seconds (default: 10 s or 100x its slowest call), ends the trial
+    with ``PlantCrashed`` / ``PlantHung`` naming the FMU, the call and the simulated time.
     """
+    out_dir = check_folder_path(Path(out_dir) if out_dir is not None else
+                                default_out_dir(_config_name(config), seed))
+    if resume and overwrite:
+        raise ResultsFolderError("--resume and --overwrite exclude each other")
+    if plant_timeout is not None and not (isinstance(plant_timeout, (int, float))
+                                          and math.isfinite(plant_timeout) and plant_timeout > 0):
+        raise ValueError(f"--plant-timeout must be a number of seconds > 0, got {plant_timeout!r}")
+    # the folders the lock creates (out_dir and any missing parents): removed again if the run
+    # fails before it writes anything
+    created = [p for p in (out_dir, *out_dir.parents) if not p.exists()]
+    body = partial(_locked_trial, config, seed, out_dir, plant_path=plant_path, port_map=port_map,
+                   protocol=protocol, progress=progress, figures=figures, ablate=ablate,
+                   plant_parameters=plant_parameters, stages=stages, analyse=analyse, gain=gain,
+                   gain_choice=gain_choice, resume=resume, overwrite=overwrite,
+                   helper_threads=helper_threads, calibrate=calibrate)
+    try:
+        with FolderLock(out_dir):
+            try:
+                if supervise and plant_watch.supervision_enabled():
+                    warm_kernels()
+                    _import_before_fork(figures=figures, analyse=analyse)
+                    return plant_watch.supervised(body, fmu=str(plant_path or "models/arm6.fmu"),
+                                                  timeout=plant_timeout)
+                return body()
+            except plant_watch.PlantError:
+                # a child that died leaves its temporary files: the packed copy, a checkpoint's
+                # .tmp (run.h5 stays, its "closed" attribute false: incomplete)
+                for leftover in (*out_dir.glob("*.packing"), *out_dir.glob("*.tmp")):
+                    leftover.unlink(missing_ok=True)
+                raise
+    finally:
+        for folder in created:      # innermost first; a run that wrote nothing leaves no folder
+            if not folder.is_dir() or any(folder.iterdir()):
+                break
+            folder.rmdir()
+
+
+_WARMED: list[bool] = []
+
+
+def warm_kernels() -> None:
+    """Load the compiled loop and the brain's kernels into this process (once): a trial's
+    supervised child inherits them, where it would otherwise load them from numba's cache itself,
+    every trial (~1-3 s each in a sweep worker or a notebook calling ``run_trial`` repeatedly).
+    Two exchanges of configuration 1 on the reference plant, which is never the user's possibly
+    faulty one; a failure here is left to the trial, which reports it."""
+    if _WARMED:
+        return
+    _WARMED.append(True)
+    try:
+        net = trial_network(loop_config(load_config("spinal")), 1, noise_ahead=False)
+        try:
+            with Plant(None, None, start_pose=START_POSE) as plant:
+                ClosedLoop(plant, net).run(2)
+        finally:
+            net.close()
+    except Exception:   # noqa: BLE001 - the trial meets the same problem and names it
+        pass
+
+
+def _import_before_fork(*, figures: bool, analyse: bool) -> None:
+    """Import here, before the supervised child is forked, every module the trial imports later:
+    where this process has other threads (a Dask worker's event loop), one of them may be
+    importing a module at the moment of the fork, and the child, which inherits that module's
+    import lock held by a thread it does not have, would wait on it forever (seen: a sweep worker's
+    trial stuck importing ``cosim.analysis``). Modules already imported need no lock. A process
+    without other threads (``cosim run``) has no such risk and keeps its imports where they are
+    (matplotlib in the figures' child, beside the simulation)."""
+    import threading
+
+    if threading.active_count() == 1:
+        return
+    import h5py  # noqa: F401
+
+    from . import calibration, metrics, record  # noqa: F401
+    if figures:
+        from ..views import figures as views
+
+        views.import_matplotlib()
+    if analyse:
+        from ..study import trial_analysis  # noqa: F401
+
+
+def _config_name(config) -> str:
+    """The configuration's name for the default folder, without loading it twice."""
+    if isinstance(config, (str, Path)) and Path(str(config)).suffix == ".toml":
+        return Path(str(config)).stem
+    return getattr(config, "name", None) or str(config)
+
+
+def _locked_trial(config, seed, out_dir: Path, *, plant_path, port_map, protocol, progress,
+                  figures, ablate, plant_parameters, stages, analyse, gain, gain_choice, resume,
+                  overwrite, helper_threads, calibrate) -> dict:
+    """:func:`run_trial`'s work, in the folder it holds the lock of (in the supervised child)."""
+    with stopping.stop_requests("flag"):
+        return _prepared_trial(config, seed, out_dir, plant_path=plant_path, port_map=port_map,
+                               protocol=protocol, progress=progress, figures=figures,
+                               ablate=ablate, plant_parameters=plant_parameters, stages=stages,
+                               analyse=analyse, gain=gain, gain_choice=gain_choice,
+                               resume=resume, overwrite=overwrite,
+                               helper_threads=helper_threads, calibrate=calibrate)
+
+
+def _prepared_trial(config, seed, out_dir: Path, *, plant_path, port_map, protocol, progress,
+                    figures, ablate, plant_parameters, stages, analyse, gain, gain_choice, resume,
+                    overwrite, helper_threads, calibrate) -> dict:
     wall_start = time.perf_counter()
     stages = check_stages(stages)
     cfg = loop_config(load_config(config))
@@ -212,9 +334,7 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
         port_map = auto_calibrated(plant_path, port_map, plant_parameters, protocol,
                                    report=_stderr_line if progress else None)
     port_map = config_port_map(cfg, port_map, plant_path)
-    out_dir = Path(out_dir) if out_dir is not None else default_out_dir(cfg.name, seed)
     out_dir = prepare_results_folder(out_dir, resume=resume, overwrite=overwrite)
-    created = not out_dir.exists()
     drawing = None
     if figures:
         from ..views import figures as views
@@ -232,8 +352,6 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
     except BaseException:
         if drawing is not None:
             drawing.cancel()
-        if created and out_dir.is_dir() and not any(out_dir.iterdir()):
-            out_dir.rmdir()     # a run that failed before writing anything leaves no folder
         raise
 
 
@@ -284,7 +402,8 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
             "plant": str(Path(fmu_path).resolve()), "plant_guid": plant.model_description.guid,
             "port_map": str(plant.port_map.source), "plant_parameters": plant.parameters,
             "gain": gain_identity(gain_record), "stages": list(stages)})
-        checkpoint = _checkpoint_to_resume(out_dir, plant, identity) if resume else None
+        checkpoint = _checkpoint_to_resume(out_dir, plant, identity, files=list(dict.fromkeys(
+            stage_file(stage) for stage in stages))) if resume else None
         loop = ClosedLoop(plant, net)
         files = list(dict.fromkeys(stage_file(stage) for stage in stages))
         kept: dict[str, object] = {}    # file -> its Run of the kept columns (RunWriter.kept_run)
@@ -303,6 +422,7 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
             spa_to_m.update(checkpoint.spa_to_m)
         can_checkpoint = plant.capabilities.can_serialize_state
         wall_before = position["wall_s"]     # wall time of the runs this one continues
+        saved = {"t": loop.t if checkpoint is not None else None}    # the last checkpoint's time
 
         def save_checkpoint(file_index: int, presentation: int, blocks_done: int,
                             t_start: float, *, writer) -> None:
@@ -319,6 +439,16 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
             write_checkpoint(out_dir, identity=identity, position=position,
                              brain_state=net.get_state(), plant_state=plant.serialize_state(),
                              loop_signals=loop.signals(), spa_to_m=spa_to_m)
+            saved["t"] = loop.t
+
+        def kept_line() -> str:
+            """What a stopped or failed run keeps, and how to continue it."""
+            if not can_checkpoint:
+                return (f"no checkpoint ({plant.fmu_path} cannot serialise its state): run it "
+                        "again with --overwrite")
+            if saved["t"] is None:
+                return "no checkpoint yet (--resume starts it again from t = 0)"
+            return f"checkpoint at t = {saved['t']:.1f} s kept"
 
         n_total = sum(round(p.duration_s / net.block_dt) for p in schedule)
         flush_blocks = max(1, round(protocol.flush_every_s / net.block_dt))
@@ -373,7 +503,8 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
                                      blocks_done=resume_blocks if resumed else 0,
                                      t_start=resume_t_start if resumed else loop.t,
                                      on_flush=partial(save_checkpoint, file_index, number,
-                                                      writer=writer), clock=clock)
+                                                      writer=writer), clock=clock,
+                                     kept_line=kept_line)
                         if stage not in spa_to_m:     # restored ones were taken at their stage's end
                             spa_to_m[stage] = spa_to_m_matrix(net)
                         early = views.FIGURES_AFTER.get(stage, ()) if figures and file == "run.h5" else ()
@@ -388,6 +519,10 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
                 closed.append(writer)
             # the simulation is over: a resume from here only redoes summary, figures, analyses
             save_checkpoint(len(files), len(schedule), 0, loop.t, writer=None)
+        except ResultsWriteError as error:
+            raise ResultsWriteError(f"{error.line}; {kept_line()}"
+                                    + ("; free space and rerun with --resume" if can_checkpoint
+                                       else ""), error.errno) from None
         finally:
             if bar is not None:
                 bar.close()
@@ -416,10 +551,10 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
     if extra:
         summary["stages"] = {stage: summarize(stage_run) for stage, stage_run in extra.items()}
         summary["simulated_s"] += sum(s["simulated_s"] for s in summary["stages"].values())
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    write_text_atomic(out_dir / "summary.json", json.dumps(summary, indent=2))
     if drawing is not None:
         summary["figures"] = sorted(str(p) for paths in drawing.result() for p in paths)
-        (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+        write_text_atomic(out_dir / "summary.json", json.dumps(summary, indent=2))
     if analyse:
         from ..study.trial_analysis import analyse_trial, write_analysis
 
@@ -433,15 +568,36 @@ def _run_trial(cfg, seed, out_dir: Path, *, plant_path, port_map, protocol, prog
         analysis.update(config=cfg.name, seed=seed, ablate=sorted(ablate), stages=list(stages))
         write_analysis(analysis, out_dir / "analysis.json")
         summary["wall_s"] = wall_before + time.perf_counter() - wall_start
-        (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+        write_text_atomic(out_dir / "summary.json", json.dumps(summary, indent=2))
     (out_dir / CHECKPOINT_FILE).unlink(missing_ok=True)    # last: the run is complete
+    (out_dir / PREVIOUS_CHECKPOINT_FILE).unlink(missing_ok=True)
     return summary
 
 
-def _checkpoint_to_resume(out_dir: Path, plant, identity: dict):
+def _checkpoint_to_resume(out_dir: Path, plant, identity: dict, files: list[str]):
     """The checkpoint ``--resume`` continues from, or None to start afresh; one-line errors for
-    a complete run, a plant that cannot serialise its state and a run with other arguments."""
-    checkpoint = read_checkpoint(out_dir)
+    a complete run, a plant that cannot serialise its state and a run with other arguments.
+
+    A damaged newest checkpoint falls back to the previous one (``read_checkpoint``). A results
+    file the checkpoint continues that is damaged (truncated, unreadable, fewer rows than the
+    checkpoint counts) cannot be continued: its rows are lost, so the run starts again from
+    t = 0, which gives the same result (everything derives from the seed); the damaged file is
+    kept beside as ``<file>.damaged`` and this is said in one line."""
+    checkpoint = read_checkpoint(out_dir, report=_stderr_line)
+    if checkpoint is not None:
+        damaged = _damaged_results(out_dir, checkpoint, files)
+        if damaged:
+            name, reason = damaged
+            _stderr_line(f"cosim: {out_dir / name} is damaged ({reason}); its rows cannot be "
+                         "recovered, so the run starts again from t = 0 (same arguments, same "
+                         f"result); the damaged file is kept as {name}.damaged")
+            for entry in holds_run(out_dir):
+                path = out_dir / entry
+                if entry == name:
+                    path.replace(out_dir / f"{name}.damaged")
+                else:
+                    path.unlink()
+            return None
     existing = holds_run(out_dir)
     if checkpoint is None and "summary.json" in existing:
         raise ResultsFolderError(f"the run in {out_dir} is complete (summary.json, no checkpoint); "
@@ -457,6 +613,38 @@ def _checkpoint_to_resume(out_dir: Path, plant, identity: dict):
         return None
     checkpoint.check_identity(identity, out_dir)
     return checkpoint
+
+
+def _damaged_results(out_dir: Path, checkpoint, files: list[str]) -> tuple[str, str] | None:
+    """(file, reason) for the first results file a resume from ``checkpoint`` needs that does not
+    read back as it must: the files before the checkpoint's whole, its own with at least the
+    counts it continues from. None when all are sound."""
+    import h5py
+
+    position = checkpoint.position
+    file_index = min(int(position.get("file_index", 0)), len(files))
+    needed = files[:file_index + 1] if file_index < len(files) else files
+    for index, name in enumerate(needed):
+        path = out_dir / name
+        counts = position.get("writer") if index == file_index else None
+        try:
+            with h5py.File(path, "r") as f:
+                have = {"rows": int(f.attrs["rows_flushed"]), "blocks": int(f.attrs["blocks_flushed"]),
+                        "presentations": int(f.attrs["presentations_flushed"]),
+                        "weight_rows": int(f.attrs["weight_rows_flushed"])}
+                for dataset in ("t", "activities", "plant", "weights"):
+                    rows = have["weight_rows" if dataset == "weights" else "rows"]
+                    if f[dataset].shape[0] < rows:
+                        return name, f"{dataset} holds {f[dataset].shape[0]} of its {rows} rows"
+                    if rows:      # the last flushed row reads back (a truncated file does not)
+                        f[dataset][rows - 1]
+        except FileNotFoundError:
+            return name, "missing"
+        except (OSError, KeyError, ValueError, RuntimeError) as error:
+            return name, " ".join(str(error).split())[:100]
+        if counts is not None and any(have[key] < int(value) for key, value in counts.items()):
+            return name, f"it holds fewer rows than the checkpoint's {counts}"
+    return None
 
 
 def progress_labels(schedule) -> list[str]:
@@ -501,9 +689,11 @@ class FlushClock:
 
 
 def _present(loop, writer, pres, sp, flush_blocks: int, bar, label: str, *, blocks_done: int,
-             t_start: float, on_flush, clock: FlushClock) -> None:
+             t_start: float, on_flush, clock: FlushClock, kept_line=None) -> None:
     """Hold one presentation's S_P target for its duration; every ``flush_blocks`` and at its
-    end, flush and checkpoint when the ``clock`` says it is due.
+    end, flush and checkpoint when the ``clock`` says it is due. A SIGTERM or SIGINT
+    (``cosim.core.stopping``) flushes and checkpoints at the next ``flush_blocks`` boundary and
+    raises ``StopRequested`` saying what is kept (``kept_line()``).
 
     ``blocks_done``: blocks of it already simulated (a resumed run), which started at
     ``t_start``. ``on_flush(blocks_done, t_start)`` runs after each flush (the checkpoint); at
@@ -516,6 +706,20 @@ def _present(loop, writer, pres, sp, flush_blocks: int, bar, label: str, *, bloc
         chunk = min(n_blocks - done, flush_blocks)
         loop.run(chunk, target_xy=pres.target_xy, sp=sp)
         done += chunk
+        signum = stopping.requested()
+        if signum is not None:
+            if done < n_blocks:
+                writer.flush()
+                on_flush(done, t_start)
+            else:       # the presentation is whole: the next one is where a resume starts
+                writer.add_presentation(index=pres.index, phase=pres.phase, t_start=t_start,
+                                        t_end=loop.t, target_xy=pres.target_xy,
+                                        target_id=pres.target_id)
+                writer.flush()
+                on_flush(-1, loop.t)
+            raise stopping.StopRequested(signum, f"stopped by {stopping.SIGNAL_NAMES[signum]} at "
+                                                 f"t = {loop.t:.1f} s, "
+                                                 f"{kept_line() if kept_line else 'nothing kept'}")
         if done < n_blocks and clock.due():
             writer.flush()
             on_flush(done, t_start)

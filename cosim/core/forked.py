@@ -106,6 +106,8 @@ def _serve_calls(conn, parent_conn, function, prepare, nice=0) -> None:
     # parent sees this child's end as soon as it ends, not when the last of those does
     multiprocessing.util.register_after_fork(conn, type(conn).close)
     signal.signal(signal.SIGINT, signal.SIG_IGN)    # Ctrl-C is the parent's: it cancels this
+    # and SIGTERM ends it (cancel), whatever handler the parent had (cosim.core.stopping's)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     if nice:
         with contextlib.suppress(OSError):
             os.nice(nice)

@@ -25,7 +25,7 @@ from numba import njit
 
 from brain import kernel
 
-from . import fmi_compiled
+from . import fmi_compiled, plant_watch
 from .fmi_compiled import fmi_exchange, fmi_record
 from .plant import (
     FI_N_AFFERENTS,
@@ -90,7 +90,7 @@ def _exchange_blocks_for(sources: int):
     @njit(cache=True, nogil=True)   # without the GIL: a RunWriter's thread writes meanwhile
     def _exchange_blocks(n, ints, floats, ih, fh, noise, noise_first, plastic, fmi_ints, fmi_vrs, fmi_floats,
                          t_plant, h, alpha, afferents, damping, record, first_block, rows_every, weights_every,
-                         act_rows, weight_rows, plant_rows, input_rows):
+                         act_rows, weight_rows, plant_rows, input_rows, watch):
         """Run ``n`` exchanges of the closed loop in one compiled call; returns (exchanges done,
         result code, plant time, rows kept, weight rows kept).
 
@@ -106,7 +106,8 @@ def _exchange_blocks_for(sources: int):
         ``weight_rows`` when it is one of ``weights_every`` (a writer's ``due``). A failure stops at the
         exchange where it happened (not counted as done): code ``_NON_FINITE_ALPHA`` (the brain's new
         α, in its ``alpha_out``, is not finite), ``_NO_VELOCITIES`` or the code of fmi_exchange /
-        fmi_record.
+        fmi_record. Before each exchange the plant's time goes to ``watch[1]`` and ``watch[2]``
+        counts one more (``cosim.core.plant_watch``: a supervisor sees a hung or crashed step).
         """
         if sources < 0:  # never; its use keeps ``sources`` in the closure, so in the cache key
             return 0, 0, t_plant, 0, 0
@@ -137,6 +138,8 @@ def _exchange_blocks_for(sources: int):
                     sent[i] = max(alpha[i] + damping * v, 0.0)
             else:
                 sent[:] = alpha
+            watch[1] = t_plant
+            watch[2] += 1.0
             code = fmi_exchange(fmi_ints, fmi_vrs, fmi_floats, sent, t_plant, h)
             if code == 0 or code >= GET_REAL_FAILED:  # the step was made
                 t_plant += h
@@ -217,10 +220,12 @@ class ClosedLoop:
         while left > 0:
             noise, first, available = brain.noise_blocks()
             n = min(left, available, CHUNK_BLOCKS)
-            done, code, fmu._time, kept, kept_weights = _exchange_blocks(
-                n, *arrays, noise, first, plastic, *fmi_arrays, fmu._time, h, self._alpha, self._afferents,
-                damping, writer is not None, writer.blocks if writer is not None else 0, *sampling,
-                act_rows, weight_rows, plant_rows, input_rows)
+            with plant_watch.in_call("fmi2DoStep", fmu._time):
+                done, code, fmu._time, kept, kept_weights = _exchange_blocks(
+                    n, *arrays, noise, first, plastic, *fmi_arrays, fmu._time, h, self._alpha,
+                    self._afferents, damping, writer is not None,
+                    writer.blocks if writer is not None else 0, *sampling,
+                    act_rows, weight_rows, plant_rows, input_rows, plant_watch.WATCH)
             brain.noise_used(done + (code != 0))  # a failed exchange has stepped the brain
             if writer is not None and done:
                 t = (self.blocks + np.arange(1, done + 1)) * h

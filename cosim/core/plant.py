@@ -36,6 +36,7 @@ from fmpy.fmi2 import (
 from plant_fmu.build import built_variant, ensure_fmu
 
 from .plant_parameters import check_parameters
+from .plant_watch import in_call
 from .portmap import (  # noqa: F401 - the names are part of this module's API
     AFFERENT_NAMES,
     DRAWING_NAMES,
@@ -251,14 +252,17 @@ class Plant:
                              f"{_fmu_hint(self.fmu_path, 'binary')}") from None
         self._callbacks = self._make_callbacks()
         try:
-            self._fmu.instantiate(callbacks=self._callbacks)
+            with in_call("fmi2Instantiate", 0.0):
+                self._fmu.instantiate(callbacks=self._callbacks)
         except Exception as error:
             raise PlantError(f"could not instantiate the plant FMU: {error}{self._log_tail()}") from error
         self._closed = False
         try:
             self._build_channels()
             self._time = 0.0
-            self._check(self._dll.fmi2SetupExperiment(self._c, 0, 0.0, 0.0, 0, 0.0), "fmi2SetupExperiment")
+            with in_call("fmi2SetupExperiment/fmi2EnterInitializationMode", 0.0):
+                self._check(self._dll.fmi2SetupExperiment(self._c, 0, 0.0, 0.0, 0, 0.0),
+                            "fmi2SetupExperiment")
             values = dict(self.parameters)
             if start_pose is not None:
                 if self.port_map.start_pose is None:
@@ -267,8 +271,9 @@ class Plant:
                 for signal, q in zip(self.port_map.start_pose, start_pose):
                     values.setdefault(signal.variable, signal.scale * float(q) + signal.offset)
             self._set_values(values)
-            self._check(self._dll.fmi2EnterInitializationMode(self._c), "fmi2EnterInitializationMode")
-            self._check(self._dll.fmi2ExitInitializationMode(self._c), "fmi2ExitInitializationMode")
+            with in_call("fmi2SetupExperiment/fmi2EnterInitializationMode", 0.0):
+                self._check(self._dll.fmi2EnterInitializationMode(self._c), "fmi2EnterInitializationMode")
+                self._check(self._dll.fmi2ExitInitializationMode(self._c), "fmi2ExitInitializationMode")
             self.link_lengths: tuple[float, float] | None = self._read_link_lengths()
         except BaseException:
             self.close()
@@ -365,6 +370,10 @@ class Plant:
         return (ctypes.c_uint * len(refs))(*refs), np.zeros(len(refs), dtype=np.float64)
 
     def _set_values(self, values: Mapping[str, float | bool | int]) -> None:
+        with in_call("fmi2Set* (parameters)", getattr(self, "_time", 0.0)):
+            self._set_values_unwatched(values)
+
+    def _set_values_unwatched(self, values: Mapping[str, float | bool | int]) -> None:
         for name, value in values.items():
             variable = self._variable(name)
             vr = (ctypes.c_uint * 1)(variable.valueReference)
@@ -385,7 +394,8 @@ class Plant:
             raise PlantError("the plant has been closed")
 
     def _read(self, vr, count, pointer) -> None:
-        status = self._get_real(self._c, vr, count, pointer)
+        with in_call("fmi2GetReal", self._time):
+            status = self._get_real(self._c, vr, count, pointer)
         if status > 1:
             self._check(status, "fmi2GetReal")
 
@@ -413,7 +423,8 @@ class Plant:
         alpha = np.asarray(alpha, dtype=np.float64)
         if alpha.shape != (N_MUSCLES,):
             alpha = np.ascontiguousarray(np.broadcast_to(alpha, (N_MUSCLES,)))
-        code = self._fmi_exchange(*self.fmi_arrays, alpha, self._time, dt)
+        with in_call("fmi2DoStep", self._time):
+            code = self._fmi_exchange(*self.fmi_arrays, alpha, self._time, dt)
         if code == 0 or code >= GET_REAL_FAILED:  # the step was made
             self._time += dt
         if code:
@@ -568,6 +579,10 @@ class Plant:
     def serialize_state(self) -> bytes:
         """The current complete state as bytes (fmi2SerializeFMUstate)."""
         self._require(self.capabilities.can_serialize_state, "serialise its state", "canSerializeFMUstate")
+        with in_call("fmi2SerializeFMUstate", self._time):
+            return self._serialize_state()
+
+    def _serialize_state(self) -> bytes:
         pointer = fmi2FMUstate()
         self._check(self._dll.fmi2GetFMUstate(self._c, ctypes.byref(pointer)), "fmi2GetFMUstate")
         try:
@@ -584,6 +599,10 @@ class Plant:
         """Make the state serialised by :meth:`serialize_state` (of any arm6 instance of the same
         build) the current one."""
         self._require(self.capabilities.can_serialize_state, "deserialise a state", "canSerializeFMUstate")
+        with in_call("fmi2DeSerializeFMUstate", self._time):
+            self._deserialize_state(data)
+
+    def _deserialize_state(self, data: bytes) -> None:
         pointer = fmi2FMUstate()
         buffer = ctypes.create_string_buffer(data, len(data))
         try:
@@ -604,10 +623,11 @@ class Plant:
         if self._closed:
             return
         self._closed = True
-        for state in self._states:
-            self._dll.fmi2FreeFMUstate(self._c, ctypes.byref(state._pointer))
-        self._states.clear()
-        self._dll.fmi2FreeInstance(self._c)
+        with in_call("fmi2Terminate/fmi2FreeInstance", getattr(self, "_time", 0.0)):
+            for state in self._states:
+                self._dll.fmi2FreeFMUstate(self._c, ctypes.byref(state._pointer))
+            self._states.clear()
+            self._dll.fmi2FreeInstance(self._c)
         self._fmu.freeLibrary()
 
     def __enter__(self) -> Plant:

@@ -168,7 +168,12 @@ def _close(word: str, choices: Iterable[str]) -> str:
 
 
 def _finite_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:     # an integer beyond the float range (tomllib reads any size)
+        return False
 
 
 def _parse_entry(section: str, key: str, raw, count: int, problems: list[Problem],
@@ -350,6 +355,17 @@ def _parse_calibration(table, problems: list[Problem]) -> tuple[tuple[str, objec
     if table and not isinstance(table.get("fmu_sha256"), str):
         problems.append(Problem("error", f"{_CALIBRATION}.fmu_sha256", "missing or not a string",
                                 "rerun `cosim calibrate`, which writes it"))
+    # the types `cosim calibrate` writes (the map must stay hashable: no arrays, no nested tables)
+    for key, ok, what in (("version", lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
+                          ("key", lambda v: isinstance(v, str), "a string"),
+                          ("plant_parameters", lambda v: isinstance(v, dict) and all(
+                              isinstance(x, bool) or _finite_number(x) for x in v.values()),
+                           "a table of FMU parameter names and numbers or booleans")):
+        if key in table and not ok(table[key]):
+            problems.append(Problem("error", f"{_CALIBRATION}.{key}", f"{table[key]!r} is not {what}",
+                                    "rerun `cosim calibrate`, which writes it"))
+    if any(p.where.startswith(f"{_CALIBRATION}.") for p in problems):
+        return ()
     # hashable (a PortMap is): a nested table becomes its sorted (key, value) pairs
     return tuple(sorted((k, tuple(sorted(v.items())) if isinstance(v, dict) else v) for k, v in table.items()))
 

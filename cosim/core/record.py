@@ -63,8 +63,11 @@ the piecewise-constant ``sp``, ``target_xy`` and ``t`` to almost nothing.
 """
 from __future__ import annotations
 
+import contextlib
 import difflib
+import errno
 import json
+import os
 import zlib
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -83,6 +86,8 @@ _PRESENTATION_DTYPE = np.dtype([
     ("target_x", "<f8"), ("target_y", "<f8"), ("target_id", "<i8"),
 ])
 _SP_NAMES = [f"S_P{i}" for i in range(6)]
+# free bytes a writer leaves for the checkpoint (~1 MB, two kept) and the file's metadata
+SPACE_RESERVE = 4_000_000
 # the dimension of each data set's columns: its name (a data set of the column names, attached to
 # the data set's axis 1 as an HDF5 dimension scale) and what it lists
 _COLUMN_DIMS = {
@@ -226,6 +231,8 @@ class RunWriter:
         self._weight_rows_written = weight_rows
         self._presentations_written = presentations
         self._closed = False
+        self._failed = None         # the ResultsWriteError of a failed write (_fail)
+        self._abandoned = False     # its HDF5 files left open, unused (_abandon)
         self._pack_due = False      # set by close: the file is complete and awaits pack()
 
     @classmethod
@@ -531,6 +538,7 @@ class RunWriter:
         if self._kept is not None:
             self._keep_pending()
         self._wait()   # the previous write: its buffers are filled next
+        self._check_space()
         records = (np.array(self._pending_presentations, dtype=_PRESENTATION_DTYPE)
                    if self._pending_presentations else None)
         job = (self._buffers, self._rows_written, self._pending_rows, self._weight_buffers,
@@ -550,8 +558,57 @@ class RunWriter:
                 self._io = ThreadPoolExecutor(max_workers=1, thread_name_prefix="RunWriter")
             self._job = self._io.submit(self._write, *job)
 
-    def _write(self, buffers, rows_at, n_rows, weight_buffers, weight_rows_at, n_weight_rows,
-               records, presentations_at, blocks) -> None:
+    def _write(self, *job) -> None:
+        """:meth:`_write_job`; a failure of the file system (disk full, quota, I/O error) leaves
+        the writer failed (:meth:`_fail`): it touches the file no more and raises
+        ``cosim.core.checkpoint.ResultsWriteError`` naming the file."""
+        if self._failed is not None:
+            raise self._failed
+        try:
+            self._write_job(*job)
+        except (OSError, RuntimeError) as error:
+            raise self._fail(error) from None
+
+    def _check_space(self) -> None:
+        """Fail before writing when the disk cannot take the pending rows: an HDF5 write that runs
+        out of space leaves the library in a state whose next call may crash the process, so the
+        writer stops while the file is still whole. It wants twice the pending bytes (the packed
+        copy writes them too) plus :data:`SPACE_RESERVE` for the checkpoint and the metadata."""
+        from .checkpoint import free_bytes
+
+        pending = (sum(b[:self._pending_rows].nbytes for b in self._buffers.values())
+                   + sum(b[:self._pending_weight_rows].nbytes for b in self._weight_buffers.values()))
+        if not pending and not self._pending_presentations:
+            return
+        free = free_bytes(self.path)
+        if free is not None and free < 2 * pending + SPACE_RESERVE:
+            raise self._fail(OSError(errno.ENOSPC, "No space left on device (the next write "
+                                     f"needs {2 * pending + SPACE_RESERVE} bytes)"))
+
+    def _fail(self, error: BaseException):
+        """Mark the writer failed by ``error`` and free what it can: the packed copy (the disk is
+        likely full; it frees the space for the checkpoint and the file's last metadata)."""
+        from .checkpoint import ResultsWriteError, write_failure
+
+        if self._failed is None:
+            self._failed = (error if isinstance(error, ResultsWriteError)
+                            else write_failure(self.path, error))
+            if not isinstance(error, OSError) or "HDF5" in str(error) or "write failed" in str(error):
+                # HDF5 failed inside: closing its files may crash; they are left open, unused
+                self._abandoned = True
+                _abandon(self._file)
+                if self._copy is not None:
+                    _abandon(self._copy.file)
+                    self._copy.path.unlink(missing_ok=True)
+                    self._copy = None
+            elif self._copy is not None:
+                with contextlib.suppress(Exception):
+                    self._copy.discard()
+                self._copy = None
+        return self._failed
+
+    def _write_job(self, buffers, rows_at, n_rows, weight_buffers, weight_rows_at, n_weight_rows,
+                   records, presentations_at, blocks) -> None:
         """Append rows, weight rows and presentations at the given offsets, then the counters
         (the ``*_flushed`` attributes) and flush the file."""
         f = self._file
@@ -578,6 +635,8 @@ class RunWriter:
         job, self._job = self._job, None
         if job is not None:
             job.result()
+        if self._failed is not None:
+            raise self._failed
 
     def _stop_writing_thread(self) -> None:
         if self._io is not None:
@@ -629,13 +688,24 @@ class RunWriter:
         if self._closed:
             return
         try:
+            if self._failed is not None:    # a failed write: the file is left as it stands,
+                raise self._failed          # its "closed" attribute False (incomplete)
             self._write_pending(wait=True)
-            self._file.attrs["closed"] = True
-            self._pack_due = bool(self._filters) and "error" not in self._file.attrs
+            try:
+                self._file.attrs["closed"] = True
+                self._pack_due = bool(self._filters) and "error" not in self._file.attrs
+                self._file.flush()
+            except (OSError, RuntimeError) as error:
+                raise self._fail(error) from None
         finally:
             self._closed = True
-            self._stop_writing_thread()
-            self._file.close()
+            with contextlib.suppress(Exception):    # raised already, where it failed
+                self._stop_writing_thread()
+            if self._failed is None:
+                self._file.close()
+            elif not self._abandoned:
+                with contextlib.suppress(Exception):
+                    self._file.close()
             if self._copy is not None and not self._pack_due:   # a failed run stays unfiltered
                 self._copy.discard()
                 self._copy = None
@@ -648,12 +718,29 @@ class RunWriter:
         if not self._closed:
             raise RuntimeError(f"RunWriter for {self.path} is open; close it before packing")
         if self._pack_due:
-            if self._copy is not None:
-                self._copy.finish(self.path)
-                self._copy = None
-            else:   # a reopened (resumed) file, or filters the copy does not write
-                self._pack()
             self._pack_due = False
+            from .checkpoint import format_bytes, free_bytes
+
+            copy, self._copy = self._copy, None
+            try:
+                if copy is not None:
+                    copy.finish(self.path)
+                else:   # a reopened (resumed) file, or filters the copy does not write
+                    needed, free = self.path.stat().st_size, free_bytes(self.path)
+                    if free is not None and free < needed:   # the packed copy may be as large
+                        raise OSError(28, f"needs up to {format_bytes(needed)}, "
+                                          f"{format_bytes(free)} free")
+                    self._pack()
+            except (OSError, RuntimeError) as error:
+                # the complete, unfiltered file stays as it is: a result, only larger
+                if copy is not None:
+                    with contextlib.suppress(Exception):
+                        copy.discard()
+                self.path.with_name(self.path.name + ".packing").unlink(missing_ok=True)
+                import sys
+
+                print(f"cosim: {self.path} left uncompressed (packing failed: "
+                      f"{' '.join(str(error).split())[:120]}); it is complete", file=sys.stderr)
 
     def _pack(self) -> None:
         """Rewrite the complete file with the filters: same layout, names, scales and attributes.
@@ -679,14 +766,20 @@ class RunWriter:
         return self
 
     def __exit__(self, exc_type, exc, tb):
-        try:
-            if exc is not None and not self._closed:
+        if exc is None:
+            self.close()
+            return False
+        # the run failed: the file keeps what was flushed, marked with the error, never closed
+        # as complete; a write that fails now too is not the error to report
+        with contextlib.suppress(Exception):
+            if not self._closed and self._failed is None:
                 try:
                     self._wait()
                 finally:   # even when the writing thread failed too
-                    self._file.attrs["error"] = f"{exc_type.__name__}: {exc}"
-        finally:
-            self.close()
+                    if self._failed is None:
+                        self._file.attrs["error"] = f"{exc_type.__name__}: {exc}"
+        with contextlib.suppress(Exception):
+            self.close(pack=False)
         return False
 
     def counts(self) -> dict[str, int]:
@@ -762,10 +855,19 @@ class Run:
         except OSError as exc:
             raise RunFileError(f"cannot read {self.path} again for the data of this run: {exc}") from None
 
+    @contextlib.contextmanager
+    def _damaged(self, name: str):
+        """A read that fails inside the file (a truncated or overwritten file) as one line."""
+        try:
+            yield
+        except (OSError, KeyError) as exc:
+            raise RunFileError(f"{self.path} is damaged: its data set {name!r} does not read back "
+                               f"({' '.join(str(exc).split())[:100]}); run it again") from None
+
     def _dataset(self, name: str) -> np.ndarray:
         array = self._arrays.get(name)
         if array is None:
-            with self._open() as f:
+            with self._open() as f, self._damaged(name):
                 array = f[name][:self._rows[name]]
             self._arrays[name] = array
             self._columns[name].clear()
@@ -777,7 +879,7 @@ class Run:
             return array[:, index]
         column = self._columns[name].get(index)
         if column is None:
-            with self._open() as f:
+            with self._open() as f, self._damaged(name):
                 ds = f[name]
                 if ds.compression is not None:
                     # A column of a filtered data set decompresses every chunk: read them once.
@@ -1012,8 +1114,22 @@ class _PackedCopy:
         self.path.replace(complete)
 
     def discard(self) -> None:
-        self.file.close()
-        self.path.unlink(missing_ok=True)
+        try:
+            self.file.close()
+        finally:   # even when closing fails (a full disk): the space is given back
+            self.path.unlink(missing_ok=True)
+
+
+_ABANDONED: list = []
+
+
+def _abandon(file) -> None:
+    """Leave an HDF5 file that failed a write open and untouched for the rest of the process
+    (closing it, or letting it be collected, may crash inside HDF5): referenced here, its file
+    descriptor closed so that no later flush can write half a block."""
+    _ABANDONED.append(file)
+    with contextlib.suppress(Exception):
+        os.close(file.id.get_vfd_handle())
 
 
 def _json_default(value):

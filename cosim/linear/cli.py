@@ -32,11 +32,13 @@ def output_folder(args) -> tuple[Path, bool]:
 
 def add_linear_parser(subparsers):
     """Add the ``linear`` subcommand to ``cosim``'s subparsers; returns its parser."""
+    from ..cli import add_plant_param_option, count, phase_margin, positive
+
     cmd = subparsers.add_parser("linear", help="linearised loop gain, stability margins, onset "
                                                "of oscillations and auto-gain (python-control)")
     cmd.add_argument("--config", default="static",
                      help="spinal|cortical|static|synergistic|mixed, 1-5, or a TOML path")
-    cmd.add_argument("--seed", type=int, default=1,
+    cmd.add_argument("--seed", type=count, default=1,
                      help="seed of the network (its random initial weights and noise) and of the "
                           "--train-targets training, as in `cosim run` (default 1)")
     cmd.add_argument("--pose", type=float, nargs=2, metavar=("Q1", "Q2"), default=None,
@@ -44,17 +46,17 @@ def add_linear_parser(subparsers):
                           "(0.3, 0.3) m")
     cmd.add_argument("--plant", default=None, help="plant FMU (default models/arm6.fmu)")
     cmd.add_argument("--port-map", default=None, help="port map TOML of the plant")
-    cmd.add_argument("--multiplier", type=float, default=1.0,
+    cmd.add_argument("--multiplier", type=positive, default=1.0,
                      help="slope multiplier to analyse (default 1: the paper's slopes)")
     cmd.add_argument("--knob", choices=KNOB_CHOICES, default="both",
                      help="which slopes the multiplier scales: M and S_A (both, the paper's "
                           "gain knob), M alone (m) or S_A alone (sa)")
-    cmd.add_argument("--train-targets", type=int, default=0,
+    cmd.add_argument("--train-targets", type=count, default=0,
                      help="linearise after a training run of N presentations at the analysed "
                           "slopes (default 0)")
-    cmd.add_argument("--presentation-s", type=float, default=None,
+    cmd.add_argument("--presentation-s", type=positive, default=None,
                      help="length of each training presentation (default the protocol's 40 s)")
-    cmd.add_argument("--target-phase-margin", type=float, default=None, metavar="DEG",
+    cmd.add_argument("--target-phase-margin", type=phase_margin, default=None, metavar="DEG",
                      help="propose the multiplier whose multiloop disk phase margin is DEG")
     cmd.add_argument("--out", default=None,
                      help=f"folder for linear.json and the plots (default {DEFAULT_OUT}; "
@@ -64,8 +66,6 @@ def add_linear_parser(subparsers):
                      help="write the Bode, Nyquist, singular-value, pole and spectral-radius plots "
                           "(also written when --out is given)")
     cmd.add_argument("--quiet", action="store_true", help="no per-stage lines on stderr")
-    from ..cli import add_plant_param_option
-
     add_plant_param_option(cmd)
     cmd.set_defaults(func=main_linear)
     return cmd

@@ -848,7 +848,6 @@ def main_paper(args) -> int:
     """``cosim paper``: run the plan, write the report; exit status 1 if a task failed, 2 for
     a bad command line (configuration, seeds, ablations or protocol)."""
     from ..core.checkpoint import check_folder_path
-
     try:
         check_folder_path(args.out)
         from ..cli import apply_plant_args
@@ -858,8 +857,11 @@ def main_paper(args) -> int:
     except ValueError as error:      # ConfigError and ProtocolError are ValueErrors too
         print(f"cosim paper: error: {error}", file=sys.stderr)
         return 2
-    outcome = run_paper(plan, scheduler=args.scheduler, workers=args.workers,
-                        progress=not args.no_progress, run=not args.report_only)
+    from ..core.folder_lock import FolderLock
+
+    with FolderLock(plan.out_dir, what="paper study folder"):
+        outcome = run_paper(plan, scheduler=args.scheduler, workers=args.workers,
+                            progress=not args.no_progress, run=not args.report_only)
     print(f"{outcome.report} ({outcome.wall_s:.0f} s; ran {len(outcome.tasks.ran)}, skipped "
           f"{len(outcome.tasks.skipped)}, failed {len(outcome.tasks.failed)}; "
           f"{len(outcome.outside)} cells outside the paper's ±2σ)")

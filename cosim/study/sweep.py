@@ -53,6 +53,7 @@ def parse_seeds(text: str, option: str = "--seeds") -> list[int]:
                 if last < first:
                     raise SeedListError(f"{option} {text!r}: the range {part!r} is empty "
                                         f"(write it as {last}-{first})")
+                _check_count(option, text, last - first + 1 + len(seeds))
                 seeds.extend(range(first, last + 1))
             else:
                 seeds.append(int(part))
@@ -65,19 +66,29 @@ def parse_seeds(text: str, option: str = "--seeds") -> list[int]:
         if seeds[0] < 1:
             raise SeedListError(f"{option} {text!r} asks for the first {seeds[0]} seeds, none; "
                                 f"{_SEED_FORMS}")
+        _check_count(option, text, seeds[0])
         seeds = list(range(1, seeds[0] + 1))
+    if any(seed < 0 for seed in seeds):
+        raise SeedListError(f"{option} {text!r}: seeds are integers >= 0; {_SEED_FORMS}")
     return sorted(set(seeds))
 
 
+MAX_SEEDS = 100_000     # a list beyond this is a typo (each seed is a trial of seconds)
+
+
+def _check_count(option: str, text: str, n: int) -> None:
+    if n > MAX_SEEDS:
+        raise SeedListError(f"{option} {text!r} asks for {n} seeds, more than {MAX_SEEDS}; "
+                            f"{_SEED_FORMS}")
+
+
 def write_done(path, result: dict) -> Path:
-    """Write a task's done file (JSON) atomically: a temporary file, then ``os.replace``, so a
-    kill never leaves a done file that is only half written."""
-    from ..core.checkpoint import json_ready
+    """Write a task's done file (JSON) atomically (``write_text_atomic``: a fsynced temporary
+    file, then ``os.replace``), so a kill never leaves a done file that is only half written."""
+    from ..core.checkpoint import json_ready, write_text_atomic
 
     path = Path(path)
-    temporary = path.with_name(path.name + ".tmp")
-    temporary.write_text(json.dumps(json_ready(result), indent=2))
-    os.replace(temporary, path)
+    write_text_atomic(path, json.dumps(json_ready(result), indent=2))
     return path
 
 
@@ -137,7 +148,9 @@ def read_done(task: Task) -> dict | None:
     try:
         return json.loads(path.read_text())
     except (OSError, ValueError):
-        return None     # a half-written done file: the task runs again
+        # written atomically, so damaged after the fact (a truncated copy): the task runs again
+        print(f"cosim: {path} is damaged; its task runs again", file=sys.stderr)
+        return None
 
 
 @contextlib.contextmanager
@@ -212,6 +225,29 @@ def run_tasks(tasks, *, scheduler: str | None = None, workers: int = 2, progress
 
     from dask.distributed import as_completed
 
+    from ..core.stopping import StopRequested, stop_requests
+
+    try:
+        with stop_requests("raise"):
+            _run_todo(todo, outcome, scheduler=scheduler, workers=workers, progress=progress, desc=desc,
+                      describe=describe, client=client, on_result=on_result, as_completed=as_completed)
+    except StopRequested as stop:
+        # the workers are gone with the client; what finished is in its done files (and the
+        # caller's journal), what was running starts again from scratch next time
+        done = len(outcome.skipped) + len(outcome.ran) + len(outcome.failed)
+        raise StopRequested(stop.signum, f"{stop}: {done} of {len(tasks)} {desc} done and kept, "
+                                         f"{len(tasks) - done} to run") from None
+    # in the tasks' order, not the order they finished in: what is made of them is the same every time
+    order = {task.key: i for i, task in enumerate(tasks)}
+    outcome.results = dict(sorted(outcome.results.items(), key=lambda item: order[item[0]]))
+    outcome.failed = dict(sorted(outcome.failed.items(), key=lambda item: order[item[0]]))
+    outcome.ran.sort(key=order.__getitem__)
+    return outcome
+
+
+def _run_todo(todo, outcome: TaskRun, *, scheduler, workers, progress, desc, describe, client,
+              on_result, as_completed) -> None:
+    """Submit ``todo`` and collect each result into ``outcome`` as it ends."""
     with contextlib.ExitStack() as cleanup:
         if client is None:
             client = cleanup.enter_context(task_client(scheduler, workers))
@@ -226,7 +262,7 @@ def run_tasks(tasks, *, scheduler: str | None = None, workers: int = 2, progress
             try:
                 result = future.result()
             except Exception as error:  # noqa: BLE001 - reported with the task's key
-                outcome.failed[task.key] = f"{type(error).__name__}: {error}"
+                outcome.failed[task.key] = f"{type(error).__name__}: {_one_line(error)}"
                 result = None
             else:
                 outcome.results[task.key] = result
@@ -238,12 +274,10 @@ def run_tasks(tasks, *, scheduler: str | None = None, workers: int = 2, progress
                         else describe(task, result) if describe is not None else task.key)
                 bar.set_postfix_str(text, refresh=False)
                 bar.update(1)
-    # in the tasks' order, not the order they finished in: what is made of them is the same every time
-    order = {task.key: i for i, task in enumerate(tasks)}
-    outcome.results = dict(sorted(outcome.results.items(), key=lambda item: order[item[0]]))
-    outcome.failed = dict(sorted(outcome.failed.items(), key=lambda item: order[item[0]]))
-    outcome.ran.sort(key=order.__getitem__)
-    return outcome
+
+
+def _one_line(error: BaseException) -> str:
+    return " ".join(str(error).split())
 
 
 def _quiet_closing_workers(client) -> None:
@@ -333,7 +367,8 @@ def unpacked_unless_kept(protocol: Protocol, keep_run_files: bool) -> Protocol:
 
 def _run_task(config: str, seed: int, out: str, protocol_fields: dict, plant_path, port_map,
               ablate: tuple, keep_run_file: bool, figures: bool, gain: float = 1.0,
-              gain_choice: dict | None = None, calibrate: bool = True) -> dict:
+              gain_choice: dict | None = None, calibrate: bool = True,
+              plant_timeout: float | None = None) -> dict:
     """One trial in a worker process; returns its summary. Its done file (``DONE_FILE``, the
     summary) is written last, after summary.json, figures and the run file's removal."""
     from ..core.experiment import run_trial
@@ -341,7 +376,7 @@ def _run_task(config: str, seed: int, out: str, protocol_fields: dict, plant_pat
     protocol = unpacked_unless_kept(Protocol(**protocol_fields), keep_run_file)
     summary = run_trial(config, seed, out, plant_path=plant_path, port_map=port_map, protocol=protocol,
                         progress=False, figures=figures, ablate=frozenset(ablate), gain=gain, helper_threads=False,
-                        gain_choice=gain_choice, calibrate=calibrate)
+                        gain_choice=gain_choice, calibrate=calibrate, plant_timeout=plant_timeout)
     if not keep_run_file:
         (Path(out) / "run.h5").unlink(missing_ok=True)
     write_done(Path(out) / DONE_FILE, summary)
@@ -363,7 +398,8 @@ def ensure_plant(plant_path) -> str:
 def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, port_map=None, ablate=(),
               scheduler: str | None = None, workers: int = 2, keep_run_files: bool = True,
               figures: bool = True, progress: bool = True, gain="1",
-              margin_deg: float | None = None, calibrate: bool = True) -> list[dict]:
+              margin_deg: float | None = None, calibrate: bool = True,
+              plant_timeout: float | None = None) -> list[dict]:
     """Run every (configuration, seed) trial not already finished; return all their summaries.
 
     Finished trials (``done.json`` present, written last) are read back, not rerun. A trial
@@ -374,8 +410,20 @@ def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, p
     slope multiplier, or "auto" (``cosim.linear.gain.choose_gain``, once per configuration here, before
     the trials, and reused for every seed; cached on disk).
     """
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    from ..core.folder_lock import FolderLock
+    from ..core.stopping import stop_requests
+
+    with FolderLock(out_dir, what="sweep folder"), stop_requests("raise"):
+        return _run_sweep(configs, seeds, Path(out_dir), protocol=protocol, plant_path=plant_path,
+                          port_map=port_map, ablate=ablate, scheduler=scheduler, workers=workers,
+                          keep_run_files=keep_run_files, figures=figures, progress=progress,
+                          gain=gain, margin_deg=margin_deg, calibrate=calibrate,
+                          plant_timeout=plant_timeout)
+
+
+def _run_sweep(configs, seeds, out_dir: Path, *, protocol, plant_path, port_map, ablate, scheduler,
+               workers, keep_run_files, figures, progress, gain, margin_deg, calibrate,
+               plant_timeout) -> list[dict]:
     from .configs import config_source, study_config
 
     names = [study_config(c) for c in configs]  # validate every configuration up front
@@ -402,7 +450,7 @@ def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, p
                 multiplier, choice = picked.multiplier, picked.as_dict()
             tasks.append(Task(f"trial-{folder.name}", _run_task,
                               (config_source(name), seed, str(folder), fields, plant, port_map, tuple(ablate),
-                               keep_run_files, figures, multiplier or 1.0, choice, False),
+                               keep_run_files, figures, multiplier or 1.0, choice, False, plant_timeout),
                               folder / DONE_FILE, folder))
     outcome = run_tasks(tasks, scheduler=scheduler, workers=workers, progress=progress,
                         desc="trials", describe=_describe_trial)

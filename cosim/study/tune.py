@@ -116,7 +116,12 @@ def _error(path, key, value, what) -> SpaceError:
 
 
 def _number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:     # an integer beyond the float range (tomllib reads any size)
+        return False
 
 
 def load_space(path) -> Space:
@@ -126,6 +131,8 @@ def load_space(path) -> Space:
         text = path.read_text()
     except OSError as error:
         raise SpaceError(f"{path}: cannot read the space file ({error.strerror})") from None
+    except UnicodeDecodeError as error:
+        raise SpaceError(f"{path}: not UTF-8 text (byte {error.start})") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
@@ -200,8 +207,8 @@ def _load_objective(path, table) -> Objective:
         where = f"objective.{key}"
         if kind is None:
             raise _error(path, where, value, f"unknown key ({', '.join(_OBJECTIVE_KEYS)})")
-        if kind is int and not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
-            raise _error(path, where, value, "an integer >= 0")
+        if kind is int and not (isinstance(value, int) and not isinstance(value, bool) and 0 <= value < 2 ** 63):
+            raise _error(path, where, value, "an integer >= 0 (within TOML's 64-bit range)")
         if kind is float and not (_number(value) and value > 0):
             raise _error(path, where, value, "a number > 0")
         if kind is bool and not isinstance(value, bool):
@@ -476,7 +483,20 @@ def _values(space: Space, x) -> dict:
 def run_tune(space: Space, out_dir, *, budget: int = 200, algorithm: str = "ga+pso", seed: int = 1,
              workers: int = 2, scheduler: str | None = None, resume: bool = False, progress: bool = True,
              overwrite: bool = False) -> TuneResult:
-    """Run the search (module docstring); write the journal as it goes and the outputs at the end."""
+    """Run the search (module docstring); write the journal as it goes and the outputs at the end.
+    The folder is locked for this process while it runs (``cosim.core.folder_lock``)."""
+    from ..core.folder_lock import FolderLock
+    from ..core.stopping import stop_requests
+
+    # SIGTERM / SIGINT between generations too: the journal is whole after every line
+    with FolderLock(out_dir, what="tune folder"), stop_requests("raise"):
+        return _run_tune(space, Path(out_dir), budget=budget, algorithm=algorithm, seed=seed,
+                         workers=workers, scheduler=scheduler, resume=resume, progress=progress,
+                         overwrite=overwrite)
+
+
+def _run_tune(space: Space, out_dir: Path, *, budget, algorithm, seed, workers, scheduler, resume,
+              progress, overwrite) -> TuneResult:
     from ..core.calibration import auto_calibrated
     from ..core.plant import resolve_fmu_path
     from ..core.portmap import load_port_map

@@ -729,7 +729,10 @@ def main_animate(args) -> int:
     except RunFileError as exc:
         raise AnimationError(str(exc)) from None
     out = Path(args.out) if args.out else path.parent / "animation.mp4"
-    with warnings.catch_warnings():
+    from ..core.folder_lock import FolderLock
+
+    # one writer per folder: not beside a run that is still writing there, nor another animate
+    with FolderLock(out.parent, what="the animation's folder"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)   # NaN targets between presentations
         report = animate_run(run, out, t_from=args.t_from, t_to=args.t_to, speed=args.speed,
                              fps=args.fps, color_by=args.color_by)

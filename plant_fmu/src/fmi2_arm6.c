@@ -4,6 +4,9 @@
  * (the build uses -fvisibility=hidden; fmi2Functions.h marks the API with default visibility).
  */
 #include <math.h>
+#ifdef COSIM_TEST_FAULT_AT
+#include <signal.h>
+#endif
 #include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -626,6 +629,15 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
                   currentCommunicationPoint, m->time);
         return fmi2Error;
     }
+#ifdef COSIM_TEST_FAULT_AT
+    /* tests only (plant_fmu.build TEST_DEFINES): a plant that crashes or hangs from this time on */
+    if (currentCommunicationPoint >= COSIM_TEST_FAULT_AT) {
+        volatile int spin = 1;
+        if (COSIM_TEST_FAULT_KIND == 1) raise(SIGSEGV);
+        while (spin) {
+        }
+    }
+#endif
     t_end = currentCommunicationPoint + communicationStepSize;
     settings.rel_tol = m->real[ARM6_VR_REL_TOL];
     settings.abs_tol = m->real[ARM6_VR_ABS_TOL];
