@@ -80,8 +80,8 @@ def failing_figures(run, out_dir, names=None, **options):
 def check_a_figure_error(out: Path, *, forked: bool) -> None:
     """As without a child: the files are packed, summary.json is written, no figure is, the
     checkpoint stays (the run is not complete) and the figures' error is raised."""
-    with pytest.raises(PermissionError) as raised:
-        run_trial("spinal", 1, out, protocol=short_protocol(), progress=False)
+    with pytest.raises(PermissionError) as raised:    # in this process: its pid is the trial's
+        run_trial("spinal", 1, out, protocol=short_protocol(), progress=False, supervise=False)
     path, pid = raised.value.filename.rsplit(", pid ", 1)
     assert path == f"{out}/fig2_training.png" and (int(pid) != os.getpid()) == forked
     assert _one_line(raised.value) == f"{raised.value.filename}: Permission denied"   # the CLI's line
