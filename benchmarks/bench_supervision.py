@@ -6,12 +6,14 @@ Each pair runs the same trial (the paper's protocol, or with ``--short`` 2 train
 5 s and one center-out round: the size of a ``cosim tune`` evaluation) once supervised and once
 in-process (``supervise=False``), alternating which goes first, in this one process (compiled
 kernels warm after a first, unmeasured trial), without figures or progress bar, each into a
-fresh folder. Printed: every wall time, the means, and the overhead in per cent; the last line
+fresh folder. ``COSIM_SUPERVISE=1`` is set: the project's own plants are not supervised by
+default (``cosim.core.plant_watch.supervision_enabled``), other FMUs are. Printed: every wall time, the means, and the overhead in per cent; the last line
 ``supervision overhead: X.X % (mean of N pairs)``.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import tempfile
@@ -19,6 +21,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+os.environ["COSIM_SUPERVISE"] = "1"     # the default plant is otherwise run in-process
 
 from cosim.core.experiment import run_trial  # noqa: E402
 from cosim.core.protocols import load_protocol  # noqa: E402

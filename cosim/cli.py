@@ -136,8 +136,7 @@ def _gain_from_args(args, protocol) -> tuple[float, dict | None]:
 
     gain = parse_gain(args.gain)
     # both simulate the plant: in a watched child, so that a crashing or hanging one is one line
-    watched = {"fmu": str(args.plant or "models/arm6.fmu"),
-               "timeout": getattr(args, "plant_timeout", None)}
+    watched = {"fmu": args.plant, "timeout": getattr(args, "plant_timeout", None)}
     if gain == "auto":
         choice = supervised(lambda: choose_gain(args.config, plant_path=args.plant,
                                                 port_map=args.port_map, protocol=protocol,

@@ -234,11 +234,10 @@ def run_trial(config="spinal", seed: int = 1, out_dir=None, *, plant_path=None, 
     try:
         with FolderLock(out_dir):
             try:
-                if supervise and plant_watch.supervision_enabled():
+                if supervise and plant_watch.supervision_enabled(plant_path):
                     warm_kernels()
                     _import_before_fork(figures=figures, analyse=analyse)
-                    return plant_watch.supervised(body, fmu=str(plant_path or "models/arm6.fmu"),
-                                                  timeout=plant_timeout)
+                    return plant_watch.supervised(body, fmu=plant_path, timeout=plant_timeout)
                 return body()
             except plant_watch.PlantError:
                 # a child that died leaves its temporary files: the packed copy, a checkpoint's

@@ -16,10 +16,12 @@ simulated time, an exchange counter that the compiled loop advances at every exc
 - A SIGTERM or SIGINT to the parent is passed to the child, which stops cleanly
   (``cosim.core.stopping``); its ``StopRequested`` comes back like any exception.
 
-The fork costs about a millisecond (the child shares the parent's memory, compiled kernels
-included) and the watching nothing in the child but three stores per exchange; measured in
-``benchmarks/bench_supervision.py``. Where ``fork`` is unavailable, or ``COSIM_SUPERVISE=0``,
-the trial runs in-process (no crash or hang protection).
+The fork costs about 16 ms for a process of this size, and the child pays page faults where the
+parent would have reused its freed memory: 3 % of a full trial, 9 % of a tune-sized one
+(``benchmarks/bench_supervision.py``); the watching costs three stores per exchange. So the
+project's own plants, built here and memchecked, run in-process (:func:`supervision_enabled`);
+every other FMU is watched. ``COSIM_SUPERVISE=1`` watches all, ``0`` none; where ``fork`` is
+unavailable nothing is watched.
 """
 from __future__ import annotations
 
@@ -83,16 +85,31 @@ def in_call(name: str, t: float = float("nan")):
         watch[CALL] = previous
 
 
-def supervision_enabled() -> bool:
-    return hasattr(os, "fork") and os.environ.get("COSIM_SUPERVISE", "1") != "0"
+def supervision_enabled(fmu=None) -> bool:
+    """Whether calls on the plant ``fmu`` run supervised: for every FMU but the project's own
+    plants (``models/arm6.fmu``, ``arm6_alt.fmu``, ``arm26.fmu``, built here from plant_fmu/ and
+    checked by the memcheck and fuzz tests), whose trials skip the fork's cost (16 ms and the
+    child's page faults: 3 % of a full trial, 9 % of a tune-sized one; benchmarks/
+    bench_supervision.py). ``COSIM_SUPERVISE=1`` supervises those too, ``0`` none."""
+    if not hasattr(os, "fork"):
+        return False
+    setting = os.environ.get("COSIM_SUPERVISE", "auto")
+    if setting in ("0", "1"):
+        return setting == "1"
+    if fmu is None:
+        return False        # the default plant, arm6
+    from plant_fmu.build import built_variant
+
+    return built_variant(fmu) is None
 
 
-def supervised(function, *, fmu: str, timeout: float | None = None, poll_s: float = 0.1):
+def supervised(function, *, fmu, timeout: float | None = None, poll_s: float = 0.1):
     """``function()`` in a forked child, its result or exception returned or raised here
-    (module docstring). ``fmu``: the plant's path for the messages; ``timeout``: the bound on
-    one FMI call (s), None for the default."""
+    (module docstring); in this process where :func:`supervision_enabled` says no. ``fmu``: the
+    plant's path (None: the default plant) for the messages; ``timeout``: the bound on one FMI
+    call (s), None for the default."""
     global WATCH
-    if not supervision_enabled():
+    if not supervision_enabled(fmu):
         return function()
     # a supervised call inside a supervised child (the trial's calibration) keeps the trial's bound
     given = timeout if timeout is not None else _INHERITED["timeout"]
@@ -123,6 +140,7 @@ def supervised(function, *, fmu: str, timeout: float | None = None, poll_s: floa
     finally:
         forwarded()
         os.close(read_end)
+    fmu = str(fmu) if fmu is not None else "models/arm6.fmu"
     call = FMI_CALLS.get(int(watch[CALL]), "")
     where = f"in {call} " if call else ""
     t = float(watch[T])

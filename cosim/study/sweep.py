@@ -257,6 +257,7 @@ def _run_todo(todo, outcome: TaskRun, *, scheduler, workers, progress, desc, des
             from tqdm import tqdm
             bar = cleanup.enter_context(tqdm(total=len(futures), desc=desc, unit="task",
                                              dynamic_ncols=True))
+        cleanup.callback(_quiet_if_stopped)      # first of the closing: before the cluster's
         for future in as_completed(futures):
             task = futures[future]
             try:
@@ -274,6 +275,20 @@ def _run_todo(todo, outcome: TaskRun, *, scheduler, workers, progress, desc, des
                         else describe(task, result) if describe is not None else task.key)
                 bar.set_postfix_str(text, refresh=False)
                 bar.update(1)
+
+
+def _quiet_if_stopped() -> None:
+    """After a stop (SIGTERM / SIGINT) the cluster closes while its workers still run trials: the
+    nannies then log "Worker process still alive ..., killing" before they kill them, which is
+    what a stop means; not worth a line on the terminal."""
+    import logging
+
+    from ..core.stopping import requested
+
+    if requested() is None:
+        return
+    for name in ("distributed.nanny", "distributed.worker", "distributed.scheduler"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
 def _one_line(error: BaseException) -> str:
