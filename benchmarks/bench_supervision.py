@@ -7,8 +7,9 @@ Each pair runs the same trial (the paper's protocol, or with ``--short`` 2 train
 in-process (``supervise=False``), alternating which goes first, in this one process (compiled
 kernels warm after a first, unmeasured trial), without figures or progress bar, each into a
 fresh folder. ``COSIM_SUPERVISE=1`` is set: the project's own plants are not supervised by
-default (``cosim.core.plant_watch.supervision_enabled``), other FMUs are. Printed: every wall time, the means, and the overhead in per cent; the last line
-``supervision overhead: X.X % (mean of N pairs)``.
+default (``cosim.core.plant_watch.supervision_enabled``), other FMUs are. Printed: every wall
+time, the means, and the overhead in per cent; the last line ``supervision overhead: X.X % (mean
+of N pairs)``.
 """
 from __future__ import annotations
 

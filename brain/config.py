@@ -423,7 +423,7 @@ def _set_line(lines: list, section: str, key: str, value, marker: str, file: str
         lines += ["", f"[{section}]", text]
 
 
-def _finite(value) -> bool:
+def is_finite_number(value) -> bool:
     """A number (not a boolean) that is finite as a float: not NaN or an infinity, nor an integer
     beyond the float range (tomllib reads integers of any size)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -444,7 +444,7 @@ def _validate_plant_table(table, file: str) -> dict:
     for name, value in table.items():
         if isinstance(value, bool):
             out[name] = value
-        elif _finite(value):
+        elif is_finite_number(value):
             out[name] = float(value)
         else:
             raise ConfigError("expected a finite number or a boolean", file=file,
@@ -466,7 +466,7 @@ def _validate_motor_table(table, file: str) -> dict:
         return {}
     scale = table["alpha_scale"]
     if not (isinstance(scale, list) and len(scale) == 6
-            and all(_finite(v) and v > 0 for v in scale)):
+            and all(is_finite_number(v) and v > 0 for v in scale)):
         raise ConfigError("expected a list of 6 finite numbers > 0, one per motoneuron", file=file,
                           key="motor.alpha_scale", value=scale)
     return {"alpha_scale": [float(v) for v in scale]}
@@ -500,7 +500,7 @@ def _validate_value(value, spec: Field, file: str, key: str):
     def number(v):
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise bad("expected a number")
-        if not _finite(v):
+        if not is_finite_number(v):
             raise bad("expected a finite number")
         v = float(v)
         below = v <= spec.low if spec.low_open else v < spec.low

@@ -14,13 +14,14 @@ third-party FMU are warnings, not refusals.
 from __future__ import annotations
 
 import difflib
-import math
 import tomllib
 import warnings
 import zipfile
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from brain.config import is_finite_number
 
 from ..paths import MODELS_DIR
 
@@ -167,15 +168,6 @@ def _close(word: str, choices: Iterable[str]) -> str:
     return f"did you mean {match[0]!r}?" if match else ""
 
 
-def _finite_number(value) -> bool:
-    if not isinstance(value, (int, float)) or isinstance(value, bool):
-        return False
-    try:
-        return math.isfinite(value)
-    except OverflowError:     # an integer beyond the float range (tomllib reads any size)
-        return False
-
-
 def _parse_entry(section: str, key: str, raw, count: int, problems: list[Problem],
                  allow_numbers: bool = False) -> list[tuple[str | float, float, float]] | None:
     """``raw`` (a name, a list of names, or a table with variable(s)/scale/offset) ->
@@ -207,7 +199,7 @@ def _parse_entry(section: str, key: str, raw, count: int, problems: list[Problem
         problems.append(Problem("error", where, f"expected {count} variable names, got {len(names)}",
                                 "one FMU variable per muscle, in the brain's muscle order (docs/plant_swap.md)"))
         return None
-    bad = [n for n in names if not (isinstance(n, str) and n) and not (allow_numbers and _finite_number(n))]
+    bad = [n for n in names if not (isinstance(n, str) and n) and not (allow_numbers and is_finite_number(n))]
     if bad:
         what = "FMU variable names or numbers" if allow_numbers else "FMU variable names (strings)"
         problems.append(Problem("error", where, f"{bad[0]!r} is not a variable name", f"entries must be {what}"))
@@ -215,7 +207,7 @@ def _parse_entry(section: str, key: str, raw, count: int, problems: list[Problem
     out = []
     for label, value in (("scale", scale), ("offset", offset)):
         values = value if isinstance(value, list) else [value] * count
-        if len(values) != count or not all(_finite_number(v) for v in values):
+        if len(values) != count or not all(is_finite_number(v) for v in values):
             problems.append(Problem("error", f"{where}.{label}", f"{value!r} is not a finite number or a list of "
                                     f"{count} of them", f"{label} is one number, or one per variable"))
             return None
@@ -335,7 +327,7 @@ def _parse_parameters(table, problems: list[Problem]) -> tuple[tuple[str, float 
         return ()
     out = []
     for name, value in table.items():
-        if isinstance(value, bool) or _finite_number(value):
+        if isinstance(value, bool) or is_finite_number(value):
             out.append((name, value))
         else:
             problems.append(Problem("error", f"{_PARAMETERS}.{name}", f"{value!r} is not a finite number or a boolean",
@@ -359,7 +351,7 @@ def _parse_calibration(table, problems: list[Problem]) -> tuple[tuple[str, objec
     for key, ok, what in (("version", lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
                           ("key", lambda v: isinstance(v, str), "a string"),
                           ("plant_parameters", lambda v: isinstance(v, dict) and all(
-                              isinstance(x, bool) or _finite_number(x) for x in v.values()),
+                              isinstance(x, bool) or is_finite_number(x) for x in v.values()),
                            "a table of FMU parameter names and numbers or booleans")):
         if key in table and not ok(table[key]):
             problems.append(Problem("error", f"{_CALIBRATION}.{key}", f"{table[key]!r} is not {what}",

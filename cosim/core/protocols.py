@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from brain.config import is_finite_number
+
 from ..paths import MODELS_DIR
 from .plant import forward_kinematics
 
@@ -153,23 +155,13 @@ _SCHEMA = {
 }
 
 
-def _finite_number(value) -> bool:
-    """A number (not a boolean) that is finite as a float, an integer beyond its range excluded."""
-    if not isinstance(value, (int, float)) or isinstance(value, bool):
-        return False
-    try:
-        return math.isfinite(value)
-    except OverflowError:     # tomllib reads integers of any size
-        return False
-
-
 def _coerce(where: str, value, kind, check, hint):
     if kind is int:
         ok = isinstance(value, int) and not isinstance(value, bool)
         if ok and not -2 ** 63 <= value < 2 ** 63:     # TOML's integers are 64-bit; tomllib reads any size
             ok, hint = False, f"{hint}, within TOML's 64-bit range"
     elif kind is float:
-        ok = _finite_number(value)
+        ok = is_finite_number(value)
         value = float(value) if ok else value
     elif kind is bool:
         ok = isinstance(value, bool)
@@ -180,12 +172,12 @@ def _coerce(where: str, value, kind, check, hint):
             list(value) if isinstance(value, (list, tuple)) else None)
         ok = bool(items) and all(
             isinstance(pair, (list, tuple)) and len(pair) == 2 and isinstance(pair[0], str)
-            and pair[0] and _finite_number(pair[1]) and pair[1] > 0 for pair in items)
+            and pair[0] and is_finite_number(pair[1]) and pair[1] > 0 for pair in items)
         if ok:
             value = tuple((str(name), float(v)) for name, v in items)
     else:  # "range" or "point": two finite numbers
         ok = (isinstance(value, (list, tuple)) and len(value) == 2
-              and all(_finite_number(x) for x in value))
+              and all(is_finite_number(x) for x in value))
         if ok:
             value = (float(value[0]), float(value[1]))
             if kind == "range":

@@ -42,6 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
+from brain.config import is_finite_number
+
 WORST_SCORE = 10.0
 """Score (m) of a candidate that failed: far worse than any reach (the workspace is < 1 m)."""
 
@@ -115,15 +117,6 @@ def _error(path, key, value, what) -> SpaceError:
     return SpaceError(f"{path}: {key} = {value!r}: {what}")
 
 
-def _number(value) -> bool:
-    if not isinstance(value, (int, float)) or isinstance(value, bool):
-        return False
-    try:
-        return math.isfinite(value)
-    except OverflowError:     # an integer beyond the float range (tomllib reads any size)
-        return False
-
-
 def load_space(path) -> Space:
     """Read and validate a space file (see the module docstring); raises :class:`SpaceError`."""
     path = Path(path)
@@ -161,7 +154,8 @@ def load_space(path) -> Space:
             value = str((path.parent / value).resolve())
         strings[key] = value
     plant_param = data.get("plant_param", {})
-    if not isinstance(plant_param, dict) or not all(_number(v) or isinstance(v, bool) for v in plant_param.values()):
+    if not isinstance(plant_param, dict) or not all(is_finite_number(v) or isinstance(v, bool)
+                                                    for v in plant_param.values()):
         raise _error(path, "plant_param", plant_param, "a table of FMU parameter names and numbers")
     objective = _load_objective(path, data.get("objective", {}))
     raw = data.get("parameter", [])
@@ -180,7 +174,7 @@ def load_space(path) -> Space:
             raise _error(path, f"{where}.key", key, "missing or not a string (e.g. \"M.beta\")")
         low, high, log = entry.get("low"), entry.get("high"), entry.get("log", False)
         for name, value in (("low", low), ("high", high)):
-            if not _number(value):
+            if not is_finite_number(value):
                 raise _error(path, f"{where}.{name}", value, "a finite number is required")
         if not low < high:
             raise _error(path, f"{where}.high", high, f"must exceed low = {low}")
@@ -209,7 +203,7 @@ def _load_objective(path, table) -> Objective:
             raise _error(path, where, value, f"unknown key ({', '.join(_OBJECTIVE_KEYS)})")
         if kind is int and not (isinstance(value, int) and not isinstance(value, bool) and 0 <= value < 2 ** 63):
             raise _error(path, where, value, "an integer >= 0 (within TOML's 64-bit range)")
-        if kind is float and not (_number(value) and value > 0):
+        if kind is float and not (is_finite_number(value) and value > 0):
             raise _error(path, where, value, "a number > 0")
         if kind is bool and not isinstance(value, bool):
             raise _error(path, where, value, "true or false")
@@ -246,9 +240,10 @@ def _check_key(path, where, key, cfg) -> None:
         raise _error(path, f"{where}.key", key, f"the configuration {cfg.name} has no such key")
     value = table[m["name"]]
     if m["index"] is not None:
-        if not isinstance(value, (list, tuple)) or int(m["index"]) >= len(value) or not _number(value[int(m["index"])]):
+        index = int(m["index"])
+        if not isinstance(value, (list, tuple)) or index >= len(value) or not is_finite_number(value[index]):
             raise _error(path, f"{where}.key", key, f"{m['section']}.{m['name']} is not a list of numbers that long")
-    elif not _number(value):
+    elif not is_finite_number(value):
         raise _error(path, f"{where}.key", key, f"{m['section']}.{m['name']} is not a number")
 
 
