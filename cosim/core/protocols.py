@@ -189,6 +189,21 @@ def _coerce(where: str, value, kind, check, hint):
     return value
 
 
+def read_toml(path: Path, error: type[Exception], what: str) -> tuple[str, dict]:
+    """The text of the TOML file ``path`` and its tables; ``error`` (one line naming the file)
+    when it cannot be read, is not UTF-8 or is not TOML. The protocol and tune-space loaders'."""
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise error(f"cannot read the {what} {path}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    try:
+        return text, tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path}: not valid TOML: {exc}") from None
+
+
 def load_protocol(path: str | Path | None = None, **overrides) -> Protocol:
     """Read and validate a protocol TOML file, then apply keyword overrides (Protocol fields).
 
@@ -196,16 +211,7 @@ def load_protocol(path: str | Path | None = None, **overrides) -> Protocol:
     file, the key and the value.
     """
     path = Path(path) if path is not None else DEFAULT_PROTOCOL
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ProtocolError(f"cannot read protocol file {path}: {exc.strerror}") from None
-    except UnicodeDecodeError as exc:
-        raise ProtocolError(f"{path}: not UTF-8 text (byte {exc.start})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ProtocolError(f"{path}: not valid TOML: {exc}") from None
+    text, data = read_toml(path, ProtocolError, "protocol file")
     values = {}
     for section, table in data.items():
         if not isinstance(table, dict):

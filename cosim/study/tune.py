@@ -44,6 +44,8 @@ import numpy as np
 
 from brain.config import is_finite_number
 
+from ..core.protocols import read_toml
+
 WORST_SCORE = 10.0
 """Score (m) of a candidate that failed: far worse than any reach (the workspace is < 1 m)."""
 
@@ -120,16 +122,7 @@ def _error(path, key, value, what) -> SpaceError:
 def load_space(path) -> Space:
     """Read and validate a space file (see the module docstring); raises :class:`SpaceError`."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as error:
-        raise SpaceError(f"{path}: cannot read the space file ({error.strerror})") from None
-    except UnicodeDecodeError as error:
-        raise SpaceError(f"{path}: not UTF-8 text (byte {error.start})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise SpaceError(f"{path}: not valid TOML: {error}") from None
+    text, data = read_toml(path, SpaceError, "space file")
     for key in data:
         if key not in _TOP_KEYS:
             raise _error(path, key, data[key], f"unknown key (the space file takes {', '.join(_TOP_KEYS)})")
