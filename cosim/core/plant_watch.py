@@ -48,7 +48,6 @@ FMI_CALLS = {1: "fmi2Instantiate", 2: "fmi2SetupExperiment/fmi2EnterInitializati
              7: "fmi2DeSerializeFMUstate", 8: "fmi2Terminate/fmi2FreeInstance",
              9: "fmi2GetFMUstate/fmi2SetFMUstate", 10: "fmi2Set* (parameters)"}
 CALL_CODES = {name: code for code, name in FMI_CALLS.items()}
-DO_STEP = CALL_CODES["fmi2DoStep"]
 
 # The watch of this process: private until a supervised child gets a shared one.
 WATCH = np.zeros(4)

@@ -68,6 +68,7 @@ import difflib
 import errno
 import json
 import os
+import sys
 import zlib
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -737,8 +738,6 @@ class RunWriter:
                     with contextlib.suppress(Exception):
                         copy.discard()
                 self.path.with_name(self.path.name + ".packing").unlink(missing_ok=True)
-                import sys
-
                 print(f"cosim: {self.path} left uncompressed (packing failed: "
                       f"{' '.join(str(error).split())[:120]}); it is complete", file=sys.stderr)
 

@@ -52,12 +52,6 @@ def requested() -> int | None:
     return _state["signum"]
 
 
-def check(message: str | None = None) -> None:
-    """Raise :class:`StopRequested` if a stop was asked for."""
-    if _state["signum"] is not None:
-        raise StopRequested(_state["signum"], message)
-
-
 def _handler(signum, frame):
     now = time.monotonic()
     if _state["signum"] is not None:
