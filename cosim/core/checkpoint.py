@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from .folder_lock import LOCK_FILE
+from .jsonsafe import json_default
 
 CHECKPOINT_FILE = "checkpoint.npz"
 PREVIOUS_CHECKPOINT_FILE = "checkpoint.prev.npz"
@@ -158,9 +159,7 @@ def _refuse_dangerous_overwrite(folder: Path) -> None:
 def json_ready(value):
     """``value`` as JSON would give it back (tuples → lists, numpy scalars → numbers), so that
     identities built now compare equal to identities read from a checkpoint."""
-    from .record import _json_default
-
-    return json.loads(json.dumps(value, default=_json_default))
+    return json.loads(json.dumps(value, default=json_default))
 
 
 def write_checkpoint(folder: Path, *, identity: dict, position: dict, brain_state: dict,

@@ -1,6 +1,6 @@
 """The compiled plant exchange: :func:`fmi_exchange` and :func:`fmi_record` (numba) call the
 FMU's own fmi2SetReal, fmi2DoStep and fmi2GetReal through their addresses, over a plant's
-``Plant.fmi_arrays`` (their layout: ``cosim.core.plant``, ``FI_SET_REAL`` ...).
+``Plant.fmi_arrays`` (their layout: ``cosim.core.fmi_layout``).
 
 A module of its own so that importing ``cosim.core.plant`` (the command-line parser does, through
 the protocols) loads no numba; a Plant imports it when it opens its FMU.
@@ -15,7 +15,7 @@ from numba.extending import intrinsic
 
 from cosim.paths import use_numba_cache
 
-from .plant import (
+from .fmi_layout import (
     DO_STEP_FAILED,
     FI_AFFINE,
     FI_DO_STEP,

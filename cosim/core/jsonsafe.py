@@ -35,6 +35,18 @@ def json_ready(obj, *, digits: int | None = None, non_finite_as_null: bool = Fal
     return convert(obj)
 
 
+def json_default(value):
+    """``json.dumps``'s ``default`` for the numpy values and paths a metadata dict may hold (arrays
+    become lists); anything else is refused with a ``TypeError`` naming it."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"{type(value).__name__} {value!r} is not JSON-serialisable")
+
+
 def nested_get(d, *keys):
     """``d[k1][k2]...`` of a JSON-read result, or None where a level is missing or not a dict."""
     for k in keys:

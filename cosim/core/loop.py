@@ -27,14 +27,8 @@ from brain import kernel
 
 from . import fmi_compiled, plant_watch
 from .fmi_compiled import fmi_exchange, fmi_record
-from .plant import (
-    FI_N_AFFERENTS,
-    FI_N_INPUTS,
-    FI_N_RECORDED,
-    GET_REAL_FAILED,
-    Plant,
-    PlantError,
-)
+from .fmi_layout import FI_N_AFFERENTS, FI_N_INPUTS, FI_N_RECORDED, GET_REAL_FAILED
+from .plant import Plant, PlantError
 
 
 def exchange_hold_compensation(delay: float, block_dt: float) -> float:

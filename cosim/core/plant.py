@@ -33,8 +33,14 @@ from fmpy.fmi2 import (
     fmi2Real,
 )
 
-from plant_fmu.build import built_variant, ensure_fmu
+from plant_fmu.build import built_variant
 
+from .fmi_layout import (
+    DO_STEP_FAILED,
+    FI_RECORD_INDEX,
+    GET_REAL_FAILED,
+    NON_FINITE_AFFERENTS,
+)
 from .plant_parameters import check_parameters
 from .plant_watch import in_call
 from .portmap import (  # noqa: F401 - the names are part of this module's API
@@ -51,29 +57,13 @@ from .portmap import (  # noqa: F401 - the names are part of this module's API
     PortMap,
     Signal,
     load_port_map,
+    resolve_fmu_path,
     validate_plant,
     warn_about,
 )
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 DEFAULT_START_POSE = (0.0, math.pi / 2)
-
-# --- the compiled exchange (cosim.core.fmi_compiled: fmi_exchange, fmi_record) ------------------
-# A plant's compiled side is three flat arrays (Plant.fmi_arrays), so that numba's dispatcher types
-# them as fast as any array: ``ints`` (int64) holds the FMU's fmi2SetReal, fmi2DoStep and fmi2GetReal
-# addresses and its instance, the signal counts, which channels have a scale and offset, and the
-# record row's index of each recorded output; ``vrs`` (uint32) the value references of the inputs,
-# afferents and recorded outputs; ``floats`` (float64) per channel its buffer, scale and offset,
-# then the record row (RECORDED_OUTPUT_NAMES order, NaN where the map maps none).
-FI_SET_REAL, FI_DO_STEP, FI_GET_REAL, FI_INSTANCE = 0, 1, 2, 3
-FI_N_INPUTS, FI_N_AFFERENTS, FI_N_RECORDED = 4, 5, 6
-FI_AFFINE = 7            # + 0, 1, 2: inputs, afferents, recorded outputs have a scale or offset
-FI_RECORD_INDEX = 10     # n_recorded entries
-
-# Exchange result codes of fmi_exchange and fmi_record: 0 done; otherwise the failing call plus
-# its fmi2Status (Plant.raise_exchange_error turns a code into the PlantError of that failure).
-SET_REAL_FAILED, DO_STEP_FAILED, GET_REAL_FAILED, NON_FINITE_AFFERENTS = 10, 20, 30, 40
-
 
 # --- extraction, cached by FMU path and modification time ---------------------------------------
 _EXTRACTED: dict[tuple[str, int], tuple[str, object]] = {}
@@ -291,7 +281,7 @@ class Plant:
         afferents = self._afferent_channel = _Channel(self, pm.afferents)
         record = self._record_channel = _Channel(self, pm.kinematics)
         self._drawing_channel = _Channel(self, pm.drawing)
-        # the compiled exchange's arrays (see FI_SET_REAL); the channels' buffers become views into
+        # the compiled exchange's arrays (their layout: cosim.core.fmi_layout); the channels' buffers become views into
         # ``floats``, so that the Python side (afferents(), error messages) reads the same values
         channels = (inputs, afferents, record)
         address = [ctypes.cast(f, ctypes.c_void_p).value for f in (dll.fmi2SetReal, dll.fmi2DoStep, dll.fmi2GetReal)]
@@ -654,14 +644,3 @@ def rest_afferents(pose: tuple[float, float], fmu_path: str | Path | None = None
 
 
 _WARNED: set[int] = set()  # ids of the (cached) reports whose warnings were emitted
-
-
-def resolve_fmu_path(fmu_path: str | Path | None) -> Path:
-    """The FMU file; our own plants (``models/arm6.fmu``, ``models/arm6_alt.fmu``) are built first
-    when missing or stale."""
-    if fmu_path is None:
-        return ensure_fmu()
-    path = Path(fmu_path)
-    if built_variant(path) is not None:
-        return ensure_fmu(path)
-    return path

@@ -76,6 +76,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from .jsonsafe import json_default
+
 FORMAT_NAME = "cosim-run"
 FORMAT_VERSION = 2     # 2: weights sampled on their own (weights_t, weights_every)
 PHASES = ("train", "center", "target")
@@ -169,7 +171,7 @@ class RunWriter:
         self.weight_names = _check_names("weight_names", weight_names)
         self.plant_signal_names = _check_names("plant_signal_names", plant_signal_names)
         try:
-            meta_json = json.dumps(meta, default=_json_default)
+            meta_json = json.dumps(meta, default=json_default)
         except (TypeError, ValueError) as exc:
             raise TypeError(f"meta must be JSON-serialisable: {exc}") from None
         self.path = Path(path)
@@ -1129,17 +1131,6 @@ def _abandon(file) -> None:
     _ABANDONED.append(file)
     with contextlib.suppress(Exception):
         os.close(file.id.get_vfd_handle())
-
-
-def _json_default(value):
-    """JSON form of the numpy values and paths a meta dict may hold (arrays become lists)."""
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, Path):
-        return str(value)
-    raise TypeError(f"{type(value).__name__} {value!r} is not JSON-serialisable")
 
 
 def _check_names(what: str, names) -> list[str]:

@@ -32,7 +32,7 @@ def output_folder(args) -> tuple[Path, bool]:
 
 def add_linear_parser(subparsers):
     """Add the ``linear`` subcommand to ``cosim``'s subparsers; returns its parser."""
-    from ..cli import add_plant_param_option, count, phase_margin, positive
+    from ..cli_options import add_plant_param_option, count, phase_margin, positive
 
     cmd = subparsers.add_parser("linear", help="linearised loop gain, stability margins, onset "
                                                "of oscillations and auto-gain (python-control)")
@@ -80,7 +80,7 @@ def main_linear(args) -> int:
     from .plots import loop_plots
 
     warnings.simplefilter("ignore", UserWarning)     # python-control's FRD interpolation notes
-    from ..cli import apply_plant_args
+    from ..cli_options import apply_plant_args
 
     apply_plant_args(args)
     start = new_loop(args.config, args.seed, pose=args.pose, plant_path=args.plant,

@@ -29,6 +29,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from ..cli_options import add_plant_protocol_options, at_least_one, count
 from ..core.jsonsafe import nested_get
 from ..core.protocols import DEFAULT_STAGES, MASS_STAGES, PAPER_STAGES, Protocol, load_protocol
 from .configs import CONFIG_NUMBERS, config_number, config_source, study_config  # noqa: F401 - part of this module's API
@@ -850,7 +851,7 @@ def main_paper(args) -> int:
     from ..core.checkpoint import check_folder_path
     try:
         check_folder_path(args.out)
-        from ..cli import apply_plant_args
+        from ..cli_options import apply_plant_args
 
         apply_plant_args(args)
         plan = plan_from_args(args)
@@ -872,18 +873,6 @@ def main_paper(args) -> int:
     return 0
 
 
-def _count(text: str) -> int:
-    from ..cli import count
-
-    return count(text)
-
-
-def _at_least_one(text: str) -> int:
-    from ..cli import at_least_one
-
-    return at_least_one(text)
-
-
 def add_paper_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``cosim paper`` on the ``cosim`` command's subparsers."""
     paper = subparsers.add_parser(
@@ -895,15 +884,13 @@ def add_paper_parser(subparsers) -> argparse.ArgumentParser:
     paper.add_argument("--ablations", default="all",
                        help=f"'all', 'none' or a comma-separated subset of {','.join(ABLATIONS)}")
     paper.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
-    paper.add_argument("--workers", type=_at_least_one, default=2,
+    paper.add_argument("--workers", type=at_least_one, default=2,
                        help="local worker processes (>= 1; default 2)")
     paper.add_argument("--out", default=str(DEFAULT_OUT), help="results folder")
     paper.add_argument("--short", action="store_true",
                        help="a shortened protocol (~40 s simulated per trial) for a quick check")
-    from ..cli import add_plant_protocol_options
-
     add_plant_protocol_options(paper, hold_help="override the center-out and drift hold (s)")
-    paper.add_argument("--drift-reps", type=_count, default=None,
+    paper.add_argument("--drift-reps", type=count, default=None,
                        help="override the repetitions of each PD-drift target")
     from ..linear.gain import add_gain_arguments
 
