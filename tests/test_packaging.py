@@ -2,7 +2,6 @@
 the package and builds FMUs in the user cache; a checkout keeps models/ (cosim/paths.py)."""
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import shutil
@@ -16,16 +15,17 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("brain", "cosim", "plant_fmu")
 #: What the wheel is built from: the checkout less everything a wheel never holds.
-SOURCES = ("pyproject.toml", "setup.py", "README.md", *PACKAGES, "models")
+SOURCES = ("pyproject.toml", "setup.py", "README.md", "LICENSE", "CITATION.cff", *PACKAGES, "models")
 SKIP = shutil.ignore_patterns("__pycache__", "*.pyc", "*.fmu", "*.so", "*.o", "build", "*.egg-info")
 
 
 def _can_build_without_isolation() -> bool:
-    """setuptools older than 70.1 needs the ``wheel`` package for bdist_wheel."""
+    """pyproject.toml's PEP 639 license fields need setuptools 77 (the test extra installs it);
+    with an older one pip builds in isolation, with setuptools from the registry."""
     import setuptools
 
-    major, minor = (int(part) for part in setuptools.__version__.split(".")[:2])
-    return (major, minor) >= (70, 1) or importlib.util.find_spec("wheel") is not None
+    major = int(setuptools.__version__.split(".")[0])
+    return major >= 77
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +91,14 @@ def test_wheel_metadata(wheel, wheel_names):
     assert "cosim = cosim.cli:console_main" in entry_points
     for extra in ("test", "dev", "slycot"):
         assert f"Provides-Extra: {extra}" in metadata
-    assert "Classifier: Private :: Do Not Upload" in metadata  # no license chosen yet
+    # PEP 639: the license expression, and LICENSE and CITATION.cff under .dist-info/licenses/
+    assert "License-Expression: BSD-3-Clause" in metadata.splitlines()
+    assert "Classifier: Private :: Do Not Upload" not in metadata and "Classifier: License ::" not in metadata
+    for name in ("LICENSE", "CITATION.cff"):
+        assert f"License-File: {name}" in metadata.splitlines()
+        assert f"{dist_info}/licenses/{name}" in wheel_names, name
+    with zipfile.ZipFile(wheel) as zf:
+        assert zf.read(f"{dist_info}/licenses/LICENSE") == (ROOT / "LICENSE").read_bytes()
 
 
 def _installed_python(site: Path, cwd: Path, code: str, **env) -> dict:
