@@ -24,8 +24,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 os.environ["COSIM_SUPERVISE"] = "1"     # the default plant is otherwise run in-process
 
-from cosim.core.experiment import run_trial  # noqa: E402
-from cosim.core.protocols import load_protocol  # noqa: E402
+from cosim.core.trial_spec import TrialSpec  # noqa: E402
+from cosim.trial import run_trial  # noqa: E402
 
 
 def main() -> None:
@@ -36,14 +36,13 @@ def main() -> None:
     args = parser.parse_args()
     overrides = ({"training_targets": 2, "training_presentation_s": 5.0, "center_out_repetitions": 1}
                  if args.short else {})
-    protocol = load_protocol(None, **overrides)
+    spec = TrialSpec(config=args.config, protocol_overrides=overrides, progress=False, figures=False)
     with tempfile.TemporaryDirectory() as tmp:
         count = iter(range(10 ** 6))
 
         def trial(supervise: bool) -> float:
             start = time.perf_counter()
-            run_trial(args.config, 1, Path(tmp) / f"t{next(count)}", protocol=protocol, progress=False,
-                      figures=False, supervise=supervise, helper_threads=False)
+            run_trial(spec, Path(tmp) / f"t{next(count)}", supervise=supervise, helper_threads=False)
             return time.perf_counter() - start
 
         trial(False)        # compile / load the kernels once

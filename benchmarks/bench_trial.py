@@ -32,12 +32,13 @@ from numba import njit
 import cosim.core.loop as loop_module
 from brain import Network, kernel, load_config
 from brain.config import with_overrides
-from cosim.core.experiment import START_POSE, FlushClock, loop_config, target_patterns
 from cosim.core.fmi_compiled import fmi_exchange, fmi_record
 from cosim.core.loop import ClosedLoop
 from cosim.core.plant import Plant
 from cosim.core.protocols import build_schedule, load_protocol
 from cosim.core.record import RunWriter
+from cosim.core.simulation import FlushClock
+from cosim.core.trial_setup import START_POSE, loop_config, target_patterns
 
 
 class Timed:

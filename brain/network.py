@@ -385,7 +385,7 @@ class Network:
 
     def close(self) -> None:
         """End the thread that draws the noise ahead (it also ends once the network is garbage);
-        the network still works, and starts it again when it needs it. ``cosim.core.experiment``
+        the network still works, and starts it again when it needs it. ``cosim.core.simulation``
         closes its networks, so that no thread outlives a trial (it forks only without threads)."""
         if self._noise_thread is not None:
             self._drawn_ahead()

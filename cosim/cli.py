@@ -95,33 +95,6 @@ def _protocol_from_args(args):
     return load_protocol(args.protocol, **overrides)
 
 
-def _gain_from_args(args, protocol) -> tuple[float, dict | None]:
-    """(slope multiplier, how it was chosen) for ``--gain``: a fixed K as given (with the
-    one-line instability warning when ``--plant`` is another plant), or ``auto``
-    (``cosim.linear.gain.choose_gain``, cached)."""
-    from .core.plant_watch import supervised
-    from .linear.gain import choose_gain, fixed_gain_warning, parse_gain, stderr_report
-
-    gain = parse_gain(args.gain)
-    # both simulate the plant: in a watched child, so that a crashing or hanging one is one line
-    watched = {"fmu": args.plant, "timeout": getattr(args, "plant_timeout", None)}
-    if gain == "auto":
-        choice = supervised(lambda: choose_gain(args.config, plant_path=args.plant,
-                                                port_map=args.port_map, protocol=protocol,
-                                                margin_deg=args.gain_margin_target,
-                                                ablate=tuple(args.ablate or ()),
-                                                report=stderr_report(not args.no_progress)),
-                            **watched)
-        return choice.multiplier, choice.as_dict()
-    if args.plant is not None:
-        warning = supervised(lambda: fixed_gain_warning(args.config, gain, plant_path=args.plant,
-                                                        port_map=args.port_map,
-                                                        center=protocol.center), **watched)
-        if warning:
-            print(f"cosim {args.command}: warning: {warning}", file=sys.stderr)
-    return gain, None
-
-
 def _cmd_calibrate(args) -> int:
     from .core.calibration import calibrate_to_file, report_lines
 
@@ -168,34 +141,117 @@ def _folder_in_use(command: str | None, argv: list[str]) -> str | None:
 
 
 def _cmd_run(args) -> int:
-    from .core.experiment import run_trial
+    """``cosim run``: :func:`cosim.run` of the options, or :func:`cosim.run_spec` of ``--spec``."""
+    from . import api
 
-    protocol = _protocol_from_args(args)
-    apply_plant_args(args, protocol)
-    gain, choice = _gain_from_args(args, protocol)
-    summary = run_trial(args.config, args.seed, args.out, plant_path=args.plant,
-                        port_map=args.port_map, protocol=protocol, progress=not args.no_progress,
-                        ablate=frozenset(args.ablate or ()), gain=gain, gain_choice=choice,
-                        resume=args.resume, overwrite=args.overwrite, calibrate=not args.no_calibrate,
-                        plant_timeout=args.plant_timeout)
+    if args.spec is not None:
+        result = api.run_spec(_rerun_spec(args), out=args.out, overwrite=args.overwrite, resume=args.resume)
+    else:
+        from .core.plant_parameters import parse_assignments
+
+        result = api.run(args.config, args.seed, out=args.out, plant=args.plant, port_map=args.port_map,
+                         plant_params=parse_assignments(args.plant_param), gain=args.gain,
+                         gain_margin_target=args.gain_margin_target, protocol=args.protocol,
+                         train_targets=args.train_targets, presentation_s=args.presentation_s,
+                         center_out_reps=args.center_out_reps, hold_s=args.hold_s, ablate=args.ablate or (),
+                         animate=args.animate, progress=not args.no_progress, calibrate=not args.no_calibrate,
+                         plant_timeout=args.plant_timeout, overwrite=args.overwrite, resume=args.resume)
+    summary = result.summary
     keys = ("config", "seed", "learned", "error_last4_m", "failed_reaches",
             "center_out_error_cm", "simulated_s", "wall_s")
     print(json.dumps({**{k: summary.get(k) for k in keys},
                       "gain": summary["gain"]["multiplier"]}, indent=2))
-    if args.animate:
-        from .core.experiment import default_out_dir
-        from .core.record import load_run
-        from .views.animate import write_run_clips
-
-        out_dir = Path(args.out) if args.out else default_out_dir(summary["config"], args.seed)
-        for clip in write_run_clips(load_run(out_dir / "run.h5"), out_dir):
-            print(clip.line(), file=sys.stderr)     # stderr keeps the JSON on stdout clean
     return 0
 
 
+#: What may be given beside ``cosim run --spec``: where the rerun goes, and whether it draws a bar.
+_BESIDE_SPEC = {"spec", "out", "resume", "overwrite", "no_progress"}
+
+
+def _rerun_spec(args):
+    """The spec of ``cosim run --spec FILE`` (its paths resolved: it reruns from any folder), with
+    ``--no-progress`` applied; any other option typed beside it must agree with the spec, else a
+    one-line error naming the first that does not."""
+    from .core.trial_spec import SpecError, TrialSpec
+
+    spec = TrialSpec.from_file(args.spec, paths="resolved")
+    typed = _typed_options("run", args.argv)
+    for dest, value in typed.items():
+        if dest in _BESIDE_SPEC:
+            continue
+        agrees, held = _agrees_with_spec(spec, dest, value)
+        if not agrees:
+            option = "--" + dest.replace("_", "-")
+            words = value if isinstance(value, list) else [] if value is True else [value]
+            shown = "".join(f" {word}" for word in words)
+            raise SpecError(f"{option}{shown} conflicts with the spec in {args.spec} ({held}); leave it out "
+                            "(beside --spec only --out, --resume, --overwrite and --no-progress), or run "
+                            "without --spec")
+    return spec.replace(progress=False) if args.no_progress else spec
+
+
+def _typed_options(command: str, argv: list[str]) -> dict:
+    """The options of ``cosim COMMAND`` that ``argv`` gives (not their defaults), by dest."""
+    parser = build_parser(command)
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices[command]
+    for action in sub._actions:
+        if action.dest != "help":
+            action.default = argparse.SUPPRESS
+    sub.set_defaults(func=argparse.SUPPRESS)
+    typed = vars(parser.parse_args(argv))
+    typed.pop("command", None)
+    typed.pop("func", None)
+    return typed
+
+
+def _agrees_with_spec(spec, dest: str, value) -> tuple[bool, str]:
+    """Whether the option ``dest`` given as ``value`` says what ``spec`` holds; and what it holds."""
+    from .api import PROTOCOL_OPTIONS
+    from .core.plant_parameters import parse_assignments
+    from .linear.gain import parse_gain
+
+    def same_file(given, held):
+        return held is not None and Path(given).absolute() == Path(held).absolute()
+
+    if dest == "config":
+        same = same_file(value, spec.config) if str(value).endswith(".toml") else str(value) == spec.config
+        return same, f"config {spec.config}"
+    if dest == "seed":
+        return value == spec.seed, f"seed {spec.seed}"
+    if dest in ("plant", "port_map", "protocol"):
+        return same_file(value, getattr(spec, dest)), f"{dest} {getattr(spec, dest)}"
+    if dest in PROTOCOL_OPTIONS:
+        field = PROTOCOL_OPTIONS[dest]
+        held = dict(spec.protocol_overrides).get(field)
+        return held is not None and float(held) == float(value), f"{field} {held}"
+    if dest == "plant_param":
+        given = {k: str(v) for k, v in parse_assignments(value).items()}
+        return given == {k: str(v) for k, v in spec.plant_params}, f"plant_params {dict(spec.plant_params)}"
+    if dest == "ablate":
+        return sorted(set(value)) == list(spec.ablate), f"ablate {list(spec.ablate)}"
+    if dest == "gain":
+        gain = parse_gain(value)
+        chosen = (spec.gain_choice or {}).get("mode") == "auto"
+        held = f"gain {spec.gain:g}" + (" chosen by --gain auto" if chosen else "")
+        return (chosen if gain == "auto" else (not chosen and gain == spec.gain)), held
+    if dest == "gain_margin_target":
+        held = (spec.gain_choice or {}).get("margin_deg")
+        return held is not None and float(held) == float(value), f"gain margin target {held}"
+    if dest == "no_calibrate":
+        return not spec.calibrate, f"calibrate {str(spec.calibrate).lower()}"
+    if dest == "plant_timeout":
+        return spec.plant_timeout == value, f"plant_timeout {spec.plant_timeout}"
+    if dest == "animate":
+        return spec.animate, f"animate {str(spec.animate).lower()}"
+    return False, "an option the spec does not hold"
+
+
 def _cmd_sweep(args) -> int:
+    """``cosim sweep``: :func:`cosim.sweep` of the options; the seed table to stdout and seeds.md."""
+    from . import api
     from .core.checkpoint import check_folder_path
-    from .study.sweep import parse_seeds, run_sweep, seed_table
+    from .core.plant_parameters import parse_assignments
+    from .study.sweep import seed_table
 
     configs = [c.strip() for c in args.configs.split(",") if c.strip()]
     if not configs:
@@ -204,21 +260,15 @@ def _cmd_sweep(args) -> int:
         raise ConfigError(f"--configs {args.configs!r} names no configuration; give names or numbers, "
                           "e.g. --configs spinal,2")
     check_folder_path(args.out)
-    if args.plant is not None:      # a missing or broken plant in one line here, not in every trial
-        from .core.plant import resolve_fmu_path
-        from .core.portmap import validate_plant
-
-        validate_plant(resolve_fmu_path(args.plant), args.port_map)
-    apply_plant_args(args, _protocol_from_args(args))
-    summaries = run_sweep(configs, parse_seeds(args.seeds), args.out,
-                          protocol=_protocol_from_args(args), plant_path=args.plant,
-                          port_map=args.port_map,
-                          ablate=tuple(args.ablate or ()), scheduler=args.scheduler,
-                          workers=args.workers, keep_run_files=not args.no_run_files,
-                          figures=not args.no_figures, progress=not args.no_progress,
-                          gain=args.gain, margin_deg=args.gain_margin_target,
-                          calibrate=not args.no_calibrate, plant_timeout=args.plant_timeout)
-    table = seed_table(summaries)
+    result = api.sweep(configs, args.seeds, out=args.out, plant=args.plant, port_map=args.port_map,
+                       plant_params=parse_assignments(args.plant_param), gain=args.gain,
+                       gain_margin_target=args.gain_margin_target, protocol=args.protocol,
+                       train_targets=args.train_targets, presentation_s=args.presentation_s,
+                       center_out_reps=args.center_out_reps, hold_s=args.hold_s, ablate=args.ablate or (),
+                       figures=not args.no_figures, keep_run_files=not args.no_run_files,
+                       progress=not args.no_progress, calibrate=not args.no_calibrate,
+                       plant_timeout=args.plant_timeout, workers=args.workers, scheduler=args.scheduler)
+    table = seed_table([r.summary for r in result.results])
     Path(args.out, "seeds.md").write_text(table + "\n")
     print(table)
     return 0
@@ -276,6 +326,9 @@ def _add_run_parser(sub) -> None:
     run = sub.add_parser("run", help="train the arm to reach, then center-out (the main job)")
     _add_config_option(run, seed_help="seed of everything random: initial weights, noise, targets (default 1)")
     run.add_argument("--out", default=None, help="results folder (default results/CONFIG_seedN)")
+    run.add_argument("--spec", default=None, metavar="SUMMARY.json",
+                     help="rerun the trial a summary.json (or a results folder) records, exactly: its "
+                          "spec sets every option but --out, --resume, --overwrite and --no-progress")
     resume = run.add_mutually_exclusive_group()
     resume.add_argument("--resume", action="store_true",
                         help="continue the run in --out from its last checkpoint (same arguments "
@@ -453,7 +506,8 @@ def _user_errors() -> tuple[type[BaseException], ...]:
                          ("cosim.core.checkpoint", "ResultsFolderError"), ("cosim.core.record", "RunFileError"),
                          ("cosim.study.sweep", "SeedListError"), ("cosim.fmi_export.exporter", "ExportError"),
                          ("cosim.study.tune", "SpaceError"), ("cosim.study.tune", "JournalError"),
-                         ("cosim.core.folder_lock", "FolderLockedError")):
+                         ("cosim.core.folder_lock", "FolderLockedError"),
+                         ("cosim.core.trial_spec", "SpecError"), ("cosim.views.figures", "FigureSkipped")):
         try:
             errors.append(getattr(__import__(module, fromlist=[name]), name))
         except (ImportError, AttributeError):
@@ -470,6 +524,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"cosim {command}: error: {refused}", file=sys.stderr)
         return 2
     args = build_parser(command).parse_args(argv)
+    args.argv = argv     # the options as typed (cosim run --spec checks those given beside it)
     try:
         status = args.func(args)
         sys.stdout.flush()    # a closed pipe shows here, not at interpreter exit

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 
 def count(text: str) -> int:
@@ -79,25 +78,17 @@ def add_plant_param_option(cmd) -> None:
 
 
 def apply_plant_args(args, protocol=None, *, calibrate: bool = True) -> None:
-    """Resolve ``--plant``, ``--port-map`` and ``--plant-param`` into ``args.port_map``: the
-    parameters, checked against the FMU (one line naming a bad one), are written with the map as
-    its ``[parameters]`` (``cosim.core.calibration.map_with_parameters``), so every process of the
-    command (sweep workers included) opens the plant with them; then, unless ``calibrate`` is off,
-    the calibrated map when the plant needs one (``cosim.core.calibration.auto_calibrated``, one
-    line on stderr)."""
-    from .core.calibration import auto_calibrated, map_with_parameters
+    """Resolve ``--plant``, ``--port-map`` and ``--plant-param`` into ``args.port_map``
+    (``cosim.core.trial_setup.plant_port_map``: the parameters checked against the FMU, one line
+    naming a bad one, and written with the map as its ``[parameters]``; then, unless ``calibrate``
+    or ``--no-calibrate`` says no, the calibrated map when the plant needs one, one line on stderr):
+    for the commands that take a plant but run no trial of their own (``cosim linear``,
+    ``calibrate``, ``paper``'s direction fields)."""
     from .core.plant_parameters import parse_assignments
+    from .core.trial_setup import plant_port_map
 
-    params = parse_assignments(getattr(args, "plant_param", None))
-    if params:
-        if args.plant is not None and Path(args.plant).is_file():
-            from .core.plant import resolve_fmu_path
-            from .core.portmap import validate_plant
-
-            # a file that is no FMU (not a zip, no modelDescription.xml): one line, before its parameters are read
-            validate_plant(resolve_fmu_path(args.plant), args.port_map)
-        args.port_map = str(map_with_parameters(args.plant, args.port_map, params))
-    if calibrate and args.plant is not None and not getattr(args, "no_calibrate", False):
-        quiet = getattr(args, "no_progress", False) or getattr(args, "quiet", False)
-        args.port_map = auto_calibrated(args.plant, args.port_map, None, protocol,
-                                        report=None if quiet else (lambda line: print(line, file=sys.stderr)))
+    quiet = getattr(args, "no_progress", False) or getattr(args, "quiet", False)
+    args.port_map = plant_port_map(
+        args.plant, args.port_map, parse_assignments(getattr(args, "plant_param", None)), protocol,
+        calibrate=calibrate and not getattr(args, "no_calibrate", False),
+        report=None if quiet else (lambda line: print(line, file=sys.stderr)))

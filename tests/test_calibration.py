@@ -201,7 +201,8 @@ def test_cli_plant_param_reaches_the_run_and_its_summary(tmp_path, arm26, capsys
 
 
 def test_synergistic_runs_on_arm26_with_its_alpha_scale_in_the_map(tmp_path, arm26):
-    from cosim.core.experiment import run_trial
+    from cosim.core.trial_spec import TrialSpec
+    from cosim.trial import run_trial
 
     cfg = load_config("synergistic")
     assert cfg.values["motor"]["alpha_scale"] == [1.0, 0.8, 0.8, 1.0, 0.88, 0.92]
@@ -210,9 +211,10 @@ def test_synergistic_runs_on_arm26_with_its_alpha_scale_in_the_map(tmp_path, arm
     factors = cfg.values["motor"]["alpha_scale"]
     assert [s.scale for s in scaled.inputs] == [b.scale * f for b, f in zip(base.inputs, factors)]
     assert config_port_map(load_config("spinal"), "same", arm26) == "same"
-    summary = run_trial("synergistic", 1, tmp_path / "syn", plant_path=arm26, progress=False, figures=False,
-                        protocol=load_protocol(training_targets=1, training_presentation_s=2.0,
-                                               center_out_repetitions=0))
+    spec = TrialSpec(config="synergistic", plant=arm26, progress=False, figures=False,
+                     protocol_overrides={"training_targets": 1, "training_presentation_s": 2.0,
+                                         "center_out_repetitions": 0})
+    summary = run_trial(spec, tmp_path / "syn")
     assert summary["simulated_s"] == pytest.approx(2.0) and np.isfinite(summary["error_last4_m"])
 
 

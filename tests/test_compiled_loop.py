@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 from brain import Network, load_config
-from cosim.core.experiment import START_POSE, loop_config
 from cosim.core.loop import CHUNK_BLOCKS, ClosedLoop, CoSimulationError
 from cosim.core.plant import Plant
 from cosim.core.portmap import PORTMAP_DIR, RECORDED_OUTPUT_NAMES
 from cosim.core.record import RunWriter
+from cosim.core.trial_setup import START_POSE, loop_config
 from plant_fmu.build import ensure_fmu, variant_fmu_path
 
 _DOUBLES = ctypes.POINTER(ctypes.c_double)

@@ -8,11 +8,11 @@ import pytest
 
 from brain import Network, load_config
 from cosim.cli import main
-from cosim.core.experiment import loop_config, target_patterns
 from cosim.core.loop import ClosedLoop
 from cosim.core.plant import Plant, inverse_kinematics
 from cosim.core.protocols import Presentation
 from cosim.core.record import RUN_DATASETS, load_run
+from cosim.core.trial_setup import loop_config, target_patterns
 
 START = (0.0, math.pi / 2)
 

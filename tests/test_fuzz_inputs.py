@@ -496,8 +496,8 @@ def _sentinel(name):
 def cli_env(tmp_path_factory, arm6):
     """A folder to work in (default results folders land there), a user cache of its own, and
     every step that simulates replaced by a sentinel."""
-    import cosim.core.experiment
     import cosim.core.plant
+    import cosim.core.simulation
     import cosim.linear.analysis
     import cosim.linear.gain
     import cosim.linear.operating
@@ -515,7 +515,7 @@ def cli_env(tmp_path_factory, arm6):
     with pytest.MonkeyPatch.context() as mp:
         mp.chdir(folder)
         mp.setenv("COSIM_CACHE_DIR", str(folder / "cache"))
-        for module, name in ((cosim.core.experiment, "_run_trial"), (cosim.study.sweep, "run_tasks"),
+        for module, name in ((cosim.core.simulation, "_Simulation"), (cosim.study.sweep, "run_tasks"),
                              (cosim.study.sweep, "task_client"), (cosim.core.plant, "rest_afferents"),
                              (cosim.linear.analysis, "GainSearch"), (cosim.linear.operating, "train"),
                              (cosim.views.animate, "animate_run")):

@@ -158,7 +158,7 @@ def test_gain_values_parse():
 def test_a_resume_matches_the_gain_choice_not_its_cache_hit(choice):
     """``cosim run --gain auto --resume`` reads the choice from the cache (hit) where the killed
     run computed it (no hit): the run's identity must not change with that."""
-    from cosim.core.experiment import gain_identity
+    from cosim.core.simulation import gain_identity
 
     first = {"multiplier": choice.multiplier, "mode": "fixed", **choice.as_dict()}
     again = {**first, "cache": {**first["cache"], "hit": True}, "seconds": 0.0}

@@ -72,14 +72,14 @@ def test_kept_run_holds_the_kept_columns_as_the_file_does(tmp_path):
         from test_figures import CONFIG1_UNITS, PLANT_NAMES, synthetic_run
     finally:
         sys.path.pop(0)
-    from cosim.core.experiment import kept_columns
     from cosim.core.metrics import SUMMARY_COLUMNS
+    from cosim.core.simulation import kept_columns
     from cosim.views.figures import figure_columns
 
-    keep = kept_columns(CONFIG1_UNITS, figures=True)
+    keep = kept_columns(CONFIG1_UNITS, figure_columns(CONFIG1_UNITS))
     assert keep["plant"] == ["hand_x", "hand_y"] and keep["target_xy"] is None and "sp" not in keep
     assert {"S_P0", "S_A1", "M1", "M7", "CE0", "CI0", "alpha0"} <= set(keep["activities"])
-    assert kept_columns(CONFIG1_UNITS, figures=False) == SUMMARY_COLUMNS
+    assert kept_columns(CONFIG1_UNITS, {}) == SUMMARY_COLUMNS
     assert figure_columns(["A0", "M0", "M1"])["sp"] is None     # no S_P units: the sp data set
 
     writers = []

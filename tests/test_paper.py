@@ -6,7 +6,7 @@ import os
 
 import pytest
 
-from cosim.core.protocols import load_protocol
+from cosim.core.trial_spec import TrialSpec
 from cosim.study.configs import config_number, config_source
 from cosim.study.findings import FINDINGS, explanation
 from cosim.study.paper import (
@@ -24,7 +24,8 @@ from cosim.study.paper import (
     run_paper,
 )
 
-PROTOCOL = load_protocol(**{**SHORT_PROTOCOL, "fields_grid_points": 2})
+TRIAL = TrialSpec(protocol_overrides={**SHORT_PROTOCOL, "fields_grid_points": 2}, keep_run_files=False,
+                  progress=False)
 
 
 def _parse(*argv):
@@ -34,7 +35,7 @@ def _parse(*argv):
 
 
 def test_paper_on_a_local_cluster_then_resume(tmp_path):
-    plan = PaperPlan(configs=("static",), seeds=(1, 2), out_dir=tmp_path, protocol=PROTOCOL,
+    plan = PaperPlan(configs=("static",), seeds=(1, 2), out_dir=tmp_path, trial=TRIAL,
                      ablation_seeds=(1, 2), ablations=("ia_ib",), short=True)
     first = run_paper(plan, workers=2, progress=False)
     # 2 trials, 1 mass-change trial, 2 ablation trials, 1 + 6 + 15 direction-field conditions
@@ -80,7 +81,7 @@ def test_paper_on_a_local_cluster_then_resume(tmp_path):
 
 
 def test_comparison_rows_and_the_band():
-    plan = PaperPlan(configs=("spinal",), seeds=(1, 2), protocol=PROTOCOL, ablations=())
+    plan = PaperPlan(configs=("spinal",), seeds=(1, 2), trial=TRIAL, ablations=())
     trials = [{"seed": s, "task": {"failed_reaches": f, "center_out_error_cm": e},
                "analysis": {"center_out": {"tuning": {"n_tuned": n}}}}
               for s, f, e, n in ((1, 1, 3.0, 12), (2, 11, 3.5, 9))]

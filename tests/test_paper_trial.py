@@ -7,17 +7,26 @@ import pytest
 
 from brain import Network, load_config
 from brain.spec import MIXING_R
-from cosim.core.experiment import run_trial, spa_to_m_matrix
 from cosim.core.protocols import PAPER_STAGES, load_protocol
 from cosim.core.record import load_run
+from cosim.core.trial_setup import spa_to_m_matrix
+from cosim.core.trial_spec import TrialSpec
 from cosim.study.paper import SHORT_PROTOCOL
+from cosim.trial import run_trial
 
 SHORT = load_protocol(**SHORT_PROTOCOL)
 LIGHT = ("training", "center_out", "light")
 
 
+def short(config: str, seed: int, **fields) -> TrialSpec:
+    """A trial of ``config`` and ``seed`` on the shortened protocol, without figures or a bar."""
+    overrides = {**SHORT_PROTOCOL, **fields.pop("protocol_overrides", {})}
+    return TrialSpec(config=config, seed=seed, protocol_overrides=overrides, progress=False, figures=False,
+                     **fields)
+
+
 def test_default_trial_is_unchanged_by_the_stages(tmp_path):
-    summary = run_trial("static", 1, tmp_path, protocol=SHORT, progress=False, figures=False)
+    summary = run_trial(short("static", 1), tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.h5", "summary.json"]
     assert "stages" not in summary and summary["n_reaches"] == 8
     assert summary["simulated_s"] == pytest.approx(SHORT.duration_s)
@@ -25,11 +34,9 @@ def test_default_trial_is_unchanged_by_the_stages(tmp_path):
 
 def test_mass_change_takes_effect_mid_run(tmp_path):
     """Same seed, same schedule: identical until the light stage begins, different after."""
-    changed = run_trial("static", 3, tmp_path / "light", protocol=SHORT, progress=False,
-                        figures=False, stages=LIGHT)
-    same_mass = load_protocol(**SHORT_PROTOCOL, mass_light={"m_upper": 1.0, "m_fore": 1.0})
-    run_trial("static", 3, tmp_path / "same", protocol=same_mass, progress=False, figures=False,
-              stages=LIGHT)
+    changed = run_trial(short("static", 3, stages=LIGHT), tmp_path / "light")
+    run_trial(short("static", 3, stages=LIGHT, protocol_overrides={"mass_light": {"m_upper": 1.0, "m_fore": 1.0}}),
+              tmp_path / "same")
     before = [load_run(tmp_path / d / "run.h5").hand for d in ("light", "same")]
     after = [load_run(tmp_path / d / "light.h5") for d in ("light", "same")]
     assert np.array_equal(before[0], before[1])
@@ -43,8 +50,7 @@ def test_mass_change_takes_effect_mid_run(tmp_path):
 
 
 def test_paper_trial_analysis_has_every_measure(tmp_path):
-    run_trial("spinal", 2, tmp_path, protocol=SHORT, progress=False, figures=False,
-              stages=PAPER_STAGES, analyse=True)
+    run_trial(short("spinal", 2, stages=PAPER_STAGES, analyse=True), tmp_path)
     analysis = json.loads((tmp_path / "analysis.json").read_text())
     summary = json.loads((tmp_path / "summary.json").read_text())
     co, drift = analysis["center_out"], analysis["drift"]

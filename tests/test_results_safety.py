@@ -109,7 +109,7 @@ def stopped_run(fast_protocol, out: Path, after_checkpoints: int) -> None:
     checkpoints (deterministic: the trial stops at the next exchange boundary)."""
     code = (
         "import os, signal, sys\n"
-        "from cosim.core import checkpoint, experiment\n"
+        "from cosim.core import checkpoint, simulation\n"
         "from cosim.cli import main\n"
         "write, calls = checkpoint.write_checkpoint, [0]\n"
         "def counting(*args, **kwargs):\n"
@@ -117,7 +117,7 @@ def stopped_run(fast_protocol, out: Path, after_checkpoints: int) -> None:
         "    calls[0] += 1\n"
         f"    if calls[0] == {after_checkpoints}:\n"
         "        os.kill(os.getpid(), signal.SIGTERM)\n"
-        "experiment.write_checkpoint = counting\n"
+        "simulation.write_checkpoint = counting\n"
         "sys.exit(main(sys.argv[1:]))\n")
     done = subprocess.run([sys.executable, "-c", code, "run", "--protocol", str(fast_protocol), *SHORT,
                            "--out", str(out), "--no-progress"], cwd=ROOT, capture_output=True, text=True,
@@ -219,21 +219,22 @@ def test_a_full_disk_is_seen_before_hdf5_writes(lone, fast_protocol, tmp_path, m
     resumed run equals the lone one."""
     from cosim.core import checkpoint
     from cosim.core.checkpoint import ResultsWriteError
-    from cosim.core.experiment import run_trial
-    from cosim.core.protocols import load_protocol
+    from cosim.core.trial_spec import TrialSpec
+    from cosim.trial import run_trial
 
     out = tmp_path / "run"
     real_free = checkpoint.free_bytes
     monkeypatch.setattr(checkpoint, "free_bytes",
                         lambda path: 3_000_000 if (out / "run.h5").is_file()
                         and (out / "run.h5").stat().st_size > 400_000 else real_free(path))
-    protocol = load_protocol(fast_protocol, training_targets=2, training_presentation_s=10,
-                             center_out_repetitions=1)
+    spec = TrialSpec(protocol=fast_protocol, progress=False,
+                     protocol_overrides={"training_targets": 2, "training_presentation_s": 10,
+                                         "center_out_repetitions": 1})
     with pytest.raises(ResultsWriteError) as failed:
-        run_trial("spinal", 1, out, protocol=protocol, progress=False)
+        run_trial(spec, out)
     assert "No space left on device" in str(failed.value) and "checkpoint at t = " in str(failed.value)
     monkeypatch.setattr(checkpoint, "free_bytes", real_free)
-    run_trial("spinal", 1, out, protocol=protocol, progress=False, resume=True)
+    run_trial(spec, out, resume=True)
     same_run(out, lone)
 
 
@@ -274,15 +275,16 @@ def test_a_hanging_plant_is_stopped_within_the_bound(faulty_plants, tmp_path):
 
 
 def test_a_sweep_on_a_crashing_plant_records_every_trial_as_failed(faulty_plants, tmp_path):
-    from cosim.core.protocols import load_protocol
+    from cosim.core.trial_spec import TrialSpec
     from cosim.study.sweep import TaskError, run_sweep
 
-    protocol = load_protocol(None, training_targets=2, training_presentation_s=10, center_out_repetitions=1)
+    spec = TrialSpec(protocol_overrides={"training_targets": 2, "training_presentation_s": 10,
+                                         "center_out_repetitions": 1},
+                     plant=faulty_plants["crash"], port_map=ROOT / "models/portmaps/arm6.toml",
+                     calibrate=False, figures=False, progress=False)
     started = time.monotonic()
     with pytest.raises(TaskError) as failed:
-        run_sweep(["static"], [1, 2, 3, 4], tmp_path / "sweep", protocol=protocol,
-                  plant_path=faulty_plants["crash"], port_map=ROOT / "models/portmaps/arm6.toml",
-                  calibrate=False, workers=2, figures=False, progress=False)
+        run_sweep(["static"], [1, 2, 3, 4], tmp_path / "sweep", spec=spec, workers=2)
     assert time.monotonic() - started < 120
     message = str(failed.value)
     assert message.startswith("4 of 4 trials failed")

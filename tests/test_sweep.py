@@ -5,6 +5,7 @@ import re
 import pytest
 
 from cosim.core.protocols import load_protocol
+from cosim.core.trial_spec import TrialSpec
 from cosim.study.sweep import (
     DONE_FILE,
     LOCAL_CLUSTER_CONFIG,
@@ -32,10 +33,9 @@ def test_parse_seeds():
 
 
 def test_sweep_on_local_cluster_and_resume(tmp_path, capsys):
-    protocol = load_protocol(**SHORT)
+    spec = TrialSpec(protocol_overrides=SHORT, figures=False, progress=False)
     out = tmp_path / "sweep"
-    first = run_sweep(["static"], [1], out, protocol=protocol, workers=2, figures=False,
-                      progress=False)
+    first = run_sweep(["static"], [1], out, spec=spec, workers=2)
     assert [(s["config"], s["seed"]) for s in first] == [("static", 1)]
     marker = trial_dir(out, "static", 1) / DONE_FILE
     stamp = marker.stat().st_mtime_ns
@@ -48,8 +48,7 @@ def test_sweep_on_local_cluster_and_resume(tmp_path, capsys):
     drawing = trial_dir(out, "static", 2)
     drawing.mkdir(parents=True)
     (drawing / "summary.json").write_text(json.dumps({"config": "static", "seed": 2}))
-    both = run_sweep(["static", "spinal"], [1, 2], out, protocol=protocol, workers=2,
-                     figures=False, progress=False, keep_run_files=False)
+    both = run_sweep(["static", "spinal"], [1, 2], out, spec=spec.replace(keep_run_files=False), workers=2)
     assert sorted((s["config"], s["seed"]) for s in both) == [
         ("spinal", 1), ("spinal", 2), ("static", 1), ("static", 2)]
     assert marker.stat().st_mtime_ns == stamp          # finished trial skipped, not rerun
@@ -66,15 +65,14 @@ def test_sweep_on_local_cluster_and_resume(tmp_path, capsys):
 def test_a_configuration_given_as_a_file_runs_under_its_own_name(tmp_path):
     overlay = tmp_path / "mine.toml"
     overlay.write_text('base = "static"\nname = "static_mine"\n[plant]\nlegacy_forearm_velocity = true\n')
-    summaries = run_sweep([str(overlay)], [1], tmp_path / "sweep", protocol=load_protocol(**SHORT),
-                          workers=1, figures=False, progress=False)
+    short = TrialSpec(protocol_overrides=SHORT, figures=False, progress=False)
+    summaries = run_sweep([str(overlay)], [1], tmp_path / "sweep", spec=short, workers=1)
     assert [(s["config"], s["seed"]) for s in summaries] == [("static_mine", 1)]
     assert (trial_dir(tmp_path / "sweep", "static_mine", 1) / DONE_FILE).is_file()
     clash = tmp_path / "clash.toml"
     clash.write_text('base = "static"\nname = "static"\n')
     with pytest.raises(ValueError, match="named 'static', like a shipped one"):
-        run_sweep([str(clash)], [1], tmp_path / "sweep2", protocol=load_protocol(**SHORT), workers=1,
-                  figures=False, progress=False)
+        run_sweep([str(clash)], [1], tmp_path / "sweep2", spec=short, workers=1)
 
 
 def test_run_tasks_keeps_going_past_a_failed_task(tmp_path):
@@ -154,7 +152,7 @@ def _worker_start() -> dict:
     import sys
 
     return {"numba_set_up": "numba.np.arraymath" in sys.modules,   # loaded by numba's first dispatch
-            "trial_imported": "cosim.core.experiment" in sys.modules,
+            "trial_imported": "cosim.core.simulation" in sys.modules,
             "parent": os.getppid(), "marker": os.environ.get("COSIM_TEST_MARKER"),
             "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"), "hash_seed": os.environ.get("PYTHONHASHSEED")}
 

@@ -7,7 +7,6 @@ rightly does not fork.
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import signal
@@ -23,10 +22,10 @@ import pytest
 import cosim.views.figures
 from cosim.cli import _one_line
 from cosim.core.checkpoint import CHECKPOINT_FILE, ResultsFolderError
-from cosim.core.experiment import run_trial
 from cosim.core.forked import InChildProcess
-from cosim.core.protocols import load_protocol
 from cosim.core.record import RUN_DATASETS
+from cosim.core.trial_spec import TrialSpec
+from cosim.trial import run_trial
 
 HERE = Path(__file__).resolve().parent
 
@@ -68,9 +67,9 @@ def prepared():
     return list(PREPARED)
 
 
-def short_protocol():
-    return dataclasses.replace(load_protocol(), training_targets=2, training_presentation_s=10.0,
-                               center_out_repetitions=1)
+def short_spec() -> TrialSpec:
+    return TrialSpec(protocol_overrides={"training_targets": 2, "training_presentation_s": 10.0,
+                                         "center_out_repetitions": 1}, progress=False)
 
 
 def failing_figures(run, out_dir, names=None, **options):
@@ -81,7 +80,7 @@ def check_a_figure_error(out: Path, *, forked: bool) -> None:
     """As without a child: the files are packed, summary.json is written, no figure is, the
     checkpoint stays (the run is not complete) and the figures' error is raised."""
     with pytest.raises(PermissionError) as raised:    # in this process: its pid is the trial's
-        run_trial("spinal", 1, out, protocol=short_protocol(), progress=False, supervise=False)
+        run_trial(short_spec(), out, supervise=False)
     path, pid = raised.value.filename.rsplit(", pid ", 1)
     assert path == f"{out}/fig2_training.png" and (int(pid) != os.getpid()) == forked
     assert _one_line(raised.value) == f"{raised.value.filename}: Permission denied"   # the CLI's line

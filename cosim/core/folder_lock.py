@@ -6,7 +6,7 @@ holder's process ends in any way (exit, crash, SIGKILL), so a lock is never left
 process either takes it at once or is refused at once with one line naming the folder and the
 holder. A lock file whose PID is gone (the holder was killed) is taken over, and the taker says
 so. Used by ``cosim run``, ``sweep``, ``paper``, ``tune`` and ``animate``'s output
-(:func:`cosim.core.experiment.run_trial` locks a trial's folder; the study runners lock theirs).
+(:func:`cosim.core.simulation.simulate_trial` locks a trial's folder; the study runners lock theirs).
 
 The lock is advisory and local: two machines writing one folder over NFS are not kept apart
 (``flock`` over NFS is emulated with ``fcntl`` locks on Linux, which NFSv4 does honour; older

@@ -13,7 +13,7 @@ the brain FMU and a copy of the plant FMU: the plant's 18 afferent outputs feed 
 inputs, the brain's 6 α outputs the plant's motor inputs (through the plant's port map, scale and
 offset as SSP linear transformations), the plant starts at the trial's start pose with the
 configuration's plant parameters, and the brain's S_P inputs hold the S_P pattern of a fixed hand
-target (``cosim.core.experiment.target_pattern``). Its default experiment is libcosim's fixed-step
+target (``cosim.core.trial_setup.target_pattern``). Its default experiment is libcosim's fixed-step
 algorithm with the base step h.
 """
 from __future__ import annotations
@@ -65,8 +65,8 @@ def export_brain(config="spinal", seed: int = 1, out=None, *, gain: float = 1.0,
     An existing ``out`` is refused unless ``overwrite``."""
     from brain import load_config
 
-    from ..core.experiment import loop_config, trial_network
     from ..core.loop import initial_alpha
+    from ..core.trial_setup import loop_config, trial_network
 
     builder = _require_pythonfmu()
     cfg = load_config(config)
@@ -125,9 +125,9 @@ def write_ssp(path, brain_fmu, *, plant_fmu=None, port_map=None, target_xy=None,
     """
     from brain import load_config
 
-    from ..core.experiment import START_POSE, loop_config, target_pattern, trial_network
     from ..core.plant import Plant
     from ..core.protocols import load_protocol
+    from ..core.trial_setup import START_POSE, loop_config, target_pattern, trial_network
 
     path, brain_fmu = Path(path), Path(brain_fmu)
     if path.exists() and not overwrite:

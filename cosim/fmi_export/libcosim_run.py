@@ -35,7 +35,7 @@ def libcosim_time(k: int, step_ns: int) -> float:
 def master_reference(config, seed: int, target_xy, seconds: float, *, gain: float = 1.0, plant_fmu=None,
                      libcosim_clock: bool = True) -> dict:
     """Our master's hand trajectory for ``config``/``seed`` holding the S_P pattern of ``target_xy``
-    for ``seconds``, built as a trial builds it (``cosim.core.experiment``): ``{"t", "hand"}`` with
+    for ``seconds``, built as a trial builds it (``cosim.core.trial_setup``): ``{"t", "hand"}`` with
     one row per exchange, after it.
 
     ``libcosim_clock``: step the plant on libcosim's clock, exchange k from t_k = ``libcosim_time(k)``
@@ -47,8 +47,8 @@ def master_reference(config, seed: int, target_xy, seconds: float, *, gain: floa
     """
     from brain import load_config
 
-    from ..core.experiment import START_POSE, loop_config, target_pattern, trial_network
     from ..core.loop import ClosedLoop
+    from ..core.trial_setup import START_POSE, loop_config, target_pattern, trial_network
 
     cfg = loop_config(load_config(config))
     plant_parameters = dict(cfg.values.get("plant", {}))

@@ -124,12 +124,12 @@ class BrainSlave(Fmi2Slave):
         return getter
 
     def _build(self) -> None:
-        """The trial's network (``cosim.core.experiment``: ``loop_config``, ``trial_network``)
+        """The trial's network (``cosim.core.trial_setup``: ``loop_config``, ``trial_network``)
         from the parameters; α starts at the α units' initial activity."""
         from brain import load_config
         from brain.config import with_overrides
 
-        from ..core.experiment import loop_config, trial_network
+        from ..core.trial_setup import loop_config, trial_network
 
         cfg = load_config(self.config)
         delays = cfg["delays"]

@@ -72,7 +72,34 @@ def add_linear_parser(subparsers):
 
 
 def main_linear(args) -> int:
-    """Run the analysis described by parsed ``args`` (see :func:`add_linear_parser`)."""
+    """Run the analysis described by parsed ``args`` (see :func:`add_linear_parser`): the plant's
+    map resolved (``--plant-param``, calibration), then :func:`linear_margins`."""
+    from ..cli_options import apply_plant_args
+
+    apply_plant_args(args)
+    out, with_plots = output_folder(args)
+    summary = linear_margins(args.config, args.seed, pose=args.pose, plant=args.plant, port_map=args.port_map,
+                             multiplier=args.multiplier, knob=args.knob, train_targets=args.train_targets,
+                             presentation_s=args.presentation_s, target_phase_margin=args.target_phase_margin,
+                             out=out, plots=with_plots, quiet=args.quiet)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(format_table(summary))
+    return 0
+
+
+def linear_margins(config="static", seed: int = 1, *, pose=None, plant=None, port_map=None,
+                   multiplier: float = 1.0, knob: str = "both", train_targets: int = 0,
+                   presentation_s: float | None = None, target_phase_margin: float | None = None,
+                   out=None, plots: bool = False, quiet: bool = False) -> dict:
+    """The margins summary of ``cosim linear`` (what ``--json`` prints), also written to
+    ``out/linear.json`` where ``out`` is given (with the plots where ``plots``): the loop of
+    ``config`` and ``seed`` at its operating point (``pose``, default the center), after
+    ``train_targets`` presentations, at slope multiplier ``multiplier`` on ``knob``; with
+    ``target_phase_margin`` the multiplier that gives that disk phase margin. ``plant`` and
+    ``port_map`` are used as they are (``cosim linear`` resolves ``--plant-param`` and the
+    calibration first)."""
     from ..core.jsonsafe import json_ready
     from .analysis import GainSearch, margins_report
     from .brain_model import LinearisationError
@@ -80,51 +107,43 @@ def main_linear(args) -> int:
     from .plots import loop_plots
 
     warnings.simplefilter("ignore", UserWarning)     # python-control's FRD interpolation notes
-    from ..cli_options import apply_plant_args
-
-    apply_plant_args(args)
-    start = new_loop(args.config, args.seed, pose=args.pose, plant_path=args.plant,
-                     port_map=args.port_map)
+    start = new_loop(config, seed, pose=pose, plant_path=plant, port_map=port_map)
     try:
-        plant = start.plant.plant
-        target = plant.forward_kinematics(*args.pose) if args.pose else (0.3, 0.3)
-        if args.train_targets:
-            overrides = {"training_targets": args.train_targets}
-            if args.presentation_s is not None:
-                overrides["training_presentation_s"] = args.presentation_s
-            start.net.set_gain(*slope_scales(args.multiplier, args.knob))
-            start = train(start, args.seed, **overrides)
-        report = None if args.quiet else (lambda text: print(f"cosim linear: {text}",
-                                                             file=sys.stderr, flush=True))
-        search = GainSearch(start, target_xy=tuple(target), knob=args.knob, report=report)
-        model = search.model(args.multiplier)
+        fmu = start.plant.plant
+        target = fmu.forward_kinematics(*pose) if pose else (0.3, 0.3)
+        if train_targets:
+            overrides = {"training_targets": train_targets}
+            if presentation_s is not None:
+                overrides["training_presentation_s"] = presentation_s
+            start.net.set_gain(*slope_scales(multiplier, knob))
+            start = train(start, seed, **overrides)
+        report = None if quiet else (lambda text: print(f"cosim linear: {text}", file=sys.stderr, flush=True))
+        search = GainSearch(start, target_xy=tuple(target), knob=knob, report=report)
+        model = search.model(multiplier)
         margins = margins_report(model)
         if report:
             report("searching the oscillation onset")
         try:
-            onset = search.onset(args.multiplier)
+            onset = search.onset(multiplier)
         except LinearisationError as error:      # the margins at k still stand
             onset = {"onset_multiplier": None, "onset_frequency_hz": None, "note": str(error)}
         proposal, proposal_note = None, None
-        if args.target_phase_margin is not None and onset["onset_multiplier"] is None:
+        if target_phase_margin is not None and onset["onset_multiplier"] is None:
             proposal_note = "the onset is unknown"
-        elif args.target_phase_margin is not None:
+        elif target_phase_margin is not None:
             if report:
-                report(f"searching the multiplier for a {args.target_phase_margin:g} deg disk "
-                       f"phase margin")
+                report(f"searching the multiplier for a {target_phase_margin:g} deg disk phase margin")
             try:
-                proposal = search.multiplier_for_phase_margin(args.target_phase_margin,
-                                                              onset["onset_multiplier"])
+                proposal = search.multiplier_for_phase_margin(target_phase_margin, onset["onset_multiplier"])
             except LinearisationError as error:
                 proposal_note = str(error)
-        label = f"({start.net.config.name}, k = {args.multiplier:g}, {args.knob})"
-        out, with_plots = output_folder(args)
-        plots = loop_plots(model, out, gain_search=search, label=label) if with_plots else []
+        label = f"({start.net.config.name}, k = {multiplier:g}, {knob})"
+        drawn = loop_plots(model, Path(out), gain_search=search, label=label) if plots and out is not None else []
         worst, disk = margins["worst_channel"], margins["multiloop_disk"]
         summary = {
-            "config": start.net.config.name, "seed": args.seed, "target_xy": list(target),
-            "plant": str(plant.fmu_path), "multiplier": args.multiplier, "knob": args.knob,
-            "train_targets": args.train_targets,
+            "config": start.net.config.name, "seed": seed, "target_xy": list(target),
+            "plant": str(fmu.fmu_path), "multiplier": multiplier, "knob": knob,
+            "train_targets": train_targets,
             "gain_margin": worst["gain_margin"], "phase_margin_deg": worst["phase_margin_deg"],
             "delay_margin_s": worst["delay_margin_s"], "disk_margin": disk["disk_margin"],
             "disk_gain_margin_db": disk["disk_gain_margin_db"],
@@ -139,7 +158,7 @@ def main_linear(args) -> int:
             "least_stable_pairs": [{"radius": r, "frequency_hz": f}
                                    for r, f in model.least_stable_pairs()],
             "proposed_multiplier": None if proposal is None else proposal["multiplier"],
-            "target_phase_margin_deg": args.target_phase_margin,
+            "target_phase_margin_deg": target_phase_margin,
             "proposal_note": proposal_note,
             "operating_point": {"hand": model.op.hand.tolist(), "alpha": model.op.alpha.tolist(),
                                 "damping": model.op.damping, "settle_s": model.op.settle_s},
@@ -151,18 +170,15 @@ def main_linear(args) -> int:
                        "brain_reduction_error": model.brain.reduction_error,
                        "brain_steady_residual": model.brain.steady_residual},
             "loop_at_a_time": margins["loop_at_a_time"],
-            "plots": [str(p) for p in plots],
+            "plots": [str(p) for p in drawn],
         }
     finally:
         start.plant.close()
     summary = json_ready(summary)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "linear.json").write_text(json.dumps(summary, indent=2))
-    if args.json:
-        print(json.dumps(summary, indent=2))
-    else:
-        print(format_table(summary))
-    return 0
+    if out is not None:
+        Path(out).mkdir(parents=True, exist_ok=True)
+        (Path(out) / "linear.json").write_text(json.dumps(summary, indent=2))
+    return summary
 
 
 def format_table(summary: dict) -> str:

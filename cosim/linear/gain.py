@@ -152,10 +152,10 @@ def choose_gain(config="spinal", *, plant_path=None, port_map=None, protocol=Non
     ablations, so an ablation changes only what it removes)."""
     from brain import load_config
 
-    from ..core.experiment import loop_config
     from ..core.plant import Plant
     from ..core.portmap import config_port_map
     from ..core.protocols import load_protocol
+    from ..core.trial_setup import loop_config
     from .operating import OperatingPointError
 
     margin_deg = DEFAULT_MARGIN_DEG if margin_deg is None else float(margin_deg)
@@ -310,19 +310,28 @@ def calibration_trials(config, k: float, *, plant_path=None, port_map=None, prot
     second half of center-out. The whole center-out matters: plasticity stays on during it and
     the loop gain keeps growing (the cortical network on arm6_alt holds still through its first
     round at k = 1 and circles its targets by the sixth)."""
-    from ..core.experiment import run_trial
     from ..core.metrics import CENTER_OUT_PHASES
     from ..core.protocols import load_protocol
     from ..core.record import load_run
+    from ..core.simulation import simulate_trial
+    from ..core.trial_spec import TrialSpec, protocol_fields
 
     protocol = protocol or load_protocol()
     per_seed = []
     with tempfile.TemporaryDirectory(prefix="cosim-gain-") as tmp:
+        if port_map is not None and not isinstance(port_map, (str, Path)):     # a PortMap built in memory
+            from ..core.calibration import calibration_table
+            from ..core.portmap import port_map_toml
+
+            (Path(tmp) / "portmap.toml").write_text(port_map_toml(port_map, calibration=calibration_table(port_map)))
+            port_map = str(Path(tmp) / "portmap.toml")
         for seed in seeds:
             out = Path(tmp) / f"seed{seed}"
-            summary = run_trial(config, seed, out, plant_path=plant_path, port_map=port_map,
-                                protocol=protocol, progress=False, figures=False,
-                                ablate=frozenset(ablate), gain=k)
+            # the caller's map is the plant's resolved one (parameters, calibration): as it is
+            spec = TrialSpec(config=str(config), seed=seed, plant=plant_path, port_map=port_map,
+                             protocol_overrides=protocol_fields(protocol), gain=k, ablate=tuple(ablate),
+                             figures=False, progress=False, calibrate=False)
+            summary = simulate_trial(spec, out)
             run = load_run(out / "run.h5", datasets=("plant",))
             motion = hold_motion(run, CENTER_OUT_PHASES, last_fraction=0.5)
             per_seed.append({"seed": seed, "learned": bool(summary["learned"]),

@@ -28,11 +28,11 @@ import numpy as np
 
 from brain import Network, load_config
 
-from ..core.experiment import START_POSE, loop_config, target_patterns
 from ..core.loop import ClosedLoop
 from ..core.plant import Plant
 from ..core.portmap import config_port_map
 from ..core.protocols import Presentation, build_schedule, load_protocol
+from ..core.trial_setup import START_POSE, loop_config, target_patterns
 from .brain_model import LinearisationError
 
 DAMPING_STEPS = (10.0, 30.0, 100.0)

@@ -62,7 +62,7 @@ def run_condition(config, sites, protocol: Protocol, *, seed: int = 1, plant_pat
     start and final hand positions, the displacements (n_grid, 2) and, at the end of each run,
     the activities of the α units and of the stimulated sites' CE and CI units.
     """
-    from ..core.experiment import loop_config
+    from ..core.trial_setup import loop_config
 
     cfg = loop_config(load_config(config))
     ce, ci, n_sites = spinal_sites(cfg)

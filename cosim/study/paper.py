@@ -27,13 +27,15 @@ import math
 import sys
 import time
 from dataclasses import asdict, dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 from ..cli_options import add_plant_protocol_options, at_least_one, count
 from ..core.jsonsafe import nested_get
-from ..core.protocols import DEFAULT_STAGES, MASS_STAGES, PAPER_STAGES, Protocol, load_protocol
+from ..core.protocols import DEFAULT_STAGES, MASS_STAGES, PAPER_STAGES, Protocol
+from ..core.trial_spec import TrialSpec
 from .configs import CONFIG_NUMBERS, config_number, config_source, study_config  # noqa: F401 - part of this module's API
-from .sweep import Task, TaskRun, ensure_plant, parse_seeds, run_tasks, seed_table, trial_dir, unpacked_unless_kept
+from .sweep import Task, TaskRun, ensure_plant, parse_seeds, run_tasks, seed_table, trial_dir
 
 DEFAULT_OUT = Path("results") / "paper"
 VARIANTS = ("text", "as-run")
@@ -176,22 +178,26 @@ PAPER_ABLATION_VALUES = {
 
 @dataclass(frozen=True)
 class PaperPlan:
-    """What ``cosim paper`` runs (see the module docstring)."""
+    """What ``cosim paper`` runs (see the module docstring). ``trial``: what every trial of the
+    study shares (plant, port map, plant parameters, protocol and its overrides, calibration,
+    whether the results files are kept), a ``TrialSpec`` whose configuration, seed, stages,
+    ablations and gain each task sets."""
     configs: tuple[str, ...]
     seeds: tuple[int, ...]
     out_dir: Path = DEFAULT_OUT
-    protocol: Protocol = field(default_factory=load_protocol)
+    trial: TrialSpec = field(default_factory=lambda: TrialSpec(keep_run_files=False, progress=False))
     ablation_seeds: tuple[int, ...] = (1, 2, 3, 4, 5)
     ablations: tuple[str, ...] = ABLATIONS
     mass: bool = True
     fields: bool = True
-    plant_path: str | None = None
-    port_map: str | None = None
-    keep_run_files: bool = False
     short: bool = False
     gain: str = "1"                  # "1" (the configurations' own slopes), a multiplier, or "auto"
     margin_deg: float | None = None  # --gain-margin-target for "auto"
-    calibrate: bool = True           # the plant's calibrated map when it needs one (--no-calibrate: off)
+
+    @cached_property
+    def protocol(self) -> Protocol:
+        """The study's protocol (``trial.load_protocol``)."""
+        return self.trial.load_protocol()
 
     @property
     def mass_seed(self) -> int:
@@ -249,26 +255,18 @@ def _folders(plan: PaperPlan) -> dict:
             "ablations": out / "ablations", "figures": out / "figures"}
 
 
-def trial_task(config: str, seed: int, folder: str, protocol_fields: dict, plant_path, port_map,
-               stages: tuple, ablate: tuple, figures: bool, analyse: bool,
-               keep_run_files: bool, gain: float = 1.0, gain_choice: dict | None = None) -> dict:
-    """One trial in a worker: ``run_trial`` (analysed when ``analyse``), the ``*.h5`` files
-    deleted unless kept, then ``task.json`` (the done file) with the summary's main numbers."""
-    from ..core.experiment import run_trial
+def trial_task(spec: TrialSpec, folder: str) -> dict:
+    """One trial in a worker: ``cosim.trial.run_trial`` of ``spec`` (analysed when ``spec.analyse``;
+    its ``*.h5`` files removed unless ``spec.keep_run_files``), then ``task.json`` (the done file)
+    with the summary's main numbers."""
+    from ..trial import run_trial
 
-    summary = run_trial(config, seed, folder, plant_path=plant_path, port_map=port_map,
-                        protocol=unpacked_unless_kept(Protocol(**protocol_fields), keep_run_files),
-                        progress=False, figures=figures, helper_threads=False,
-                        ablate=frozenset(ablate), stages=stages, analyse=analyse, gain=gain,
-                        gain_choice=gain_choice, calibrate=False)   # plan_tasks resolved the map
-    if not keep_run_files:
-        for name in RUN_FILES:
-            (Path(folder) / name).unlink(missing_ok=True)
+    summary = run_trial(spec, folder, helper_threads=False)
     keys = ("config", "seed", "ablate", "learned", "error_last4_m", "failed_reaches",
             "first_success", "center_out_error_cm", "center_out_target_final_1s_error_cm",
             "simulated_s", "wall_s")
     done = {k: summary.get(k) for k in keys}
-    done["stages"] = list(stages)
+    done["stages"] = list(spec.stages)
     done["gain"] = summary["gain"]["multiplier"]
     done["stage_errors_cm"] = {s: v.get("center_out_error_cm")
                                for s, v in summary.get("stages", {}).items()}
@@ -283,45 +281,47 @@ def plan_tasks(plan: PaperPlan, progress: bool = True) -> list[Task]:
     from brain import load_config
     from brain.spec import spinal_sites
 
+    from ..core.trial_setup import plant_port_map
     from .direction_fields import condition_name, condition_task, field_conditions
 
     dirs = _folders(plan)
     fields = asdict(plan.protocol)
-    plant = ensure_plant(plan.plant_path)
-    port_map = plan.port_map
-    if plan.calibrate and plan.plant_path is not None:
-        from ..core.calibration import auto_calibrated
-
-        port_map = auto_calibrated(plant, port_map, None, plan.protocol,
-                                   report=(lambda line: print(line, file=sys.stderr)) if progress else None)
+    trial = plan.trial.replace(progress=False)      # the bar is the study's, not each trial's
+    plant = ensure_plant(trial.plant)
+    # the direction fields and the gain choice use the plant's resolved map; the trials resolve
+    # theirs from the spec (the calibration cached here)
+    port_map = plant_port_map(trial.plant, trial.port_map, trial.plant_parameters, plan.protocol,
+                              calibrate=trial.calibrate,
+                              report=(lambda line: print(line, file=sys.stderr)) if progress else None)
     port_map = str(port_map) if port_map is not None else None
     gains = _plan_gains(plan, plant, port_map, progress)
     label = _gain_label(plan)
+
+    def spec(config, seed, stages, ablate, analyse, figures):
+        multiplier, choice = gains[config]
+        return trial.replace(config=config_source(config), seed=seed, stages=stages, ablate=ablate,
+                             analyse=analyse, figures=figures, gain=multiplier, gain_choice=choice)
+
     tasks: list[Task] = []
     if plan.mass:
         for config in plan.configs:
             folder = trial_dir(dirs["mass"], config, plan.mass_seed, gain=label)
             tasks.append(Task(f"mass-{folder.name}", trial_task,
-                              (config_source(config), plan.mass_seed, str(folder), fields, plant, port_map,
-                               MASS_STAGES, (), False, True, plan.keep_run_files, *gains[config]),
+                              (spec(config, plan.mass_seed, MASS_STAGES, (), True, False), str(folder)),
                               folder / "task.json", folder))
     intact = sorted(set(plan.seeds) | (set(plan.ablation_seeds) if plan.ablations else set()))
     for config in plan.configs:
         for seed in intact:
             folder = trial_dir(dirs["trials"], config, seed, gain=label)
             tasks.append(Task(f"trial-{folder.name}", trial_task,
-                              (config_source(config), seed, str(folder), fields, plant, port_map, PAPER_STAGES,
-                               (), seed == plan.seeds[0], True, plan.keep_run_files,
-                               *gains[config]),
+                              (spec(config, seed, PAPER_STAGES, (), True, seed == plan.seeds[0]), str(folder)),
                               folder / "task.json", folder))
     for config in plan.configs:
         for ablation in (a for a in applicable_ablations(config) if a in plan.ablations):
             for seed in plan.ablation_seeds:
                 folder = trial_dir(dirs["ablations"], config, seed, (ablation,), gain=label)
                 tasks.append(Task(f"ablation-{folder.name}", trial_task,
-                                  (config_source(config), seed, str(folder), fields, plant, port_map,
-                                   DEFAULT_STAGES, (ablation,), False, False,
-                                   plan.keep_run_files, *gains[config]),
+                                  (spec(config, seed, DEFAULT_STAGES, (ablation,), False, False), str(folder)),
                                   folder / "task.json", folder))
     if plan.fields:
         for config in plan.configs:
@@ -822,7 +822,12 @@ def plan_from_args(args) -> PaperPlan:
             overrides[name] = value
     if "center_out_hold_s" in overrides and "drift_hold_s" not in overrides:
         overrides["drift_hold_s"] = overrides["center_out_hold_s"]
-    protocol = load_protocol(args.protocol, **overrides)
+    from ..core.plant_parameters import parse_assignments
+
+    trial = TrialSpec(plant=args.plant, port_map=args.port_map, plant_params=parse_assignments(args.plant_param),
+                      protocol=args.protocol, protocol_overrides=overrides, keep_run_files=args.keep_run_files,
+                      calibrate=not args.no_calibrate, plant_timeout=args.plant_timeout, progress=False)
+    trial.load_protocol()                 # a bad protocol fails here, in one line
     from ..linear.gain import parse_gain
 
     parse_gain(args.gain)                 # a bad --gain fails here, in one line
@@ -836,13 +841,11 @@ def plan_from_args(args) -> PaperPlan:
         if unknown:
             raise ValueError(f"unknown ablation(s) {unknown}; allowed: {', '.join(ABLATIONS)}")
     return PaperPlan(configs=configs, seeds=tuple(parse_seeds(args.seeds)),
-                     out_dir=Path(args.out), protocol=protocol,
+                     out_dir=Path(args.out), trial=trial,
                      ablation_seeds=(tuple(parse_seeds(args.ablation_seeds, "--ablation-seeds"))
                                      if ablations else ()),
                      ablations=ablations, mass=not args.no_mass, fields=not args.no_fields,
-                     plant_path=args.plant, port_map=args.port_map,
-                     keep_run_files=args.keep_run_files, short=bool(args.short or overrides),
-                     gain=args.gain, margin_deg=args.gain_margin_target, calibrate=not args.no_calibrate)
+                     short=bool(args.short or overrides), gain=args.gain, margin_deg=args.gain_margin_target)
 
 
 def main_paper(args) -> int:
@@ -851,9 +854,6 @@ def main_paper(args) -> int:
     from ..core.checkpoint import check_folder_path
     try:
         check_folder_path(args.out)
-        from ..cli_options import apply_plant_args
-
-        apply_plant_args(args)
         plan = plan_from_args(args)
     except ValueError as error:      # ConfigError and ProtocolError are ValueErrors too
         print(f"cosim paper: error: {error}", file=sys.stderr)

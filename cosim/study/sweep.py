@@ -10,7 +10,7 @@ worker processes is started; ``scheduler`` connects to an existing Dask schedule
 workers must see the same file system).
 
 ``cosim sweep``: each (configuration, seed) pair is one task running
-:func:`cosim.core.experiment.run_trial`, writing into ``OUT/<config>_seed<N>/``; its done file
+:func:`cosim.trial.run_trial` of a ``TrialSpec``, writing into ``OUT/<config>_seed<N>/``; its done file
 ``done.json`` (the summary) is written last, atomically, after summary.json, the figures and the
 removal of run.h5 (``--no-run-files``), so a trial killed at any moment of its work is redone.
 Each call that finds earlier work reports it in one line on stderr: how many tasks were complete
@@ -24,10 +24,10 @@ import os
 import shutil
 import sys
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..core.protocols import Protocol
+from ..core.trial_spec import TrialSpec
 
 
 class SeedListError(ValueError):
@@ -373,27 +373,13 @@ def start_worker_forkserver() -> str:
     return "forkserver"
 
 
-def unpacked_unless_kept(protocol: Protocol, keep_run_files: bool) -> Protocol:
-    """The protocol a study task runs: run files deleted after the task are left uncompressed
-    (packing a full trial's run.h5 costs ~0.9 s, a fifth of the trial; the analyses also read
-    an uncompressed file faster). Its results are the same either way."""
-    return protocol if keep_run_files else replace(protocol, compression="none")
+def _run_task(spec, out: str) -> dict:
+    """One trial in a worker process (``cosim.trial.run_trial`` of ``spec``, the helper threads off:
+    every core has a worker); returns its summary. Its done file (``DONE_FILE``, the summary) is
+    written last, after summary.json, the figures and the run file's removal."""
+    from ..trial import run_trial
 
-
-def _run_task(config: str, seed: int, out: str, protocol_fields: dict, plant_path, port_map,
-              ablate: tuple, keep_run_file: bool, figures: bool, gain: float = 1.0,
-              gain_choice: dict | None = None, calibrate: bool = True,
-              plant_timeout: float | None = None) -> dict:
-    """One trial in a worker process; returns its summary. Its done file (``DONE_FILE``, the
-    summary) is written last, after summary.json, figures and the run file's removal."""
-    from ..core.experiment import run_trial
-
-    protocol = unpacked_unless_kept(Protocol(**protocol_fields), keep_run_file)
-    summary = run_trial(config, seed, out, plant_path=plant_path, port_map=port_map, protocol=protocol,
-                        progress=False, figures=figures, ablate=frozenset(ablate), gain=gain, helper_threads=False,
-                        gain_choice=gain_choice, calibrate=calibrate, plant_timeout=plant_timeout)
-    if not keep_run_file:
-        (Path(out) / "run.h5").unlink(missing_ok=True)
+    summary = run_trial(spec, out, helper_threads=False)
     write_done(Path(out) / DONE_FILE, summary)
     return summary
 
@@ -410,64 +396,59 @@ def ensure_plant(plant_path) -> str:
     return str(ensure_fmu())
 
 
-def run_sweep(configs, seeds, out_dir, *, protocol: Protocol, plant_path=None, port_map=None, ablate=(),
-              scheduler: str | None = None, workers: int = 2, keep_run_files: bool = True,
-              figures: bool = True, progress: bool = True, gain="1",
-              margin_deg: float | None = None, calibrate: bool = True,
-              plant_timeout: float | None = None) -> list[dict]:
+def run_sweep(configs, seeds, out_dir, *, spec: TrialSpec | None = None, scheduler: str | None = None,
+              workers: int = 2, gain="1", margin_deg: float | None = None) -> list[dict]:
     """Run every (configuration, seed) trial not already finished; return all their summaries.
 
+    ``spec``: what every trial shares (plant, port map, protocol, ablations, recording options:
+    a ``TrialSpec`` whose configuration and seed are replaced per trial; default ``TrialSpec()``).
     Finished trials (``done.json`` present, written last) are read back, not rerun. A trial
     whose folder exists without it (killed mid-way, even while drawing its figures) is started
-    again from scratch. ``calibrate``: the plant's calibrated map when it needs one
-    (``cosim.core.calibration.auto_calibrated``, here, once, before the trials); False: the map as
-    it is. ``gain``: a fixed
-    slope multiplier, or "auto" (``cosim.linear.gain.choose_gain``, once per configuration here, before
-    the trials, and reused for every seed; cached on disk).
+    again from scratch. The plant is checked, built and its interface calibrated here, once,
+    before the trials (``cosim.core.trial_setup.plant_port_map``; the trials find the calibration
+    in the cache). ``gain``: a fixed slope multiplier, or "auto" (``cosim.linear.gain.choose_gain``,
+    once per configuration here, before the trials, and reused for every seed; cached on disk).
     """
     from ..core.folder_lock import FolderLock
     from ..core.stopping import stop_requests
 
+    spec = spec if spec is not None else TrialSpec()
     with FolderLock(out_dir, what="sweep folder"), stop_requests("raise"):
-        return _run_sweep(configs, seeds, Path(out_dir), protocol=protocol, plant_path=plant_path,
-                          port_map=port_map, ablate=ablate, scheduler=scheduler, workers=workers,
-                          keep_run_files=keep_run_files, figures=figures, progress=progress,
-                          gain=gain, margin_deg=margin_deg, calibrate=calibrate,
-                          plant_timeout=plant_timeout)
+        return _run_sweep(configs, seeds, Path(out_dir), spec=spec, scheduler=scheduler, workers=workers,
+                          gain=gain, margin_deg=margin_deg)
 
 
-def _run_sweep(configs, seeds, out_dir: Path, *, protocol, plant_path, port_map, ablate, scheduler,
-               workers, keep_run_files, figures, progress, gain, margin_deg, calibrate,
-               plant_timeout) -> list[dict]:
+def _run_sweep(configs, seeds, out_dir: Path, *, spec: TrialSpec, scheduler, workers, gain,
+               margin_deg) -> list[dict]:
+    from ..core.trial_setup import plant_port_map
+    from ..linear.gain import choose_gain, parse_gain, stderr_report
     from .configs import config_source, study_config
 
     names = [study_config(c) for c in configs]  # validate every configuration up front
-    fields = asdict(protocol)
-    plant = ensure_plant(plant_path)
-    if calibrate and plant_path is not None:
-        from ..core.calibration import auto_calibrated
-
-        port_map = auto_calibrated(plant, port_map, None, protocol,
-                                   report=(lambda line: print(line, file=sys.stderr)) if progress else None)
-    port_map = str(port_map) if port_map is not None else None
-    from ..linear.gain import choose_gain, parse_gain, stderr_report
-
     gain = parse_gain(gain)
+    protocol = spec.load_protocol()             # a bad protocol: one line here, not in every trial
+    if spec.plant is not None:      # a missing or broken plant in one line here, not in every trial
+        from ..core.portmap import resolve_fmu_path, validate_plant
+
+        validate_plant(resolve_fmu_path(spec.plant), spec.port_map)
+    plant = ensure_plant(spec.plant)
+    port_map = plant_port_map(spec.plant, spec.port_map, spec.plant_parameters, protocol, calibrate=spec.calibrate,
+                              report=(lambda line: print(line, file=sys.stderr)) if spec.progress else None)
+    port_map = str(port_map) if port_map is not None else None
+    trial = spec.replace(progress=False)            # the bar is the sweep's, not each trial's
     tasks = []
     for name in names:
-        multiplier, choice = (gain, None) if gain != "auto" else (None, None)
+        chosen = trial.replace(config=config_source(name), gain=gain, gain_choice=None) if gain != "auto" else None
         for seed in seeds:
-            folder = trial_dir(out_dir, name, seed, ablate, "auto" if gain == "auto" else f"{gain:g}")
-            if multiplier is None and not (folder / DONE_FILE).is_file():
+            folder = trial_dir(out_dir, name, seed, spec.ablate, "auto" if gain == "auto" else f"{gain:g}")
+            if chosen is None and not (folder / DONE_FILE).is_file():
                 picked = choose_gain(config_source(name), plant_path=plant, port_map=port_map, protocol=protocol,
-                                     margin_deg=margin_deg, ablate=tuple(ablate),
-                                     report=stderr_report(progress))
-                multiplier, choice = picked.multiplier, picked.as_dict()
-            tasks.append(Task(f"trial-{folder.name}", _run_task,
-                              (config_source(name), seed, str(folder), fields, plant, port_map, tuple(ablate),
-                               keep_run_files, figures, multiplier or 1.0, choice, False, plant_timeout),
-                              folder / DONE_FILE, folder))
-    outcome = run_tasks(tasks, scheduler=scheduler, workers=workers, progress=progress,
+                                     margin_deg=margin_deg, ablate=spec.ablate, report=stderr_report(spec.progress))
+                chosen = trial.replace(config=config_source(name), gain=picked.multiplier,
+                                       gain_choice=picked.as_dict())
+            task_spec = (chosen or trial.replace(config=config_source(name))).replace(seed=seed)
+            tasks.append(Task(f"trial-{folder.name}", _run_task, (task_spec, str(folder)), folder / DONE_FILE, folder))
+    outcome = run_tasks(tasks, scheduler=scheduler, workers=workers, progress=spec.progress,
                         desc="trials", describe=_describe_trial)
     if outcome.failed:
         raise TaskError(f"{len(outcome.failed)} of {len(tasks)} trials failed: "

@@ -219,7 +219,7 @@ def analyse_trial(runs: dict, protocol: Protocol, *, spa_to_m: dict, seed: int, 
     is the run holding training and center-out).
 
     ``spa_to_m``: the realised S_PA→M matrix at the end of each stage
-    (``cosim.core.experiment.spa_to_m_matrix``); ``summary``: the trial's summary (stage errors).
+    (``cosim.core.trial_setup.spa_to_m_matrix``); ``summary``: the trial's summary (stage errors).
     Random procedures use ``default_rng([seed, 0xA1])``.
     """
     if "center_out" not in runs:

@@ -14,7 +14,7 @@ repeats. Here:
   term), optionally searched on a log scale. Every error is one line naming file, key and value.
 * **Algorithms** from pymoo (ask/tell): ``ga+pso`` (the paper's scheme, the default), ``ga``,
   ``pso``, ``cmaes``; populations scaled to ``--budget`` (:func:`plan_phases`).
-* **Evaluations** are trials (``cosim.core.experiment.run_trial``) on the sweep's Dask machinery
+* **Evaluations** are trials (``cosim.trial.run_trial`` of a ``TrialSpec``) on the sweep's Dask machinery
   (``cosim.study.sweep.task_client``: a local cluster by default, ``--scheduler`` for a real one),
   one client for the whole search so the workers keep their compiled kernels. A candidate that
   fails scores :data:`WORST_SCORE` with its reason recorded.
@@ -297,11 +297,18 @@ def candidate_port_map(base, values: dict):
     return PortMap(**{**base.__dict__, "inputs": tuple(groups["inputs"]), "afferents": tuple(groups["afferents"])})
 
 
+def objective_overrides(objective: Objective) -> dict:
+    """The protocol fields of an objective's trials (over the default protocol), unpacked: the run
+    file is read once for the score and removed."""
+    return {"training_targets": objective.reaches, "training_presentation_s": objective.presentation_s,
+            "center_out_repetitions": objective.center_out_rounds, "compression": "none"}
+
+
 def objective_protocol(objective: Objective):
+    """The protocol of an objective's trials (:func:`objective_overrides`)."""
     from ..core.protocols import load_protocol
 
-    return load_protocol(training_targets=objective.reaches, training_presentation_s=objective.presentation_s,
-                         center_out_repetitions=objective.center_out_rounds, compression="none")
+    return load_protocol(**objective_overrides(objective))
 
 
 def second_half_error(run) -> float:
@@ -324,21 +331,38 @@ def second_half_error(run) -> float:
 def evaluate(space: Space, values: dict, folder: str, plant_path, port_map) -> dict:
     """One candidate in a worker: a trial per objective seed (noise off unless the objective
     says otherwise), scored by :func:`second_half_error`; their mean is the score. Any failure is
-    the worst score with its reason."""
-    from ..core.experiment import run_trial
+    the worst score with its reason.
+
+    The candidate's configuration and port map are written into ``folder`` (``candidate.toml``,
+    ``candidate_portmap.toml``) and each trial is a ``TrialSpec`` naming them, so that every
+    evaluation is rerun exactly by ``cosim run --spec <folder>/seed<N>/summary.json``."""
     from ..core.record import load_run
+    from ..core.trial_spec import TrialSpec
+    from ..trial import run_trial
 
     started = time.perf_counter()
     try:
-        cfg, plant = candidate_config(space, values)
-        pm = candidate_port_map(port_map, values) if port_map is not None else None
-        protocol = objective_protocol(space.objective)
+        cfg, _ = candidate_config(space, values)       # its plant parameters are its [plant] table
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "candidate.toml").write_text(cfg.source_text)
+        map_file = None
+        if port_map is not None:
+            from ..core.calibration import calibration_table
+            from ..core.portmap import port_map_toml
+
+            pm = candidate_port_map(port_map, values)
+            map_file = folder / "candidate_portmap.toml"
+            map_file.write_text(port_map_toml(pm, calibration=calibration_table(pm)))
+        objective = space.objective
         scores = []
-        for seed in space.objective.seeds:
-            out = Path(folder) / f"seed{seed}"
-            run_trial(cfg, seed, out, plant_path=plant_path, port_map=pm, protocol=protocol, progress=False,
-                      figures=False, ablate=frozenset() if space.objective.noise else frozenset({"noise"}),
-                      plant_parameters=plant, helper_threads=False, overwrite=True, calibrate=False)
+        for seed in objective.seeds:
+            out = folder / f"seed{seed}"
+            spec = TrialSpec(config=str(folder / "candidate.toml"), seed=seed, plant=plant_path,
+                             port_map=None if map_file is None else str(map_file),
+                             protocol_overrides=objective_overrides(objective), figures=False, progress=False,
+                             ablate=() if objective.noise else ("noise",), calibrate=False)
+            run_trial(spec, out, helper_threads=False, overwrite=True)
             scores.append(second_half_error(load_run(out / "run.h5")))
             (out / "run.h5").unlink(missing_ok=True)
         score, error = float(np.mean(scores)), None

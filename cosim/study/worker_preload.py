@@ -14,7 +14,8 @@ with contextlib.suppress(Exception):
 
     from brain import kernel
 
-    from ..core import experiment, metrics, record  # noqa: F401  (a trial: brain, plant, loop, run file, summary)
+    from .. import trial  # noqa: F401  (a trial: brain, plant, loop, run file, summary)
+    from ..core import metrics, record, simulation  # noqa: F401
     from . import sweep  # noqa: F401  (the tasks' functions)
 
     kernel.exp(0.0)   # the first call of a compiled function sets up numba's CPU target

@@ -719,22 +719,30 @@ def add_animate_parser(subparsers):
     return cmd
 
 
-def main_animate(args) -> int:
-    """Run ``cosim animate`` for parsed ``args`` (see :func:`add_animate_parser`)."""
-    path = resolve_run_file(Path(args.results))
-    if args.t_from is not None and args.t_to is not None and args.t_from > args.t_to:
-        raise AnimationError(f"--from {args.t_from:g} s is after --to {args.t_to:g} s")
+def animate_results(results, out=None, *, t_from: float | None = None, t_to: float | None = None,
+                    speed: float = 1.0, fps: float = FPS, color_by: str = "alpha") -> ClipReport:
+    """What ``cosim animate`` does (and ``cosim.Result.animate``): the clip of a results folder (or a
+    run .h5 file) between ``t_from`` and ``t_to`` (s) into ``out`` (default
+    ``<folder>/animation.mp4``), the folder locked while it is written; returns its report."""
+    path = resolve_run_file(Path(results))
+    if t_from is not None and t_to is not None and t_from > t_to:
+        raise AnimationError(f"--from {t_from:g} s is after --to {t_to:g} s")
     try:
         run = load_run(path)
     except RunFileError as exc:
         raise AnimationError(str(exc)) from None
-    out = Path(args.out) if args.out else path.parent / "animation.mp4"
+    out = Path(out) if out else path.parent / "animation.mp4"
     from ..core.folder_lock import FolderLock
 
     # one writer per folder: not beside a run that is still writing there, nor another animate
     with FolderLock(out.parent, what="the animation's folder"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)   # NaN targets between presentations
-        report = animate_run(run, out, t_from=args.t_from, t_to=args.t_to, speed=args.speed,
+        return animate_run(run, out, t_from=t_from, t_to=t_to, speed=speed, fps=fps, color_by=color_by)
+
+
+def main_animate(args) -> int:
+    """Run ``cosim animate`` for parsed ``args`` (see :func:`add_animate_parser`)."""
+    report = animate_results(args.results, args.out, t_from=args.t_from, t_to=args.t_to, speed=args.speed,
                              fps=args.fps, color_by=args.color_by)
     print(report.line())
     return 0

@@ -1,0 +1,63 @@
+"""Whether numba's on-disk cache already holds a trial's compiled kernels (the brain's
+``brain.kernel``, the plant exchange of ``cosim.core.fmi_compiled`` and the master's loop of
+``cosim.core.loop``, all ``@njit(cache=True)``), without compiling or loading any of them.
+
+A first trial on a machine (or after an upgrade, or with an empty ``NUMBA_CACHE_DIR``) compiles
+them, which takes about :data:`COMPILE_S` seconds; ``cosim run`` says so in one line before its
+progress bar, and ``cosim info`` says whether the cache is warm.
+
+How a cold cache is told: numba keeps one index file per cached function
+(``<file>.<function>-<line>.py<XY>.nbi`` in its cache folder, ``cosim.paths.use_numba_cache``),
+holding the source file's modification time and size and one entry per compiled signature, keyed by
+the signature, the machine (``codegen.magic_tuple()``: target triple, CPU name and features) and
+hashes of the function's bytecode. A kernel counts as cached when its index is fresh (numba's own
+``IndexDataCacheFile._load_index``: it returns nothing for a missing or stale index) and holds an
+entry for this machine and this bytecode — exactly what numba checks before it loads one.
+"""
+from __future__ import annotations
+
+import importlib
+
+#: The modules whose cached kernels a trial compiles.
+KERNEL_MODULES = ("brain.kernel", "cosim.core.fmi_compiled", "cosim.core.loop")
+
+COMPILE_S = 15
+"""Seconds a first trial spends compiling the kernels into numba's cache (measured on the 2-core
+development machine with an empty ``NUMBA_CACHE_DIR``: docs/architecture.md); later trials load
+them from the cache in about a second."""
+
+
+def cached_kernels() -> dict[str, object]:
+    """Every module-level ``@njit(cache=True)`` dispatcher of :data:`KERNEL_MODULES`, by name."""
+    from numba.core.caching import NullCache
+    from numba.core.registry import CPUDispatcher
+
+    found = {}
+    for name in KERNEL_MODULES:
+        module = importlib.import_module(name)
+        for attr, value in vars(module).items():
+            if isinstance(value, CPUDispatcher) and value.__module__ == name and \
+                    value._cache is not None and not isinstance(value._cache, NullCache):
+                found[f"{name}.{attr}"] = value
+    return found
+
+
+def is_cached(dispatcher) -> bool:
+    """Whether numba's cache holds a compiled version of ``dispatcher`` for this machine and its
+    current source (see the module docstring)."""
+    cache = dispatcher._cache
+    index = cache._cache_file._load_index()
+    if not index:
+        return False
+    codegen = dispatcher.targetctx.codegen()
+    return any(key[1:] == cache._index_key(key[0], codegen)[1:] for key in index)
+
+
+def missing_kernels() -> list[str]:
+    """The kernels a trial would compile now (empty: the cache is warm)."""
+    return [name for name, dispatcher in cached_kernels().items() if not is_cached(dispatcher)]
+
+
+def is_warm() -> bool:
+    """True when a trial loads every kernel from numba's cache instead of compiling it."""
+    return not missing_kernels()
