@@ -182,15 +182,9 @@ def _seg(a, header, k):
 
 
 @njit(cache=True, **NO_REFCOUNTS)
-def _back(now, steps, ring_len):
-    """Ring slot ``steps`` intervals before slot ``now`` (0 <= steps < ring_len)."""
-    r = now - steps
-    return r + ring_len if r < 0 else r
-
-
-@njit(cache=True, **NO_REFCOUNTS)
 def _back_u(now, steps, ring_len):
-    """``_back`` with unsigned slots (``now``, ``ring_len`` uint64; 0 <= steps < ring_len), no branch."""
+    """Ring slot ``steps`` intervals before slot ``now``, unsigned (``now``, ``ring_len`` uint64;
+    0 <= steps < ring_len), without a branch."""
     r = now + ring_len - uint64(steps)
     return r - ring_len if r >= ring_len else r
 

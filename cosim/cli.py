@@ -75,8 +75,19 @@ def _cmd_info(args) -> int:
     from brain import load_config
     from brain.summary import format_summary, network_summary
 
+    from .core.jit_cache import COMPILE_S, cache_report
+
     summary = network_summary(load_config(args.config))
-    print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
+    cache = cache_report()
+    if args.json:
+        print(json.dumps({**summary, "compiled_cache": cache}, indent=2))
+        return 0
+    print(format_summary(summary))
+    if cache["warm"]:
+        print(f"compiled kernels: cached in {cache['folder']} (a trial loads them)")
+    else:
+        print(f"compiled kernels: not cached for this machine and these sources in {cache['folder']} "
+              f"({len(cache['missing'])} missing); the next trial compiles them first, about {COMPILE_S} s")
     return 0
 
 

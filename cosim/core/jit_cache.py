@@ -21,14 +21,15 @@ import importlib
 #: The modules whose cached kernels a trial compiles.
 KERNEL_MODULES = ("brain.kernel", "cosim.core.fmi_compiled", "cosim.core.loop")
 
-COMPILE_S = 15
-"""Seconds a first trial spends compiling the kernels into numba's cache (measured on the 2-core
-development machine with an empty ``NUMBA_CACHE_DIR``: docs/architecture.md); later trials load
-them from the cache in about a second."""
+COMPILE_S = 35
+"""Seconds a first trial spends compiling the kernels into numba's cache: measured on the 2-core
+development machine with an empty ``NUMBA_CACHE_DIR`` (``simulation.warm_kernels``: 37.7 s cold,
+2.3 s with the cache warm; a short ``cosim run``: 36.2 s against 3.9 s); a faster core takes less."""
 
 
 def cached_kernels() -> dict[str, object]:
-    """Every module-level ``@njit(cache=True)`` dispatcher of :data:`KERNEL_MODULES`, by name."""
+    """Every module-level ``@njit(cache=True)`` dispatcher of :data:`KERNEL_MODULES`, by name, but
+    those inlined into their callers (``inline="always"``), which numba never compiles on their own."""
     from numba.core.caching import NullCache
     from numba.core.registry import CPUDispatcher
 
@@ -37,7 +38,8 @@ def cached_kernels() -> dict[str, object]:
         module = importlib.import_module(name)
         for attr, value in vars(module).items():
             if isinstance(value, CPUDispatcher) and value.__module__ == name and \
-                    value._cache is not None and not isinstance(value._cache, NullCache):
+                    value._cache is not None and not isinstance(value._cache, NullCache) and \
+                    value.targetoptions.get("inline", "never") == "never":
                 found[f"{name}.{attr}"] = value
     return found
 
@@ -61,3 +63,14 @@ def missing_kernels() -> list[str]:
 def is_warm() -> bool:
     """True when a trial loads every kernel from numba's cache instead of compiling it."""
     return not missing_kernels()
+
+
+def cache_report() -> dict:
+    """What ``cosim info`` says of the cache: ``warm``, the ``folder`` and the ``missing`` kernels."""
+    from numba.core import config
+
+    from ..paths import use_numba_cache
+
+    use_numba_cache()
+    missing = missing_kernels()
+    return {"warm": not missing, "folder": str(config.CACHE_DIR), "missing": missing}

@@ -203,6 +203,8 @@ def simulate_trial(spec: TrialSpec, out_dir=None, *, outputs: TrialOutputs | Non
                    helper_threads=helper_threads)
     try:
         with FolderLock(out_dir):
+            if spec.progress:
+                _say_if_compiling()
             try:
                 if supervise and plant_watch.supervision_enabled(spec.plant):
                     warm_kernels()
@@ -220,6 +222,15 @@ def simulate_trial(spec: TrialSpec, out_dir=None, *, outputs: TrialOutputs | Non
             if not folder.is_dir() or any(folder.iterdir()):
                 break
             folder.rmdir()
+
+
+def _say_if_compiling() -> None:
+    """One line on stderr where numba's cache lacks the kernels this trial needs
+    (``cosim.core.jit_cache``): the first trial compiles them before its progress bar moves."""
+    from . import jit_cache
+
+    if not jit_cache.is_warm():
+        _stderr_line(f"compiling the network kernels (first run only, about {jit_cache.COMPILE_S} s)")
 
 
 _WARMED: list[bool] = []
@@ -328,11 +339,6 @@ class _Simulation:
         spec, cfg, plant, protocol = self.spec, self.setup.cfg, self.plant, self.protocol
         self.fmu_path = plant.fmu_path
         self.link_lengths = plant.require_link_lengths()
-        if spec.progress:
-            from . import jit_cache
-
-            if not jit_cache.is_warm():
-                _stderr_line(f"compiling the network kernels (first run only, about {jit_cache.COMPILE_S} s)")
         self.net = net = trial_network(cfg, spec.seed, ablate=frozenset(spec.ablate), gain=spec.gain,
                                        noise_ahead=self.helper_threads)
         self.gain_record = {"multiplier": spec.gain, "mode": "fixed", **(spec.gain_choice or {})}
