@@ -2,7 +2,7 @@
 Verduzco-Flores & De Schutter (eLife 2022). The co-simulation master is the only package that
 knows both the plant FMU and the brain.
 
-The Python API (implemented in :mod:`cosim.api`; the ``cosim`` command is a thin layer over it):
+The Python API (implemented in ``cosim.api``; the ``cosim`` command is a thin layer over it):
 
 * :func:`run` — one trial (training, then center-out), a :class:`Result`;
 * :func:`run_spec` — one trial of a :class:`TrialSpec` (e.g. ``load(path).spec``: a rerun);

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import sys
-from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -41,9 +40,9 @@ def _say(line: str) -> None:
 # --- one trial --------------------------------------------------------------------------------------
 
 def trial_spec(config: str = "spinal", seed: int = 1, *, plant=None, port_map=None,
-               plant_params: Mapping | None = None, protocol=None, train_targets: int | None = None,
+               plant_params: dict | None = None, protocol=None, train_targets: int | None = None,
                presentation_s: float | None = None, center_out_reps: int | None = None,
-               hold_s: float | None = None, ablate: Iterable[str] = (), figures: bool = True,
+               hold_s: float | None = None, ablate: tuple[str, ...] | list[str] = (), figures: bool = True,
                animate: bool = False, progress: bool = False, calibrate: bool = True,
                plant_timeout: float | None = None, keep_run_files: bool = True) -> TrialSpec:
     """The :class:`~cosim.core.trial_spec.TrialSpec` of :func:`run`'s arguments (at gain 1: the
@@ -63,9 +62,9 @@ def trial_spec(config: str = "spinal", seed: int = 1, *, plant=None, port_map=No
 
 
 def run(config: str = "spinal", seed: int = 1, *, out=None, plant=None, port_map=None,
-        plant_params: Mapping | None = None, gain: float | str = 1.0, gain_margin_target: float | None = None,
+        plant_params: dict | None = None, gain: float | str = 1.0, gain_margin_target: float | None = None,
         protocol=None, train_targets: int | None = None, presentation_s: float | None = None,
-        center_out_reps: int | None = None, hold_s: float | None = None, ablate: Iterable[str] = (),
+        center_out_reps: int | None = None, hold_s: float | None = None, ablate: tuple[str, ...] | list[str] = (),
         figures: bool = True, animate: bool = False, progress: bool = False, calibrate: bool = True,
         plant_timeout: float | None = None, overwrite: bool = False, resume: bool = False) -> Result:
     """Run one trial — training, then center-out — and return its :class:`Result`; what
@@ -325,10 +324,10 @@ class Sweep:
         return frame.sort_values(["config", "seed"], ignore_index=True)
 
 
-def sweep(configs: Iterable[str] | str, seeds: Iterable[int] | str, *, out, plant=None, port_map=None,
-          plant_params: Mapping | None = None, gain: float | str = 1.0, gain_margin_target: float | None = None,
+def sweep(configs: list[str] | str, seeds: list[int] | str, *, out, plant=None, port_map=None,
+          plant_params: dict | None = None, gain: float | str = 1.0, gain_margin_target: float | None = None,
           protocol=None, train_targets: int | None = None, presentation_s: float | None = None,
-          center_out_reps: int | None = None, hold_s: float | None = None, ablate: Iterable[str] = (),
+          center_out_reps: int | None = None, hold_s: float | None = None, ablate: tuple[str, ...] | list[str] = (),
           figures: bool = True, keep_run_files: bool = True, progress: bool = False, calibrate: bool = True,
           plant_timeout: float | None = None, workers: int | None = None, scheduler: str | None = None) -> Sweep:
     """Every (configuration, seed) trial as an independent task on Dask, into
@@ -360,7 +359,7 @@ def sweep(configs: Iterable[str] | str, seeds: Iterable[int] | str, *, out, plan
 
 # --- the linearised loop ---------------------------------------------------------------------------------
 
-def linear(config: str = "static", seed: int = 1, *, plant=None, port_map=None, plant_params: Mapping | None = None,
+def linear(config: str = "static", seed: int = 1, *, plant=None, port_map=None, plant_params: dict | None = None,
            pose: tuple[float, float] | None = None, gain: float = 1.0, train_targets: int = 0,
            presentation_s: float | None = None, target_phase_margin: float | None = None,
            plots: bool = False, out=None, calibrate: bool = True, quiet: bool = True) -> dict:

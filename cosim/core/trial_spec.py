@@ -133,7 +133,7 @@ class TrialSpec:
     protocol_overrides: tuple[tuple[str, object], ...] = ()
     stages: tuple[str, ...] = ("training", "center_out")
     gain: float = 1.0
-    gain_choice: Mapping | None = field(default=None, hash=False)
+    gain_choice: dict | None = field(default=None, hash=False)
     ablate: tuple[str, ...] = ()
     analyse: bool = False
     figures: bool = True
