@@ -8,7 +8,7 @@ The Python API (implemented in ``cosim.api``; the ``cosim`` command is a thin la
 * :func:`run_spec` — one trial of a :class:`TrialSpec` (e.g. ``load(path).spec``: a rerun);
 * :func:`load` — the :class:`Result` of a results folder;
 * :func:`sweep` — configurations x seeds on Dask, a :class:`Sweep` (``.table()``: pandas);
-* :func:`linear` — the loop's margins (what ``cosim linear --json`` prints);
+* ``linear`` — the loop's margins (what ``cosim linear --json`` prints), below;
 * :class:`TrialSpec` — the one object that says what a trial is.
 
 >>> import cosim
@@ -18,10 +18,17 @@ The Python API (implemented in ``cosim.api``; the ``cosim`` command is a thin la
 >>> cosim.load("r").spec == r.spec                                            # doctest: +SKIP
 True
 
+``cosim.linear`` is the package of the linearised loop, callable as the function below (the
+package and the function share the name):
+
+.. autofunction:: cosim.api.linear
+   :no-index:
+
 Everything else is internal by convention. ``import cosim`` imports only the standard library: the
 simulation, numba, xarray and matplotlib load when a function needs them.
 """
-from .api import Result, Sweep, linear, load, run, run_spec, sweep
+from . import linear  # noqa: F401 - callable: cosim.linear(...) is cosim.api.linear(...) (see cosim/linear)
+from .api import Result, Sweep, load, run, run_spec, sweep
 from .core.trial_spec import SpecError, TrialSpec
 
 __all__ = ["Result", "SpecError", "Sweep", "TrialSpec", "linear", "load", "run", "run_spec", "sweep"]
