@@ -180,9 +180,9 @@ _BESIDE_SPEC = {"spec", "out", "resume", "overwrite", "no_progress"}
 
 
 def _rerun_spec(args):
-    """The spec of ``cosim run --spec FILE`` (its paths resolved: it reruns from any folder), with
-    ``--no-progress`` applied; any other option typed beside it must agree with the spec, else a
-    one-line error naming the first that does not."""
+    """The spec of ``cosim run --spec FILE`` (its paths resolved: it reruns from any folder), with a
+    progress bar unless ``--no-progress``, as any ``cosim run``; any other option typed beside it
+    must agree with the spec, else a one-line error naming the first that does not."""
     from .core.trial_spec import SpecError, TrialSpec
 
     spec = TrialSpec.from_file(args.spec, paths="resolved")
@@ -198,7 +198,7 @@ def _rerun_spec(args):
             raise SpecError(f"{option}{shown} conflicts with the spec in {args.spec} ({held}); leave it out "
                             "(beside --spec only --out, --resume, --overwrite and --no-progress), or run "
                             "without --spec")
-    return spec.replace(progress=False) if args.no_progress else spec
+    return spec.replace(progress=not args.no_progress)
 
 
 def _typed_options(command: str, argv: list[str]) -> dict:
@@ -518,7 +518,7 @@ def _user_errors() -> tuple[type[BaseException], ...]:
                          ("cosim.study.sweep", "SeedListError"), ("cosim.fmi_export.exporter", "ExportError"),
                          ("cosim.study.tune", "SpaceError"), ("cosim.study.tune", "JournalError"),
                          ("cosim.core.folder_lock", "FolderLockedError"),
-                         ("cosim.core.trial_spec", "SpecError"), ("cosim.views.figures", "FigureSkipped")):
+                         ("cosim.core.trial_spec", "SpecError")):
         try:
             errors.append(getattr(__import__(module, fromlist=[name]), name))
         except (ImportError, AttributeError):
