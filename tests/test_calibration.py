@@ -73,11 +73,16 @@ def test_calibration_undoes_a_known_affine_map_of_the_reference_afferents(tmp_pa
 
 
 def test_motor_factor_restores_the_reference_authority(tmp_path, arm6):
-    """Inputs halved by the map: each muscle moves the arm about half as far per unit α, and the
-    common factor (geometric mean of the per-muscle ratios) is about 2."""
+    """Inputs halved by the map: each muscle moves the arm about half as far per unit α from every
+    workspace pose, and the common factor (geometric mean over muscles and poses) is 2. Exactly 2
+    at the center, where the arm rests; off it the passive motion the probe starts with mixes in
+    (measured: ratios 1.89-2.15), and the geometric mean over the poses cancels it (1.999)."""
     result = cal.calibrate(arm6, arm6_map(tmp_path, alpha_scale=0.5))
-    np.testing.assert_allclose(result.alpha["ratios"], 2.0, rtol=0.05)
-    assert result.alpha["factor"] == pytest.approx(2.0, rel=0.05)
+    ratios = np.asarray(result.alpha["ratios"])
+    assert ratios.shape == (len(result.points), 6)
+    np.testing.assert_allclose(ratios[0], 2.0, rtol=0.005)
+    np.testing.assert_allclose(ratios, 2.0, rtol=0.1)
+    assert result.alpha["factor"] == pytest.approx(2.0, rel=0.005)
 
 
 def test_co_contraction_probe_tells_a_plant_without_joint_impedance(arm26):

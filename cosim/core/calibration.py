@@ -15,11 +15,11 @@ reference's:
 (a_map: the afferent through the user's map, so a map's own scale and offset are kept and
 composed). The S_P target patterns are read through the same map, so targets and feedback stay
 consistent. The motor inputs get one common factor on their scales (:func:`motor_factor`: the
-geometric mean over muscles of how much less this arm moves per unit α than arm6), which keeps
-the map's balance of flexors and extensors. Ib is left as the map has it, and the report says how
-the plant responds to co-contraction (the hand's drift under equal α, :data:`DRIFT_S`), the
-symptom of a plant that lacks joint impedance, which no interface term can supply
-(docs/plant_swap.md).
+geometric mean, over muscles and over the same workspace poses, of how much less this arm moves
+per unit α than arm6), which keeps the map's balance of flexors and extensors. Ib is left as
+the map has it, and the report says how the plant responds to co-contraction (the hand's drift
+under equal α, :data:`DRIFT_S`), the symptom of a plant that lacks joint impedance, which no
+interface term can supply (docs/plant_swap.md).
 
 The calibrated map (a complete port map with a comment block of what was chosen and why) is
 cached in the user cache under a key of the FMU's bytes, the map's text, the plant parameters,
@@ -51,7 +51,7 @@ from .portmap import (
     port_map_toml,
 )
 
-ALGORITHM_VERSION = 1
+ALGORITHM_VERSION = 2
 """Part of the cache key and of ``[calibration]``: bump it when the same inputs would give another map."""
 
 CALIBRATED_AFFERENTS = ("Ia", "II")
@@ -62,14 +62,19 @@ MIN_RANGE = 1e-9
 
 ALPHA_PROBE = 0.2
 ALPHA_PROBE_S = 0.3
-"""The motor probe: one muscle at brain α = ALPHA_PROBE for ALPHA_PROBE_S from rest at the center,
-the others at 0; the joints' displacement |Δq| is the muscle's response per unit α."""
+"""The motor probe: one muscle at brain α = ALPHA_PROBE for ALPHA_PROBE_S from rest at each
+workspace pose, the others at 0; the joints' displacement |Δq| is the muscle's response per unit α.
+Over the workspace, not at the center alone: a muscle's moment arm and force-length operating point
+change across the poses (on arm26 the ratio to arm6 goes from 0.85 to 1.42 between the targets), and
+the loop has to work at all of them. Measured on arm26, seeds 1-10: the center's factor (1.397,
+algorithm 1) left spinal 9/10 and synergistic 7/10 with runaways to 17-29 cm; the workspace's
+(1.210) gives 10/10, 2.94 ± 0.34 cm and 7/10, 3.44 ± 0.71 cm (docs/plant_swap.md)."""
 
 DRIFT_ALPHA = 0.3
 DRIFT_S = 5.0
 DRIFT_WARNING = 3.0
 """The co-contraction probe: every muscle at brain α = DRIFT_ALPHA for DRIFT_S from rest at the
-center. Measured: arm6 0.8 cm, arm26 1.3 cm, MotorNet's arm26 (no joint impedance) 6.3 cm; the
+center. Measured: arm6 0.8 cm, arm26 1.7 cm, MotorNet's arm26 (no joint impedance) 6.3 cm; the
 report warns above DRIFT_WARNING times the reference's drift (at least 0.5 cm)."""
 
 
@@ -87,7 +92,7 @@ class Calibration:
     points: list                     # hand (x, y) of each pose
     afferents: dict                  # "Ia"/"II" -> {"scale": [6], "offset": [6], "plant_range": [[lo, hi]]*6,
                                      #                "reference_range": [[lo, hi]]*6}
-    alpha: dict = field(default_factory=dict)   # "factor", "ratios" [6], "plant/reference_response" [6][2]
+    alpha: dict = field(default_factory=dict)   # "factor", "ratios" [P][6], "plant/reference_response" [P][6][2]
     drift: dict = field(default_factory=dict)   # plant and reference: hand drift (m) under equal α
     seconds: float = 0.0
     key: str = ""
@@ -170,13 +175,14 @@ def motor_response(fmu_path, port_map, parameters, center, *, alpha: float = ALP
 
 
 def motor_factor(plant_response: np.ndarray, reference_response: np.ndarray) -> tuple[float, np.ndarray]:
-    """The factor c on every motor input's scale, and the per-muscle ratios r_i it comes from:
-    r_i = |R_ref,i| / |R_i| (how much less muscle i moves this arm per unit α than the reference's
-    muscle i moves arm6), c = their geometric mean. One common factor, not r_i each: it matches the
-    loop's motor authority while keeping the map's balance of flexors and extensors (per-muscle
-    factors measured from rest change the torque of equal α: on arm26 the hand then drifts
-    4 cm in 2 s of co-contraction instead of 0.5 cm, docs/plant_swap.md)."""
-    ratios = np.linalg.norm(reference_response, axis=1) / np.linalg.norm(plant_response, axis=1)
+    """The factor c on every motor input's scale, and the ratios r_p,i it comes from:
+    r_p,i = |R_ref,p,i| / |R_p,i| (how much less muscle i moves this arm per unit α from pose p than
+    the reference's muscle i moves arm6 from the same hand position), c = their geometric mean over
+    muscles and poses; responses are (P, 6, 2) (or (6, 2), one pose). One common factor, not r_i
+    each: it matches the loop's motor authority while keeping the map's balance of flexors and
+    extensors (per-muscle factors measured from rest change the torque of equal α: on arm26 the
+    hand then drifts 4 cm in 2 s of co-contraction instead of 0.5 cm, docs/plant_swap.md)."""
+    ratios = np.linalg.norm(reference_response, axis=-1) / np.linalg.norm(plant_response, axis=-1)
     return float(np.exp(np.mean(np.log(ratios)))), ratios
 
 
@@ -211,14 +217,15 @@ def calibrate(fmu_path, port_map=None, plant_parameters=None, protocol=None) -> 
                               poses=[list(map(float, q)) for q in poses], points=[list(p) for p in points],
                               afferents=afferents)
     if pm.kinematics and {"q_shoulder", "q_elbow"} <= {sig.name for sig in pm.kinematics}:
-        plant_response = motor_response(fmu_path, pm, parameters, protocol.center)
-        reference_response = motor_response(reference_fmu(), DEFAULT_PORT_MAP, {}, protocol.center)
-        size = np.linalg.norm(plant_response, axis=1)
+        plant_response = np.array([motor_response(fmu_path, pm, parameters, p) for p in points])
+        reference_response = np.array([motor_response(reference_fmu(), DEFAULT_PORT_MAP, {}, p) for p in points])
+        size = np.linalg.norm(plant_response, axis=-1)
         if not np.all(size > 1e-9):
-            i = int(np.argmin(size))
+            k, i = np.unravel_index(int(np.argmin(size)), size.shape)
             raise CalibrationError(f"{fmu_path}: muscle {i} ({pm.inputs[i].variable}) does not move the arm "
-                                   f"(|dq| = {size[i] * ALPHA_PROBE:.3g} rad after {ALPHA_PROBE_S:g} s at alpha "
-                                   f"{ALPHA_PROBE:g}); check the port map's inputs")
+                                   f"(|dq| = {size[k, i] * ALPHA_PROBE:.3g} rad after {ALPHA_PROBE_S:g} s at alpha "
+                                   f"{ALPHA_PROBE:g} from the hand at ({points[k][0]:.3f}, {points[k][1]:.3f}) m); "
+                                   "check the port map's inputs")
         factor, ratios = motor_factor(plant_response, reference_response)
         calibration.alpha = {"factor": factor, "ratios": ratios.tolist(),
                              "plant_response": plant_response.tolist(),
@@ -271,13 +278,16 @@ def report_lines(calibration: Calibration) -> list[str]:
     if calibration.alpha:
         a = calibration.alpha
         plant, ref = np.asarray(a["plant_response"]), np.asarray(a["reference_response"])
+        ratios = np.asarray(a["ratios"])
         lines += [f"motor inputs: joint displacement |dq| per unit alpha (rad) after {ALPHA_PROBE_S:g} s of one muscle "
-                  f"at alpha {ALPHA_PROBE:g} from rest at the center, plant -> reference:",
-                  f"  plant     {_fmt(np.linalg.norm(plant, axis=1))}",
-                  f"  reference {_fmt(np.linalg.norm(ref, axis=1))}",
-                  f"  ratio reference / plant {_fmt(a['ratios'])}",
-                  f"  factor on every input scale (their geometric mean, keeping the map's flexor/extensor "
-                  f"balance): {a['factor']:.4f}"]
+                  f"at alpha {ALPHA_PROBE:g} from rest, per muscle 0..5, plant -> reference:",
+                  f"  at the center: plant     {_fmt(np.linalg.norm(plant[0], axis=-1))}",
+                  f"  at the center: reference {_fmt(np.linalg.norm(ref[0], axis=-1))}",
+                  f"  ratio reference / plant, geometric mean over the workspace, per muscle: "
+                  f"{_fmt(np.exp(np.log(ratios).mean(0)))}",
+                  f"  the same, per workspace position (muscles pooled): {_fmt(np.exp(np.log(ratios).mean(1)))}",
+                  f"  factor on every input scale (geometric mean over muscles and workspace, keeping the map's "
+                  f"flexor/extensor balance): {a['factor']:.4f}"]
     else:
         lines.append("motor inputs: as the map has them (the map gives no joint angles to measure the response)")
     drift = calibration.drift
