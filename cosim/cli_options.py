@@ -27,12 +27,16 @@ def at_least_one(text: str) -> int:
     return value
 
 
-def positive(text: str) -> float:
-    """A finite number > 0 (``export-brain --gain``)."""
+def _number(text: str) -> float:
     try:
-        value = float(text)
+        return float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+
+
+def positive(text: str) -> float:
+    """A finite number > 0 (``export-brain --gain``)."""
+    value = _number(text)
     if not 0 < value < float("inf"):
         raise argparse.ArgumentTypeError(f"must be finite and > 0, got {text}")
     return value
@@ -40,10 +44,7 @@ def positive(text: str) -> float:
 
 def phase_margin(text: str) -> float:
     """A disk phase margin in degrees, in (0, 90) (``cosim linear --target-phase-margin``)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    value = _number(text)
     if not 0 < value < 90:
         raise argparse.ArgumentTypeError(f"must lie in (0, 90) deg, got {text}")
     return value
