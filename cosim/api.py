@@ -23,10 +23,6 @@ if TYPE_CHECKING:       # for the annotations only
     import pandas
     import xarray
 
-#: The ``cosim run`` options that set a protocol field, and the field.
-PROTOCOL_OPTIONS = {"train_targets": "training_targets", "presentation_s": "training_presentation_s",
-                    "center_out_reps": "center_out_repetitions", "hold_s": "center_out_hold_s"}
-
 FIGURE_NAMES = {"fig2": "fig2_training.png", "fig3": "fig3_center_out.png", "fig4": "fig4_reach_profiles.png",
                 "training": "fig2_training.png", "center_out": "fig3_center_out.png",
                 "reach_profiles": "fig4_reach_profiles.png"}
@@ -47,14 +43,15 @@ def trial_spec(config: str = "spinal", seed: int = 1, *, plant=None, port_map=No
                plant_timeout: float | None = None, keep_run_files: bool = True) -> TrialSpec:
     """The :class:`~cosim.core.trial_spec.TrialSpec` of :func:`run`'s arguments (at gain 1: the
     gain is chosen by :func:`run`). The four protocol options set the ``Protocol`` fields of
-    :data:`PROTOCOL_OPTIONS`.
+    :data:`cosim.cli_options.PROTOCOL_OPTIONS`.
 
     >>> trial_spec("static", 3, train_targets=2).protocol_overrides
     (('training_targets', 2),)
     """
-    given = {"train_targets": train_targets, "presentation_s": presentation_s,
-             "center_out_reps": center_out_reps, "hold_s": hold_s}
-    overrides = {PROTOCOL_OPTIONS[k]: v for k, v in given.items() if v is not None}
+    from .cli_options import protocol_overrides
+
+    overrides = protocol_overrides(train_targets=train_targets, presentation_s=presentation_s,
+                                   center_out_reps=center_out_reps, hold_s=hold_s)
     return TrialSpec(config=config, seed=seed, plant=plant, port_map=port_map, plant_params=plant_params or {},
                      protocol=protocol, protocol_overrides=overrides, ablate=tuple(ablate), figures=figures,
                      animate=animate, progress=progress, calibrate=calibrate, plant_timeout=plant_timeout,
@@ -341,7 +338,7 @@ def sweep(configs: list[str] | str, seeds: list[int] | str, *, out, plant=None, 
     ...                 presentation_s=5, center_out_reps=1)                 # doctest: +SKIP
     >>> s.table()[["seed", "center_out_error_cm"]]                           # doctest: +SKIP
     """
-    from .study.sweep import parse_seeds, run_sweep, trial_dir
+    from .study.sweep import gain_label, parse_seeds, run_sweep, trial_dir
 
     configs = [c.strip() for c in configs.split(",")] if isinstance(configs, str) else list(configs)
     seeds = parse_seeds(seeds) if isinstance(seeds, str) else sorted(set(seeds))
@@ -351,7 +348,7 @@ def sweep(configs: list[str] | str, seeds: list[int] | str, *, out, plant=None, 
                       plant_timeout=plant_timeout, keep_run_files=keep_run_files)
     summaries = run_sweep(configs, seeds, out, spec=base, scheduler=scheduler,
                           workers=2 if workers is None else workers, gain=gain, margin_deg=gain_margin_target)
-    label = "auto" if str(gain).strip().lower() == "auto" else f"{float(gain):g}"
+    label = gain_label(gain)
     results = [Result(trial_dir(out, s["config"], s["seed"], base.ablate, label), summary=s,
                       spec=TrialSpec.from_dict(s["spec"]) if "spec" in s else None) for s in summaries]
     return Sweep(out, results)

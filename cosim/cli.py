@@ -27,12 +27,14 @@ import threading
 from pathlib import Path
 
 from .cli_options import (
+    PROTOCOL_OPTIONS,
     add_plant_param_option,
     add_plant_protocol_options,
     apply_plant_args,
     at_least_one,
     count,
     positive,
+    protocol_overrides,
 )
 
 
@@ -94,16 +96,8 @@ def _cmd_info(args) -> int:
 def _protocol_from_args(args):
     from .core.protocols import load_protocol
 
-    overrides = {}
-    if args.train_targets is not None:
-        overrides["training_targets"] = args.train_targets
-    if args.presentation_s is not None:
-        overrides["training_presentation_s"] = args.presentation_s
-    if args.center_out_reps is not None:
-        overrides["center_out_repetitions"] = args.center_out_reps
-    if args.hold_s is not None:
-        overrides["center_out_hold_s"] = args.hold_s
-    return load_protocol(args.protocol, **overrides)
+    return load_protocol(args.protocol, **protocol_overrides(**{name: getattr(args, name)
+                                                                 for name in PROTOCOL_OPTIONS}))
 
 
 def _cmd_calibrate(args) -> int:
@@ -217,7 +211,6 @@ def _typed_options(command: str, argv: list[str]) -> dict:
 
 def _agrees_with_spec(spec, dest: str, value) -> tuple[bool, str]:
     """Whether the option ``dest`` given as ``value`` says what ``spec`` holds; and what it holds."""
-    from .api import PROTOCOL_OPTIONS
     from .core.plant_parameters import parse_assignments
     from .linear.gain import parse_gain
 

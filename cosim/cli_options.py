@@ -7,6 +7,16 @@ from __future__ import annotations
 import argparse
 import sys
 
+PROTOCOL_OPTIONS = {"train_targets": "training_targets", "presentation_s": "training_presentation_s",
+                    "center_out_reps": "center_out_repetitions", "hold_s": "center_out_hold_s"}
+"""The protocol overrides of :func:`add_plant_protocol_options` (and of ``cosim.run``'s keyword
+arguments of the same names): option -> ``Protocol`` field."""
+
+
+def protocol_overrides(**options) -> dict:
+    """The ``Protocol`` fields set by the :data:`PROTOCOL_OPTIONS` among ``options`` that are not None."""
+    return {PROTOCOL_OPTIONS[name]: value for name, value in options.items() if value is not None}
+
 
 def count(text: str) -> int:
     """An integer >= 0 (argparse type; the message names the option through argparse)."""

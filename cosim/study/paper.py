@@ -30,12 +30,12 @@ from dataclasses import asdict, dataclass, field
 from functools import cached_property
 from pathlib import Path
 
-from ..cli_options import add_plant_protocol_options, at_least_one, count
+from ..cli_options import PROTOCOL_OPTIONS, add_plant_protocol_options, at_least_one, count, protocol_overrides
 from ..core.jsonsafe import nested_get
 from ..core.protocols import DEFAULT_STAGES, MASS_STAGES, PAPER_STAGES, Protocol
 from ..core.trial_spec import TrialSpec
 from .configs import CONFIG_NUMBERS, config_number, config_source, study_config  # noqa: F401 - part of this module's API
-from .sweep import Task, TaskRun, ensure_plant, parse_seeds, run_tasks, seed_table, trial_dir
+from .sweep import Task, TaskRun, ensure_plant, gain_label, parse_seeds, run_tasks, seed_table, trial_dir
 
 DEFAULT_OUT = Path("results") / "paper"
 VARIANTS = ("text", "as-run")
@@ -227,10 +227,7 @@ def applicable_ablations(config) -> tuple[str, ...]:
 
 def _gain_label(plan: PaperPlan) -> str:
     """The trial folders' gain suffix (``cosim.study.sweep.trial_dir``): "1", "auto" or the multiplier."""
-    from ..linear.gain import parse_gain
-
-    gain = parse_gain(plan.gain)
-    return gain if gain == "auto" else f"{gain:g}"
+    return gain_label(plan.gain)
 
 
 def _plan_gains(plan: PaperPlan, plant, port_map, progress: bool = True) -> dict:
@@ -813,13 +810,9 @@ def plan_from_args(args) -> PaperPlan:
         raise ValueError("--configs names no configuration")
     configs = with_variant(configs, getattr(args, "variant", "text"))
     overrides = dict(SHORT_PROTOCOL) if args.short else {}
-    for option, name in (("train_targets", "training_targets"),
-                         ("presentation_s", "training_presentation_s"),
-                         ("center_out_reps", "center_out_repetitions"),
-                         ("hold_s", "center_out_hold_s"), ("drift_reps", "drift_repetitions")):
-        value = getattr(args, option)
-        if value is not None:
-            overrides[name] = value
+    overrides.update(protocol_overrides(**{name: getattr(args, name) for name in PROTOCOL_OPTIONS}))
+    if args.drift_reps is not None:
+        overrides["drift_repetitions"] = args.drift_reps
     if "center_out_hold_s" in overrides and "drift_hold_s" not in overrides:
         overrides["drift_hold_s"] = overrides["center_out_hold_s"]
     from ..core.plant_parameters import parse_assignments

@@ -92,6 +92,15 @@ def write_done(path, result: dict) -> Path:
     return path
 
 
+def gain_label(gain) -> str:
+    """The gain part of a trial folder's name (:func:`trial_dir`): "auto", or the multiplier as
+    ``%g`` ("1" for the configuration's own slopes); ``gain`` as ``--gain`` takes it."""
+    from ..linear.gain import parse_gain
+
+    gain = parse_gain(gain)
+    return gain if gain == "auto" else f"{gain:g}"
+
+
 def trial_dir(out_dir: Path, config: str, seed: int, ablate=(), gain="1") -> Path:
     """``OUT/<config>[_no-<ablation>...][_gain-<K|auto>]_seed<N>``: trials at another gain than
     the configuration's own slopes get folders of their own, so a resumed sweep never mixes them."""
@@ -440,7 +449,7 @@ def _run_sweep(configs, seeds, out_dir: Path, *, spec: TrialSpec, scheduler, wor
     for name in names:
         chosen = trial.replace(config=config_source(name), gain=gain, gain_choice=None) if gain != "auto" else None
         for seed in seeds:
-            folder = trial_dir(out_dir, name, seed, spec.ablate, "auto" if gain == "auto" else f"{gain:g}")
+            folder = trial_dir(out_dir, name, seed, spec.ablate, gain_label(gain))
             if chosen is None and not (folder / DONE_FILE).is_file():
                 picked = choose_gain(config_source(name), plant_path=plant, port_map=port_map, protocol=protocol,
                                      margin_deg=margin_deg, ablate=spec.ablate, report=stderr_report(spec.progress))
