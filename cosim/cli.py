@@ -87,6 +87,9 @@ def _cmd_info(args) -> int:
     print(format_summary(summary))
     if cache["warm"]:
         print(f"compiled kernels: cached in {cache['folder']} (a trial loads them)")
+    elif cache["warm"] is None:
+        print(f"compiled kernels: cache in {cache['folder']}; this numba's cache index is not one cosim can read, "
+              "so whether it is warm is unknown")
     else:
         print(f"compiled kernels: not cached for this machine and these sources in {cache['folder']} "
               f"({len(cache['missing'])} missing); the next trial compiles them first, about {COMPILE_S} s")

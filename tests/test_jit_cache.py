@@ -68,3 +68,14 @@ def test_a_cold_cache_is_said_before_the_first_trial_compiles_and_warm_after(tmp
     second = _cosim(env, "run", *tiny, "--out", str(tmp_path / "second"))
     assert second.returncode == 0 and "compiling" not in second.stderr, second.stderr
 
+
+
+def test_a_numba_whose_cache_cosim_cannot_read_is_unknown_not_an_error(monkeypatch):
+    """jit_cache reads numba's private index layout; where another numba lays it out otherwise, the
+    answer is "unknown" (None), so a trial says nothing and runs instead of failing on it."""
+    def unreadable(dispatcher):
+        raise AttributeError("'FunctionCache' object has no attribute '_cache_file'")
+
+    monkeypatch.setattr(jit_cache, "is_cached", unreadable)
+    assert jit_cache.missing_kernels() is None and jit_cache.is_warm() is None
+    assert jit_cache.cache_report()["warm"] is None

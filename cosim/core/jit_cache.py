@@ -55,22 +55,31 @@ def is_cached(dispatcher) -> bool:
     return any(key[1:] == cache._index_key(key[0], codegen)[1:] for key in index)
 
 
-def missing_kernels() -> list[str]:
-    """The kernels a trial would compile now (empty: the cache is warm)."""
-    return [name for name, dispatcher in cached_kernels().items() if not is_cached(dispatcher)]
+def missing_kernels() -> list[str] | None:
+    """The kernels a trial would compile now (empty: the cache is warm); None where this numba's
+    cache is not laid out as :func:`is_cached` reads it (private numba API, read as numba 0.68 writes it):
+    then nobody can tell, and a trial says nothing rather than fail."""
+    try:
+        return [name for name, dispatcher in cached_kernels().items() if not is_cached(dispatcher)]
+    except (AttributeError, TypeError, ImportError):
+        return None
 
 
-def is_warm() -> bool:
-    """True when a trial loads every kernel from numba's cache instead of compiling it."""
-    return not missing_kernels()
+def is_warm() -> bool | None:
+    """True when a trial loads every kernel from numba's cache instead of compiling it (None:
+    unknown, see :func:`missing_kernels`)."""
+    missing = missing_kernels()
+    return None if missing is None else not missing
 
 
 def cache_report() -> dict:
-    """What ``cosim info`` says of the cache: ``warm``, the ``folder`` and the ``missing`` kernels."""
+    """What ``cosim info`` says of the cache: ``warm`` (None: unknown), the ``folder`` and the
+    ``missing`` kernels."""
     from numba.core import config
 
     from ..paths import use_numba_cache
 
     use_numba_cache()
     missing = missing_kernels()
-    return {"warm": not missing, "folder": str(config.CACHE_DIR), "missing": missing}
+    return {"warm": None if missing is None else not missing, "folder": str(config.CACHE_DIR),
+            "missing": missing}

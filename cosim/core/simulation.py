@@ -229,7 +229,7 @@ def _say_if_compiling() -> None:
     (``cosim.core.jit_cache``): the first trial compiles them before its progress bar moves."""
     from . import jit_cache
 
-    if not jit_cache.is_warm():
+    if jit_cache.is_warm() is False:
         _stderr_line(f"compiling the network kernels (first run only, about {jit_cache.COMPILE_S} s)")
 
 
