@@ -2,9 +2,11 @@
 parameters from the user (`--plant-param`, a port map's [parameters]) and configuration 4 on any plant.
 
 The known answers: the reference plant arm6 seen through a map that scales and offsets its spindle
-afferents (a_map = g a + h) must be calibrated back exactly (s = 1/g, o = -h/g); through a map that
-halves its motor inputs, the motor factor must be about 2 (the probe's response is linear in α to a
-few per cent over 0.3 s).
+afferents (a_map = g a + h) must be calibrated back exactly (s = 1/g, o = -h/g) and its motor
+inputs left alone; through a map that halves its motor inputs, the motor factor must be about 2
+(the probe's response is linear in α to a few per cent over 0.3 s); through a map that makes its
+elbow flexors 1.5 times stronger, the torque balance must take that back (flexor/extensor ratios
+of the effective input scales 1 again, equal α drifting as on the reference).
 """
 from __future__ import annotations
 
@@ -66,6 +68,7 @@ def test_calibration_undoes_a_known_affine_map_of_the_reference_afferents(tmp_pa
         np.testing.assert_allclose(result.afferents[kind]["scale"], 0.5, rtol=1e-12)
         np.testing.assert_allclose(result.afferents[kind]["offset"], -0.05, atol=1e-12)
     assert result.alpha["factor"] == pytest.approx(1.0, rel=1e-12)   # same plant, same inputs
+    np.testing.assert_allclose(result.alpha["balance"]["factors"], 1.0, rtol=1e-12)   # balanced as the reference
     # composed onto the map: the calibrated afferents are the reference's own, bit for bit up to round-off
     calibrated = cal.apply(load_port_map(path, arm6), result)
     for signal in calibrated.afferents[6:]:
@@ -83,6 +86,26 @@ def test_motor_factor_restores_the_reference_authority(tmp_path, arm6):
     np.testing.assert_allclose(ratios[0], 2.0, rtol=0.005)
     np.testing.assert_allclose(ratios, 2.0, rtol=0.1)
     assert result.alpha["factor"] == pytest.approx(2.0, rel=0.005)
+
+
+def test_torque_balance_takes_back_a_known_flexor_bias(tmp_path, arm6):
+    """arm6 through a map whose elbow flexors (0 biceps, 4 brachialis) get 1.5 times the input: equal α
+    then flexes the elbow 4 times faster than on the reference. The balance (6 factors, 2 joints: only
+    the flexor/extensor ratios are determined) must bring the ratios of the effective input scales back
+    to 1 (measured 1.04 and 1.00) and the drift under equal α back to the reference's (measured
+    largest elbow |dq| 0.076 rad against 0.064 on the reference and 0.26 through the biased map)."""
+    bias = [1.5, 1, 1, 1, 1.5, 1]
+    path = arm6_map(tmp_path, alpha_scale=bias)
+    result = cal.calibrate(arm6, path)
+    effective = np.array([s.scale for s in cal.apply(load_port_map(path, arm6), result).inputs])
+    assert effective[0] / effective[3] == pytest.approx(1.0, abs=0.08)      # biarticulars
+    assert effective[4] / effective[5] == pytest.approx(1.0, abs=0.05)      # monoarticular elbow muscles
+    drift = {name: np.abs(cal.equal_alpha_drift(arm6, pm, {}, result.poses)).max(axis=0)
+             for name, pm in (("reference", load_port_map(None, arm6)), ("biased", load_port_map(path, arm6)),
+                              ("calibrated", cal.apply(load_port_map(path, arm6), result)))}
+    assert np.all(drift["biased"][:, 1] > 3 * drift["reference"][:, 1])
+    np.testing.assert_array_less(drift["calibrated"][:, 1], 1.4 * drift["reference"][:, 1])
+    assert any("torque balance" in line for line in cal.report_lines(result))
 
 
 def test_co_contraction_probe_tells_a_plant_without_joint_impedance(arm26):
@@ -112,9 +135,10 @@ def test_calibrated_map_is_complete_and_marks_what_it_was_computed_for(tmp_path,
     for before, after in zip(original.afferents[6:12], parsed.afferents[6:12]):   # Ia
         s = result.afferents["Ia"]["scale"][int(before.name[-1])]
         assert after.scale == pytest.approx(s * before.scale, rel=1e-15)
-    factor = result.alpha["factor"]
-    for before, after in zip(original.inputs, parsed.inputs):
-        assert after.scale == pytest.approx(factor * before.scale, rel=1e-15)
+    factor, balance = result.alpha["factor"], result.alpha["balance"]["factors"]
+    assert np.exp(np.mean(np.log(balance))) == pytest.approx(1.0, rel=1e-9)   # the balance keeps the authority
+    for before, after, b in zip(original.inputs, parsed.inputs, balance):
+        assert after.scale == pytest.approx(factor * b * before.scale, rel=1e-15)
     assert not cal.needs_calibration(arm26, parsed, {})
     assert cal.needs_calibration(arm26, parsed, {"m_fore": 1.2})      # computed for other parameters
     assert cal.needs_calibration(ensure_fmu(variant_fmu_path("arm6_alt")), parsed, {})   # and for another FMU

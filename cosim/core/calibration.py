@@ -16,10 +16,11 @@ reference's:
 composed). The S_P target patterns are read through the same map, so targets and feedback stay
 consistent. The motor inputs get one common factor on their scales (:func:`motor_factor`: the
 geometric mean, over muscles and over the same workspace poses, of how much less this arm moves
-per unit α than arm6), which keeps the map's balance of flexors and extensors. Ib is left as
-the map has it, and the report says how the plant responds to co-contraction (the hand's drift
-under equal α, :data:`DRIFT_S`), the symptom of a plant that lacks joint impedance, which no
-interface term can supply (docs/plant_swap.md).
+per unit α than arm6), then per-muscle factors of geometric mean 1 that balance the joint torques
+of equal α over the workspace (:func:`balance_factors`: co-contraction holds the arm still, as
+it nearly does on arm6). Ib is left as the map has it, and the report says how the plant
+responds to co-contraction (the hand's drift under equal α, :data:`DRIFT_S`), the symptom of a
+plant that lacks joint impedance, which no interface term can supply (docs/plant_swap.md).
 
 The calibrated map (a complete port map with a comment block of what was chosen and why) is
 cached in the user cache under a key of the FMU's bytes, the map's text, the plant parameters,
@@ -51,7 +52,7 @@ from .portmap import (
     port_map_toml,
 )
 
-ALGORITHM_VERSION = 2
+ALGORITHM_VERSION = 3
 """Part of the cache key and of ``[calibration]``: bump it when the same inputs would give another map."""
 
 CALIBRATED_AFFERENTS = ("Ia", "II")
@@ -70,12 +71,29 @@ the loop has to work at all of them. Measured on arm26, seeds 1-10: the center's
 algorithm 1) left spinal 9/10 and synergistic 7/10 with runaways to 17-29 cm; the workspace's
 (1.210) gives 10/10, 2.94 ± 0.34 cm and 7/10, 3.44 ± 0.71 cm (docs/plant_swap.md)."""
 
+BALANCE_ALPHAS = (0.3, 0.6)
+BALANCE_S = 1.0
+BALANCE_ITERATIONS = 3
+BALANCE_STEP = 0.1
+BALANCE_RIDGE = 0.1
+"""The torque balance of equal α (:func:`balance_factors`): every muscle at the same brain α
+(each of BALANCE_ALPHAS, the tonic co-contraction of the learning configurations: spinal 0.3-0.5,
+mixed 0.6-0.7 on arm26) for BALANCE_S from rest at each workspace pose; per-muscle factors b_i with
+geometric mean 1 are chosen so that the joints stay where they are. Gauss-Newton on log b, a
+finite-difference Jacobian of step BALANCE_STEP, a ridge of BALANCE_RIDGE times the mean squared
+singular value that picks the smallest change among the many balanced ones (6 muscles, 2 joints).
+Why: on arm26 equal α flexes the elbow at a rate that grows with α (at α 0.65: 0.21 rad in 5 s,
+arm6 0.02), and configuration 5, whose tonic α is highest, ran into the flexion limit within 30 s
+and learned 0/10 (docs/plant_swap.md)."""
+
 DRIFT_ALPHA = 0.3
 DRIFT_S = 5.0
 DRIFT_WARNING = 3.0
 """The co-contraction probe: every muscle at brain α = DRIFT_ALPHA for DRIFT_S from rest at the
-center. Measured: arm6 0.8 cm, arm26 1.7 cm, MotorNet's arm26 (no joint impedance) 6.3 cm; the
-report warns above DRIFT_WARNING times the reference's drift (at least 0.5 cm)."""
+center, through the calibrated map and through it without the torque balance. Measured without
+it: arm6 0.8 cm, arm26 1.7 cm, MotorNet's arm26 (no joint impedance) 6.3 cm; with it 0.2 and 0.7 cm.
+The report warns when the drift without it is above DRIFT_WARNING times the reference's (at least
+0.5 cm): the balance holds the center, but joints without impedance run off once disturbed."""
 
 
 class CalibrationError(PlantError):
@@ -174,6 +192,56 @@ def motor_response(fmu_path, port_map, parameters, center, *, alpha: float = ALP
     return out
 
 
+def equal_alpha_drift(fmu_path, port_map, parameters, poses, *, alphas=BALANCE_ALPHAS,
+                      seconds: float = BALANCE_S) -> np.ndarray:
+    """Δq (rad) of the joints after ``seconds`` with every muscle at the same brain α, from rest at
+    each of ``poses`` (joint angles), for each of ``alphas``: shape (len(poses), len(alphas), 2)."""
+    from .plant import Plant
+
+    out = np.full((len(poses), len(alphas), 2), np.nan)
+    for k, pose in enumerate(poses):
+        for j, alpha in enumerate(alphas):
+            with Plant(fmu_path, port_map, start_pose=pose, parameters=parameters,
+                       instance_name="balance") as plant:
+                q0 = plant.kinematics()["q"].copy()
+                drive = np.full(N_MUSCLES, float(alpha))
+                for _ in range(int(round(seconds / 0.01))):
+                    plant.exchange(drive, 0.01)
+                out[k, j] = plant.kinematics()["q"] - q0
+    return out
+
+
+def balance_factors(fmu_path, port_map: PortMap, parameters, poses) -> dict:
+    """Per-muscle factors b (geometric mean 1) on the motor inputs' scales that make equal α hold
+    the joints still over the workspace (:data:`BALANCE_ALPHAS`). Returns ``factors`` (6),
+    ``drift_before``/``drift_after`` (rad, the (P, A, 2) responses of :func:`equal_alpha_drift`).
+
+    The calibration applies b_plant / b_reference: the reference is not balanced either (arm6's
+    b = 0.96-1.04), and the brain was tuned with its small bias, so a plant is balanced as far as
+    the reference is, and the reference seen through its own map is left as it is."""
+    from .portmap import with_alpha_scale
+
+    def drift(log_b):
+        return equal_alpha_drift(fmu_path, with_alpha_scale(port_map, np.exp(log_b)), parameters, poses).ravel()
+
+    keep_mean = np.eye(N_MUSCLES) - 1.0 / N_MUSCLES      # steps that leave the geometric mean alone
+    log_b = np.zeros(N_MUSCLES)
+    before = current = drift(log_b)
+    for _ in range(BALANCE_ITERATIONS):
+        jacobian = np.stack([(drift(log_b + BALANCE_STEP * e) - current) / BALANCE_STEP
+                             for e in np.eye(N_MUSCLES)], axis=1) @ keep_mean
+        ridge = BALANCE_RIDGE * np.trace(jacobian.T @ jacobian) / N_MUSCLES
+        step = keep_mean @ np.linalg.solve(jacobian.T @ jacobian + ridge * np.eye(N_MUSCLES),
+                                           -jacobian.T @ current - ridge * log_b)
+        trial = drift(log_b + step)
+        if not np.linalg.norm(trial) < np.linalg.norm(current):
+            break                                         # no better: keep the last balanced factors
+        log_b, current = log_b + step, trial
+    shape = (len(poses), len(BALANCE_ALPHAS), 2)
+    return {"factors": np.exp(log_b).tolist(), "alphas": list(BALANCE_ALPHAS), "seconds": BALANCE_S,
+            "drift_before": before.reshape(shape).tolist(), "drift_after": current.reshape(shape).tolist()}
+
+
 def motor_factor(plant_response: np.ndarray, reference_response: np.ndarray) -> tuple[float, np.ndarray]:
     """The factor c on every motor input's scale, and the ratios r_p,i it comes from:
     r_p,i = |R_ref,p,i| / |R_p,i| (how much less muscle i moves this arm per unit α from pose p than
@@ -197,7 +265,7 @@ def calibrate(fmu_path, port_map=None, plant_parameters=None, protocol=None) -> 
     pm = load_port_map(port_map, fmu_path)
     points = workspace_points(protocol)
     poses, plant_rows = _rest_afferents(fmu_path, pm, parameters, points)
-    _ref_poses, ref_rows = _rest_afferents(reference_fmu(), DEFAULT_PORT_MAP, {}, points)
+    ref_poses, ref_rows = _rest_afferents(reference_fmu(), DEFAULT_PORT_MAP, {}, points)
     afferents = {}
     for kind in CALIBRATED_AFFERENTS:
         cols = [AFFERENT_NAMES.index(f"{kind}_{i}") for i in range(N_MUSCLES)]
@@ -230,10 +298,18 @@ def calibrate(fmu_path, port_map=None, plant_parameters=None, protocol=None) -> 
         calibration.alpha = {"factor": factor, "ratios": ratios.tolist(),
                              "plant_response": plant_response.tolist(),
                              "reference_response": reference_response.tolist()}
+        balance = balance_factors(fmu_path, apply(pm, calibration), parameters, poses)
+        reference = balance_factors(reference_fmu(), load_port_map(DEFAULT_PORT_MAP, reference_fmu()), {}, ref_poses)
+        calibration.alpha["balance"] = {
+            **balance, "plant_factors": balance["factors"], "reference_factors": reference["factors"],
+            "factors": (np.asarray(balance["factors"]) / np.asarray(reference["factors"])).tolist()}
     calibrated = apply(pm, calibration)
+    unbalanced = apply(pm, Calibration(**{**calibration.__dict__, "alpha": {
+        k: v for k, v in calibration.alpha.items() if k != "balance"}}))
     calibration.drift = {
         "alpha": DRIFT_ALPHA, "seconds": DRIFT_S,
         "plant_m": hand_drift(fmu_path, calibrated, parameters, protocol.center),
+        "unbalanced_m": hand_drift(fmu_path, unbalanced, parameters, protocol.center),
         "reference_m": hand_drift(reference_fmu(), DEFAULT_PORT_MAP, {}, protocol.center)}
     calibration.seconds = time.perf_counter() - started
     return calibration
@@ -253,7 +329,8 @@ def apply(port_map: PortMap, calibration: Calibration) -> PortMap:
     if calibration.alpha:
         from .portmap import with_alpha_scale
 
-        inputs = with_alpha_scale(port_map, [calibration.alpha["factor"]] * N_MUSCLES).inputs
+        balance = calibration.alpha.get("balance", {}).get("factors", [1.0] * N_MUSCLES)
+        inputs = with_alpha_scale(port_map, calibration.alpha["factor"] * np.asarray(balance)).inputs
     return PortMap(**{**port_map.__dict__, "afferents": tuple(afferents), "inputs": inputs})
 
 
@@ -286,16 +363,26 @@ def report_lines(calibration: Calibration) -> list[str]:
                   f"  ratio reference / plant, geometric mean over the workspace, per muscle: "
                   f"{_fmt(np.exp(np.log(ratios).mean(0)))}",
                   f"  the same, per workspace position (muscles pooled): {_fmt(np.exp(np.log(ratios).mean(1)))}",
-                  f"  factor on every input scale (geometric mean over muscles and workspace, keeping the map's "
-                  f"flexor/extensor balance): {a['factor']:.4f}"]
+                  f"  factor on every input scale (geometric mean over muscles and workspace): {a['factor']:.4f}"]
+        if "balance" in a:
+            b = a["balance"]
+            before, after = (np.abs(np.asarray(b[k])).max(axis=0) for k in ("drift_before", "drift_after"))
+            levels = ", ".join(f"{x:g}" for x in b["alphas"])
+            lines += [f"torque balance: every muscle at the same alpha ({levels}) for {b['seconds']:g} s from rest at "
+                      "each workspace position; per-muscle factors (geometric mean 1) that hold the joints still:",
+                      f"  plant b = {_fmt(b['plant_factors'])}; reference b = {_fmt(b['reference_factors'])}",
+                      f"  balance factors b_plant / b_reference on the input scales = {_fmt(b['factors'])}",
+                      "  largest |dq| (rad) over the workspace, shoulder and elbow, per alpha, plant with b_plant: "
+                      f"before {'; '.join(_fmt(r, 3) for r in before)} -> after {'; '.join(_fmt(r, 3) for r in after)}"]
     else:
         lines.append("motor inputs: as the map has them (the map gives no joint angles to measure the response)")
     drift = calibration.drift
     if drift:
         lines.append(f"co-contraction probe (every muscle at alpha {drift['alpha']} for {drift['seconds']:g} s from "
-                     f"rest at the center): the hand moves {100 * drift['plant_m']:.1f} cm "
+                     f"rest at the center): the hand moves {100 * drift['plant_m']:.1f} cm, "
+                     f"{100 * drift['unbalanced_m']:.1f} cm without the torque balance "
                      f"(reference {100 * drift['reference_m']:.1f} cm)")
-        if drift["plant_m"] > DRIFT_WARNING * max(drift["reference_m"], 0.005):
+        if drift["unbalanced_m"] > DRIFT_WARNING * max(drift["reference_m"], 0.005):
             lines.append("  warning: the plant drifts under co-contraction much faster than the reference: it "
                          "likely lacks joint impedance, which no interface term supplies (docs/plant_swap.md)")
     lines.append(f"calibrated in {calibration.seconds:.1f} s")
