@@ -304,8 +304,7 @@ def calibrate(fmu_path, port_map=None, plant_parameters=None, protocol=None) -> 
             **balance, "plant_factors": balance["factors"], "reference_factors": reference["factors"],
             "factors": (np.asarray(balance["factors"]) / np.asarray(reference["factors"])).tolist()}
     calibrated = apply(pm, calibration)
-    unbalanced = apply(pm, Calibration(**{**calibration.__dict__, "alpha": {
-        k: v for k, v in calibration.alpha.items() if k != "balance"}}))
+    unbalanced = apply(pm, calibration, balance=False)
     calibration.drift = {
         "alpha": DRIFT_ALPHA, "seconds": DRIFT_S,
         "plant_m": hand_drift(fmu_path, calibrated, parameters, protocol.center),
@@ -315,8 +314,9 @@ def calibrate(fmu_path, port_map=None, plant_parameters=None, protocol=None) -> 
     return calibration
 
 
-def apply(port_map: PortMap, calibration: Calibration) -> PortMap:
-    """``port_map`` with the calibration's afferent maps composed onto its own scales and offsets."""
+def apply(port_map: PortMap, calibration: Calibration, *, balance: bool = True) -> PortMap:
+    """``port_map`` with the calibration's afferent maps composed onto its own scales and offsets,
+    and its motor factor (and, unless ``balance`` is False, its torque balance) onto the inputs'."""
     afferents = []
     for signal in port_map.afferents:
         kind, _, index = signal.name.partition("_")
@@ -329,8 +329,10 @@ def apply(port_map: PortMap, calibration: Calibration) -> PortMap:
     if calibration.alpha:
         from .portmap import with_alpha_scale
 
-        balance = calibration.alpha.get("balance", {}).get("factors", [1.0] * N_MUSCLES)
-        inputs = with_alpha_scale(port_map, calibration.alpha["factor"] * np.asarray(balance)).inputs
+        factors = np.full(N_MUSCLES, calibration.alpha["factor"])
+        if balance and "balance" in calibration.alpha:
+            factors = factors * np.asarray(calibration.alpha["balance"]["factors"])
+        inputs = with_alpha_scale(port_map, factors).inputs
     return PortMap(**{**port_map.__dict__, "afferents": tuple(afferents), "inputs": inputs})
 
 
