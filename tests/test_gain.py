@@ -165,3 +165,30 @@ def test_a_resume_matches_the_gain_choice_not_its_cache_hit(choice):
     assert gain_identity(first) == gain_identity(again)
     other = {**first, "multiplier": 0.5 * first["multiplier"]}
     assert gain_identity(other) != gain_identity(first)
+
+
+def test_configuration_4_alpha_scale_reaches_the_loop_once(monkeypatch):
+    """choose_gain hands the caller's map on; new_loop and the trials compose configuration 4's
+    ``[motor] alpha_scale`` onto it, so the plant sees each factor once (it used to be squared)."""
+    from brain import load_config
+    from cosim.core.portmap import config_port_map, load_port_map
+    from plant_fmu.build import ensure_fmu
+
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def capture(config, *, port_map=None, **kwargs):
+        seen["port_map"] = port_map
+        raise Stop
+
+    monkeypatch.setattr(gain, "linear_gain", capture)
+    with pytest.raises(Stop):
+        gain.choose_gain("synergistic", use_cache=False)
+    arm6 = ensure_fmu()
+    cfg = load_config("synergistic")
+    reached = config_port_map(cfg, seen["port_map"], arm6)      # what new_loop builds from it
+    base = load_port_map(None, arm6)
+    factors = cfg.values["motor"]["alpha_scale"]
+    assert [s.scale for s in reached.inputs] == [b.scale * f for b, f in zip(base.inputs, factors)]

@@ -86,8 +86,9 @@ seeds) to be preferred: the paper kept the gain "close to the onset", and two se
 by a few tenths of a centimetre from one multiplier to the next without a trend (spinal on arm6:
 3.56, 3.49, 3.48 cm at k = 1, 0.8, 0.64)."""
 
-ALGORITHM_VERSION = 4
-"""Part of the cache key: bump it when the choice would change for the same inputs."""
+ALGORITHM_VERSION = 5
+"""Part of the cache key: bump it when the choice would change for the same inputs (5: configuration
+4's ``[motor] alpha_scale`` is composed onto the map once, not twice)."""
 
 
 class GainError(ValueError):
@@ -132,10 +133,12 @@ def cache_key(cfg, fmu_path, port_map_source: str, plant_parameters: dict, proto
               margin_deg: float, ablate=()) -> str:
     """SHA-256 of everything the choice depends on: FMU bytes, configuration text, port map text,
     plant parameters, protocol text and fields, target margin, ablations, algorithm version."""
+    from ..core.trial_spec import protocol_fields
+
     parts = {
         "fmu": file_sha256(fmu_path), "config": cfg.source_text, "port_map": port_map_source,
         "plant_parameters": plant_parameters, "protocol": protocol.source,
-        "protocol_fields": {k: v for k, v in dataclasses.asdict(protocol).items() if k != "source"},
+        "protocol_fields": protocol_fields(protocol),
         "margin_deg": float(margin_deg), "ablate": sorted(ablate),
         "seeds": list(CALIBRATION_SEEDS), "version": ALGORITHM_VERSION,
     }
@@ -153,7 +156,6 @@ def choose_gain(config="spinal", *, plant_path=None, port_map=None, protocol=Non
     from brain import load_config
 
     from ..core.plant import Plant
-    from ..core.portmap import config_port_map
     from ..core.protocols import load_protocol
     from ..core.trial_setup import loop_config
     from .operating import OperatingPointError
@@ -165,7 +167,7 @@ def choose_gain(config="spinal", *, plant_path=None, port_map=None, protocol=Non
     protocol = protocol or load_protocol()
     cfg = loop_config(load_config(config))
     parameters = dict(cfg.values.get("plant", {}))
-    port_map = config_port_map(cfg, port_map, plant_path)
+    # the map as the caller gives it: new_loop and the trials compose [motor] alpha_scale onto it themselves
     probe = Plant(plant_path, port_map, parameters=parameters)
     fmu_path, port_source = probe.fmu_path, probe.port_map.source
     probe.close()
