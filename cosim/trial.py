@@ -88,7 +88,9 @@ class TrialFigures(TrialOutputs):
 
             self.drawing.submit(run, out_dir, [name for name in FIGURES if name not in self.drawn_early])
 
-    def finish(self, trial: FinishedTrial) -> dict:
+    def finish(self, trial: FinishedTrial) -> dict | None:
+        if self.drawing is None and not self.spec.analyse and not self.spec.animate:
+            return None
         added = {}
         if self.drawing is not None:
             added["figures"] = sorted(str(p) for paths in self.drawing.result() for p in paths)

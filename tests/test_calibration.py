@@ -256,3 +256,17 @@ def test_motor_table_of_a_configuration_is_validated(tmp_path):
                          ("[motor]\ngain = 1\n", "motor.gain")):
         with pytest.raises(ConfigError, match=match):
             parse_config(text + "\n" + table, tmp_path / "c.toml")
+
+
+def test_a_quiet_run_does_not_hide_the_calibration_line_from_a_later_one(arm26, monkeypatch):
+    """The calibration's one line is said once per process and map, but only once it was said."""
+    from cosim.core import trial_setup
+
+    monkeypatch.setattr(trial_setup, "_REPORTED_MAPS", set())
+    protocol = load_protocol()
+    lines = []
+    trial_setup.plant_port_map(arm26, None, {}, protocol, report=None)
+    trial_setup.plant_port_map(arm26, None, {}, protocol, report=lines.append)
+    assert len(lines) == 1 and "read from the cache" in lines[0]
+    trial_setup.plant_port_map(arm26, None, {}, protocol, report=lines.append)
+    assert len(lines) == 1

@@ -156,58 +156,56 @@ def _rest_afferents(fmu_path, port_map, parameters, points):
     return poses, rows
 
 
-def hand_drift(fmu_path, port_map, parameters, center, *, alpha: float = DRIFT_ALPHA,
-               seconds: float = DRIFT_S) -> float:
-    """How far (m) the hand moves in ``seconds`` from rest at ``center`` with every muscle at
-    brain α = ``alpha`` (see :data:`DRIFT_S`)."""
-    from .plant import Plant
-
-    with Plant(fmu_path, port_map, parameters=parameters, instance_name="drift") as probe:
-        pose = probe.inverse_kinematics(*center)
-    with Plant(fmu_path, port_map, start_pose=pose, parameters=parameters, instance_name="drift") as plant:
-        x0 = plant.kinematics()["hand"].copy()      # NaN where the map gives no hand position
-        alpha_in = np.full(N_MUSCLES, float(alpha))
-        for _ in range(int(round(seconds / 0.01))):
-            plant.exchange(alpha_in, 0.01)
-        return float(np.linalg.norm(plant.kinematics()["hand"] - x0))
-
-
-def motor_response(fmu_path, port_map, parameters, center, *, alpha: float = ALPHA_PROBE,
-                   seconds: float = ALPHA_PROBE_S) -> np.ndarray:
-    """Δq (rad) of the joints after ``seconds`` of each muscle alone at brain α = ``alpha`` from
-    rest at ``center``, per unit α, (6, 2) (NaN where the map gives no joint angles)."""
+def _pose(fmu_path, port_map, parameters, hand_xy) -> tuple:
+    """The plant's joint angles with the hand at ``hand_xy`` (its own inverse kinematics)."""
     from .plant import Plant
 
     with Plant(fmu_path, port_map, parameters=parameters, instance_name="probe") as probe:
-        pose = probe.inverse_kinematics(*center)
+        return probe.inverse_kinematics(*hand_xy)
+
+
+def _held(fmu_path, port_map, parameters, pose, drive, seconds: float) -> tuple[dict, dict]:
+    """The plant's kinematics (``Plant.kinematics``) at rest at ``pose`` and after ``seconds`` of
+    the brain's α held at ``drive`` (6), exchanged every 10 ms: the one probe every measurement
+    of this module runs."""
+    from .plant import Plant
+
+    with Plant(fmu_path, port_map, start_pose=pose, parameters=parameters, instance_name="probe") as plant:
+        before = {k: v.copy() for k, v in plant.kinematics().items()}
+        drive = np.asarray(drive, dtype=float)
+        for _ in range(int(round(seconds / 0.01))):
+            plant.exchange(drive, 0.01)
+        return before, {k: v.copy() for k, v in plant.kinematics().items()}
+
+
+def hand_drift(fmu_path, port_map, parameters, center, *, alpha: float = DRIFT_ALPHA,
+               seconds: float = DRIFT_S) -> float:
+    """How far (m) the hand moves in ``seconds`` from rest at ``center`` with every muscle at
+    brain α = ``alpha`` (see :data:`DRIFT_S`; NaN where the map gives no hand position)."""
+    pose = _pose(fmu_path, port_map, parameters, center)
+    before, after = _held(fmu_path, port_map, parameters, pose, np.full(N_MUSCLES, float(alpha)), seconds)
+    return float(np.linalg.norm(after["hand"] - before["hand"]))
+
+
+def motor_response(fmu_path, port_map, parameters, pose, *, alpha: float = ALPHA_PROBE,
+                   seconds: float = ALPHA_PROBE_S) -> np.ndarray:
+    """Δq (rad) of the joints after ``seconds`` of each muscle alone at brain α = ``alpha`` from
+    rest at ``pose`` (joint angles), per unit α, (6, 2) (NaN where the map gives no joint angles)."""
     out = np.full((N_MUSCLES, 2), np.nan)
     for i in range(N_MUSCLES):
-        drive = np.zeros(N_MUSCLES)
-        drive[i] = alpha
-        with Plant(fmu_path, port_map, start_pose=pose, parameters=parameters, instance_name="probe") as plant:
-            q0 = plant.kinematics()["q"].copy()
-            for _ in range(int(round(seconds / 0.01))):
-                plant.exchange(drive, 0.01)
-            out[i] = (plant.kinematics()["q"] - q0) / alpha
+        before, after = _held(fmu_path, port_map, parameters, pose, alpha * np.eye(N_MUSCLES)[i], seconds)
+        out[i] = (after["q"] - before["q"]) / alpha
     return out
 
 
-def equal_alpha_drift(fmu_path, port_map, parameters, poses, *, alphas=BALANCE_ALPHAS,
-                      seconds: float = BALANCE_S) -> np.ndarray:
-    """Δq (rad) of the joints after ``seconds`` with every muscle at the same brain α, from rest at
-    each of ``poses`` (joint angles), for each of ``alphas``: shape (len(poses), len(alphas), 2)."""
-    from .plant import Plant
-
-    out = np.full((len(poses), len(alphas), 2), np.nan)
+def equal_alpha_drift(fmu_path, port_map, parameters, poses) -> np.ndarray:
+    """Δq (rad) of the joints after :data:`BALANCE_S` with every muscle at the same brain α, from
+    rest at each of ``poses`` (joint angles), for each of :data:`BALANCE_ALPHAS`: (P, A, 2)."""
+    out = np.full((len(poses), len(BALANCE_ALPHAS), 2), np.nan)
     for k, pose in enumerate(poses):
-        for j, alpha in enumerate(alphas):
-            with Plant(fmu_path, port_map, start_pose=pose, parameters=parameters,
-                       instance_name="balance") as plant:
-                q0 = plant.kinematics()["q"].copy()
-                drive = np.full(N_MUSCLES, float(alpha))
-                for _ in range(int(round(seconds / 0.01))):
-                    plant.exchange(drive, 0.01)
-                out[k, j] = plant.kinematics()["q"] - q0
+        for j, alpha in enumerate(BALANCE_ALPHAS):
+            before, after = _held(fmu_path, port_map, parameters, pose, np.full(N_MUSCLES, float(alpha)), BALANCE_S)
+            out[k, j] = after["q"] - before["q"]
     return out
 
 
@@ -237,7 +235,7 @@ def balance_factors(fmu_path, port_map: PortMap, parameters, poses) -> dict:
         if not np.linalg.norm(trial) < np.linalg.norm(current):
             break                                         # no better: keep the last balanced factors
         log_b, current = log_b + step, trial
-    shape = (len(poses), len(BALANCE_ALPHAS), 2)
+    shape = (len(poses), len(BALANCE_ALPHAS), 2)       # equal_alpha_drift's, raveled for the algebra
     return {"factors": np.exp(log_b).tolist(), "alphas": list(BALANCE_ALPHAS), "seconds": BALANCE_S,
             "drift_before": before.reshape(shape).tolist(), "drift_after": current.reshape(shape).tolist()}
 
@@ -284,9 +282,10 @@ def calibrate(fmu_path, port_map=None, plant_parameters=None, protocol=None) -> 
     calibration = Calibration(fmu=str(fmu_path), port_map_source=pm.source, plant_parameters=parameters,
                               poses=[list(map(float, q)) for q in poses], points=[list(p) for p in points],
                               afferents=afferents)
+    unbalanced = None        # the map with the motor factor and without the torque balance
     if pm.kinematics and {"q_shoulder", "q_elbow"} <= {sig.name for sig in pm.kinematics}:
-        plant_response = np.array([motor_response(fmu_path, pm, parameters, p) for p in points])
-        reference_response = np.array([motor_response(reference_fmu(), DEFAULT_PORT_MAP, {}, p) for p in points])
+        plant_response = np.array([motor_response(fmu_path, pm, parameters, q) for q in poses])
+        reference_response = np.array([motor_response(reference_fmu(), DEFAULT_PORT_MAP, {}, q) for q in ref_poses])
         size = np.linalg.norm(plant_response, axis=-1)
         if not np.all(size > 1e-9):
             k, i = np.unravel_index(int(np.argmin(size)), size.shape)
@@ -298,25 +297,26 @@ def calibrate(fmu_path, port_map=None, plant_parameters=None, protocol=None) -> 
         calibration.alpha = {"factor": factor, "ratios": ratios.tolist(),
                              "plant_response": plant_response.tolist(),
                              "reference_response": reference_response.tolist()}
-        balance = balance_factors(fmu_path, apply(pm, calibration), parameters, poses)
+        unbalanced = apply(pm, calibration)
+        balance = balance_factors(fmu_path, unbalanced, parameters, poses)
         reference = balance_factors(reference_fmu(), load_port_map(DEFAULT_PORT_MAP, reference_fmu()), {}, ref_poses)
         calibration.alpha["balance"] = {
             **balance, "plant_factors": balance["factors"], "reference_factors": reference["factors"],
             "factors": (np.asarray(balance["factors"]) / np.asarray(reference["factors"])).tolist()}
     calibrated = apply(pm, calibration)
-    unbalanced = apply(pm, calibration, balance=False)
+    plant_m = hand_drift(fmu_path, calibrated, parameters, protocol.center)
     calibration.drift = {
-        "alpha": DRIFT_ALPHA, "seconds": DRIFT_S,
-        "plant_m": hand_drift(fmu_path, calibrated, parameters, protocol.center),
-        "unbalanced_m": hand_drift(fmu_path, unbalanced, parameters, protocol.center),
+        "alpha": DRIFT_ALPHA, "seconds": DRIFT_S, "plant_m": plant_m,
+        "unbalanced_m": plant_m if unbalanced is None else hand_drift(fmu_path, unbalanced, parameters,
+                                                                       protocol.center),
         "reference_m": hand_drift(reference_fmu(), DEFAULT_PORT_MAP, {}, protocol.center)}
     calibration.seconds = time.perf_counter() - started
     return calibration
 
 
-def apply(port_map: PortMap, calibration: Calibration, *, balance: bool = True) -> PortMap:
+def apply(port_map: PortMap, calibration: Calibration) -> PortMap:
     """``port_map`` with the calibration's afferent maps composed onto its own scales and offsets,
-    and its motor factor (and, unless ``balance`` is False, its torque balance) onto the inputs'."""
+    and its motor factor and torque balance (once computed) onto the inputs'."""
     afferents = []
     for signal in port_map.afferents:
         kind, _, index = signal.name.partition("_")
@@ -330,7 +330,7 @@ def apply(port_map: PortMap, calibration: Calibration, *, balance: bool = True) 
         from .portmap import with_alpha_scale
 
         factors = np.full(N_MUSCLES, calibration.alpha["factor"])
-        if balance and "balance" in calibration.alpha:
+        if "balance" in calibration.alpha:
             factors = factors * np.asarray(calibration.alpha["balance"]["factors"])
         inputs = with_alpha_scale(port_map, factors).inputs
     return PortMap(**{**port_map.__dict__, "afferents": tuple(afferents), "inputs": inputs})

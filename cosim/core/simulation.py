@@ -31,7 +31,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
 
@@ -114,7 +114,6 @@ class FinishedTrial:
     plant_parameters: dict
     link_lengths: tuple
     spa_to_m: dict                   # stage -> the realised S_PA -> M weights at its end
-    files: list                      # the results files, run.h5 first
     summary: dict
 
 
@@ -143,9 +142,10 @@ class TrialOutputs:
         """The simulation is over: ``run`` holds run.h5's kept (or read-back) columns; the files are
         packed next."""
 
-    def finish(self, trial: FinishedTrial) -> dict:
-        """The summary is written; return what to add to it."""
-        return {}
+    def finish(self, trial: FinishedTrial) -> dict | None:
+        """The summary is written; return what to add to it ({} when only its wall time is to be
+        brought up to date), or None when nothing was done."""
+        return None
 
     def cancel(self) -> None:
         """The trial failed: stop any work still going on."""
@@ -291,6 +291,8 @@ def _set_up(spec: TrialSpec) -> _Setup:
     cfg = loop_config(load_config(spec.config))
     plant_parameters = dict(cfg.values.get("plant", {}))
     protocol = spec.load_protocol()
+    if not spec.keep_run_files:      # packing a full trial's run.h5 costs ~0.9 s; the results are the same
+        protocol = replace(protocol, compression="none")
     port_map = plant_port_map(spec.plant, spec.port_map, spec.plant_parameters, protocol, plant_parameters,
                               calibrate=spec.calibrate, report=_stderr_line if spec.progress else None)
     return _Setup(cfg, protocol, config_port_map(cfg, port_map, spec.plant), plant_parameters)
@@ -549,9 +551,9 @@ def _finish(simulation: _Simulation, runs: dict, outputs: TrialOutputs) -> dict:
     added = outputs.finish(FinishedTrial(
         spec=spec, out_dir=out_dir, protocol=simulation.protocol, fmu_path=simulation.fmu_path,
         port_map=plant.port_map, plant_parameters=simulation.setup.plant_parameters,
-        link_lengths=simulation.link_lengths, spa_to_m=simulation.spa_to_m, files=simulation.files,
+        link_lengths=simulation.link_lengths, spa_to_m=simulation.spa_to_m,
         summary=summary))
-    if added:
+    if added is not None:
         summary.update(added)
         summary["wall_s"] = simulation.wall_s()
         summary["spec"] = summary.pop("spec")       # last, as in a summary without outputs

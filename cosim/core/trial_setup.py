@@ -20,9 +20,6 @@ import numpy as np
 
 from brain.config import with_overrides
 
-from .loop import exchange_hold_compensation
-from .plant import rest_afferents
-
 START_POSE = (0.0, math.pi / 2)
 
 
@@ -56,6 +53,8 @@ def target_pattern(net, plant, target_xy, plant_parameters=None) -> np.ndarray:
     """S_P pattern of one hand target (x, y): ``net.sp_pattern_from_II`` of the II afferents of
     the plant at rest with the hand on the target (see ``target_patterns``)."""
     pose = plant.inverse_kinematics(*target_xy)
+    from .plant import rest_afferents
+
     afferents = rest_afferents(pose, plant.fmu_path, parameters=plant_parameters,
                                port_map=plant.port_map)
     return np.asarray(net.sp_pattern_from_II(afferents[12:18]), dtype=float)
@@ -68,6 +67,8 @@ def loop_config(cfg, block_dt: float | None = None):
     delays (20 ms). Across the 10 ms exchange each signal is also held for one interval, which adds
     h/2 on average; the brain applies the rest (see ``cosim.core.loop``).
     """
+    from .loop import exchange_hold_compensation  # numba: only where a loop is built
+
     h = cfg["timing"]["block"] if block_dt is None else block_dt
     delays = cfg["delays"]
     return with_overrides(cfg, delays__afferent=exchange_hold_compensation(delays["afferent"], h),
@@ -123,7 +124,7 @@ def plant_port_map(plant, port_map, plant_params, protocol, plant_parameters=Non
     if report is not None and lines and calibrated not in _REPORTED_MAPS:
         for line in lines:
             report(line)
-    _REPORTED_MAPS.add(calibrated)
+        _REPORTED_MAPS.add(calibrated)
     return calibrated
 
 

@@ -183,9 +183,9 @@ class TrialSpec:
         if self.gain_choice is not None:
             if not isinstance(self.gain_choice, Mapping):
                 raise SpecError(f"gain_choice: must be a table or null, got {self.gain_choice!r}")
-            from .jsonsafe import json_default
+            from .checkpoint import json_ready
 
-            put("gain_choice", json.loads(json.dumps(dict(self.gain_choice), default=json_default)))
+            put("gain_choice", json_ready(dict(self.gain_choice)))
         if isinstance(self.ablate, str) or not isinstance(self.ablate, (list, tuple, set, frozenset)):
             raise SpecError(f"ablate: must be a list of ablation names, got {self.ablate!r}")
         from brain.spec import ABLATIONS
@@ -211,15 +211,11 @@ class TrialSpec:
         return dict(self.plant_params)
 
     def load_protocol(self):
-        """The protocol this trial runs: the file (default paper.toml) with the overrides; where the
-        results files are not kept, unpacked (``compression = "none"``: packing a full trial's
-        run.h5 costs ~0.9 s and the results are the same either way)."""
+        """The protocol this trial runs: the file (default paper.toml) with the overrides (the trial
+        itself records unpacked where its results files are not kept, ``cosim.core.simulation``)."""
         from .protocols import load_protocol
 
-        overrides = dict(self.protocol_overrides)
-        if not self.keep_run_files:
-            overrides["compression"] = "none"
-        return load_protocol(self.protocol, **overrides)
+        return load_protocol(self.protocol, **dict(self.protocol_overrides))
 
     def resolved_paths(self) -> dict[str, str]:
         """Each file the spec names, as an absolute path: what a name or a default (None) stands for

@@ -66,7 +66,6 @@ SHORT_PROTOCOL = dict(training_targets=2, training_presentation_s=2.0, center_ou
                       center_out_hold_s=1.0, drift_repetitions=1, drift_hold_s=1.0,
                       fields_grid_points=3, fields_duration_s=0.3, fields_bootstrap_iterations=50)
 """``--short``: a protocol of ~40 simulated s per trial for smoke tests and CI (not the paper's)."""
-RUN_FILES = ("run.h5", "drift.h5", "light.h5", "heavy.h5")
 
 
 # --- the paper's numbers ------------------------------------------------------------------------
@@ -225,11 +224,6 @@ def applicable_ablations(config) -> tuple[str, ...]:
     return tuple(a for a in ABLATIONS if a in found or a in ("ia_ib", "agonist_antagonist"))
 
 
-def _gain_label(plan: PaperPlan) -> str:
-    """The trial folders' gain suffix (``cosim.study.sweep.trial_dir``): "1", "auto" or the multiplier."""
-    return gain_label(plan.gain)
-
-
 def _plan_gains(plan: PaperPlan, plant, port_map, progress: bool = True) -> dict:
     """(multiplier, how it was chosen) per configuration: once per configuration, reused by
     its trials, mass-change trials and ablations (so an ablation changes only what it removes)."""
@@ -292,7 +286,7 @@ def plan_tasks(plan: PaperPlan, progress: bool = True) -> list[Task]:
                               report=(lambda line: print(line, file=sys.stderr)) if progress else None)
     port_map = str(port_map) if port_map is not None else None
     gains = _plan_gains(plan, plant, port_map, progress)
-    label = _gain_label(plan)
+    label = gain_label(plan.gain)
 
     def spec(config, seed, stages, ablate, analyse, figures):
         multiplier, choice = gains[config]
@@ -424,7 +418,7 @@ def collect(plan: PaperPlan) -> dict:
     'fields': {config: analysis}, 'ablations': {(config, ablation): [task...]}}; a trial is
     {'seed', 'task', 'analysis', 'folder'}."""
     dirs = _folders(plan)
-    label = _gain_label(plan)
+    label = gain_label(plan.gain)
 
     def trial(folder: Path, seed: int):
         task = _read_json(folder / "task.json")
@@ -602,7 +596,7 @@ def write_report(plan: PaperPlan, outcome: TaskRun, *, wall_s: float, field_erro
 
     lines += ["", "## 7. Figures", ""]
     for config in plan.configs:
-        first = trial_dir(_folders(plan)["trials"], config, plan.seeds[0], gain=_gain_label(plan))
+        first = trial_dir(_folders(plan)["trials"], config, plan.seeds[0], gain=gain_label(plan.gain))
         for name, what in (("fig2_training.png", "Fig. 2 training"),
                            ("fig3_center_out.png", "Fig. 3 center-out"),
                            ("fig4_reach_profiles.png", "Fig. 4 reach profiles")):

@@ -12,10 +12,10 @@ import contextlib
 with contextlib.suppress(Exception):
     import distributed  # noqa: F401  (the worker process's own modules)
 
-    from brain import kernel
+    from brain import kernel, network  # noqa: F401  (the network a trial builds)
 
     from .. import trial  # noqa: F401  (a trial: brain, plant, loop, run file, summary)
-    from ..core import metrics, record, simulation  # noqa: F401
+    from ..core import calibration, metrics, record, simulation  # noqa: F401
     from . import sweep  # noqa: F401  (the tasks' functions)
 
     kernel.exp(0.0)   # the first call of a compiled function sets up numba's CPU target
