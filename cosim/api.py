@@ -59,7 +59,7 @@ def trial_spec(config: str = "spinal", seed: int = 1, *, plant=None, port_map=No
 
 
 def run(config: str = "spinal", seed: int = 1, *, out=None, plant=None, port_map=None,
-        plant_params: dict | None = None, gain: float | str = 1.0, gain_margin_target: float | None = None,
+        plant_params: dict | None = None, gain: float | str | None = None, gain_margin_target: float | None = None,
         protocol=None, train_targets: int | None = None, presentation_s: float | None = None,
         center_out_reps: int | None = None, hold_s: float | None = None, ablate: tuple[str, ...] | list[str] = (),
         figures: bool = True, animate: bool = False, progress: bool = False, calibrate: bool = True,
@@ -72,8 +72,9 @@ def run(config: str = "spinal", seed: int = 1, *, out=None, plant=None, port_map
     folder (default ``results/<config>_seed<seed>``; one that holds a run is refused unless
     ``overwrite`` or ``resume``). ``plant``, ``port_map``, ``plant_params``: another plant FMU, its
     port map and FMU parameters (docs/plant_swap.md); ``gain``: the slope multiplier k of M and
-    S_A, or ``"auto"`` (chosen from the loop's margins, docs/gain.md; ``gain_margin_target`` in
-    degrees); ``protocol`` and the four protocol options: the protocol file and what to change in
+    S_A, or ``"auto"`` (chosen from the loop's margins and calibration trials, docs/gain.md;
+    ``gain_margin_target`` in degrees; default None: 1 on arm6 or with ``calibrate`` false, "auto"
+    on any other plant); ``protocol`` and the four protocol options: the protocol file and what to change in
     it; ``ablate``: elements of the model to remove; ``figures``: Figs. 2-4; ``animate``: two clips;
     ``progress``: a progress bar on stderr; ``calibrate``: the calibrated interface of a plant
     other than arm6; ``plant_timeout``: the bound on one call of a supervised plant (s).
@@ -94,16 +95,19 @@ def run(config: str = "spinal", seed: int = 1, *, out=None, plant=None, port_map
     return run_spec(with_gain(spec, gain, gain_margin_target), out=out, overwrite=overwrite, resume=resume)
 
 
-def with_gain(spec: TrialSpec, gain: float | str = 1.0, margin_deg: float | None = None) -> TrialSpec:
+def with_gain(spec: TrialSpec, gain: float | str | None = None, margin_deg: float | None = None) -> TrialSpec:
     """``spec`` at the slope multiplier ``gain``: a number as it is, or ``"auto"``, chosen for the
     spec's configuration, plant and port map (``cosim.linear.gain.choose_gain``: the loop's
-    margins and calibration trials, cached; ``spec.gain_choice`` records how). A number on a plant
-    other than the default is checked first: one line on stderr where the loop is predicted to
-    oscillate (``fixed_gain_warning``). Both simulate the plant, supervised like a trial."""
-    from .linear.gain import parse_gain
+    margins and calibration trials, cached; ``spec.gain_choice`` records how); None: the default
+    for the spec's plant (``resolve_gain``). A number on a plant other than the default is checked
+    first: one line on stderr where the loop is predicted to oscillate (``fixed_gain_warning``).
+    Both simulate the plant, supervised like a trial."""
+    from .linear.gain import parse_gain, resolve_gain
 
-    gain = parse_gain(gain)
-    if gain != "auto" and spec.plant is None:
+    gain = parse_gain(gain) if gain is not None else None
+    if gain is None and spec.plant is None:
+        gain = 1.0
+    if gain is not None and gain != "auto" and spec.plant is None:
         return spec.replace(gain=gain, gain_choice=None)
     from brain import load_config
 
@@ -116,6 +120,7 @@ def with_gain(spec: TrialSpec, gain: float | str = 1.0, margin_deg: float | None
     port_map = plant_port_map(spec.plant, spec.port_map, spec.plant_parameters, protocol, parameters,
                               calibrate=spec.calibrate, report=_say if spec.progress else None)
     watched = {"fmu": spec.plant, "timeout": spec.plant_timeout}
+    gain = resolve_gain(gain, spec.plant, spec.calibrate)
     if gain == "auto":
         choice = supervised(lambda: choose_gain(spec.config, plant_path=spec.plant, port_map=port_map,
                                                 protocol=protocol, margin_deg=margin_deg, ablate=spec.ablate,
@@ -322,7 +327,7 @@ class Sweep:
 
 
 def sweep(configs: list[str] | str, seeds: list[int] | str, *, out, plant=None, port_map=None,
-          plant_params: dict | None = None, gain: float | str = 1.0, gain_margin_target: float | None = None,
+          plant_params: dict | None = None, gain: float | str | None = None, gain_margin_target: float | None = None,
           protocol=None, train_targets: int | None = None, presentation_s: float | None = None,
           center_out_reps: int | None = None, hold_s: float | None = None, ablate: tuple[str, ...] | list[str] = (),
           figures: bool = True, keep_run_files: bool = True, progress: bool = False, calibrate: bool = True,
@@ -338,6 +343,7 @@ def sweep(configs: list[str] | str, seeds: list[int] | str, *, out, plant=None, 
     ...                 presentation_s=5, center_out_reps=1)                 # doctest: +SKIP
     >>> s.table()[["seed", "center_out_error_cm"]]                           # doctest: +SKIP
     """
+    from .linear.gain import resolve_gain
     from .study.sweep import gain_label, parse_seeds, run_sweep, trial_dir
 
     configs = [c.strip() for c in configs.split(",")] if isinstance(configs, str) else list(configs)
@@ -346,6 +352,7 @@ def sweep(configs: list[str] | str, seeds: list[int] | str, *, out, plant=None, 
                       train_targets=train_targets, presentation_s=presentation_s, center_out_reps=center_out_reps,
                       hold_s=hold_s, ablate=ablate, figures=figures, progress=progress, calibrate=calibrate,
                       plant_timeout=plant_timeout, keep_run_files=keep_run_files)
+    gain = resolve_gain(gain, base.plant, base.calibrate)      # the folders' names say it
     summaries = run_sweep(configs, seeds, out, spec=base, scheduler=scheduler,
                           workers=2 if workers is None else workers, gain=gain, margin_deg=gain_margin_target)
     label = gain_label(gain)

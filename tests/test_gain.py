@@ -192,3 +192,64 @@ def test_configuration_4_alpha_scale_reaches_the_loop_once(monkeypatch):
     base = load_port_map(None, arm6)
     factors = cfg.values["motor"]["alpha_scale"]
     assert [s.scale for s in reached.inputs] == [b.scale * f for b, f in zip(base.inputs, factors)]
+
+
+def _scripted_choice(monkeypatch, tmp_path, margin_at_1, outcomes):
+    """choose_gain with the margins step and the calibration trials replaced by a script:
+    ``outcomes`` maps a multiplier (rounded to 4 digits) to (still, learned, error_cm)."""
+    monkeypatch.setenv("COSIM_CACHE_DIR", str(tmp_path))
+    k0 = 1.0 if margin_at_1 >= gain.DEFAULT_MARGIN_DEG else 0.75
+    monkeypatch.setattr(gain, "linear_gain", lambda *a, **k: {
+        "multiplier": k0, "disk_phase_margin_deg": margin_at_1, "operating_point": None})
+    asked = []
+
+    def trials(config, k, **kwargs):
+        asked.append(round(k, 4))
+        still, learned, error = outcomes[round(k, 4)]
+        return {"multiplier": k, "passed": still and learned, "still": still, "error_cm": error,
+                "seeds": []}
+
+    monkeypatch.setattr(gain, "calibration_trials", trials)
+    return gain.choose_gain("cortical", use_cache=False), asked
+
+
+def test_headroom_raises_the_gain_while_the_trained_loop_holds_still_and_reaches_better(monkeypatch, tmp_path):
+    """arm26's cortical network: 48° of disk margin at k = 1, seed 1001 never learns; 1.25
+    holds still and reaches 0.4 cm better, 1.5625 circles its targets: 1.25 is kept."""
+    choice, asked = _scripted_choice(monkeypatch, tmp_path, 48.0, {
+        1.0: (True, False, 3.28), 1.25: (True, False, 2.86), 1.5625: (False, False, 3.91)})
+    assert asked == [1.0, 1.25, 1.5625]
+    assert choice.multiplier == pytest.approx(1.25) and not choice.confirmed
+
+
+def test_no_rise_without_a_clear_gain_then_the_usual_descent(monkeypatch, tmp_path):
+    """1.25 oscillates: the search goes down from 1 as before and keeps 1 (0.8 is no better)."""
+    choice, asked = _scripted_choice(monkeypatch, tmp_path, 71.0, {
+        1.0: (True, True, 2.74), 1.25: (False, True, 4.94), 0.8: (True, True, 2.9)})
+    assert asked == [1.0, 1.25, 0.8]
+    assert choice.multiplier == pytest.approx(1.0) and choice.confirmed
+    # a rise that holds still but reaches no better by IMPROVEMENT_CM is not taken either
+    choice, asked = _scripted_choice(monkeypatch, tmp_path, 71.0, {
+        1.0: (True, True, 2.74), 1.25: (True, True, 2.74 - 0.5 * gain.IMPROVEMENT_CM), 0.8: (True, True, 2.9)})
+    assert asked == [1.0, 1.25, 0.8] and choice.multiplier == pytest.approx(1.0)
+
+
+def test_no_rise_where_the_margins_cap_the_gain(monkeypatch, tmp_path):
+    """Below the margin target at k = 1 the margins' choice (< 1) is the ceiling."""
+    choice, asked = _scripted_choice(monkeypatch, tmp_path, 4.0, {
+        0.75: (True, True, 3.0), 0.6: (True, True, 3.1)})
+    assert asked == [0.75, 0.6] and choice.multiplier == pytest.approx(0.75)
+
+
+def test_the_default_gain_is_1_on_arm6_and_auto_on_another_calibrated_plant():
+    from pathlib import Path
+
+    from plant_fmu.build import ensure_fmu
+
+    arm6, arm26 = ensure_fmu(), ensure_fmu(Path(__file__).resolve().parents[1] / "models" / "arm26.fmu")
+    assert gain.resolve_gain(None) == 1.0 and gain.resolve_gain(None, arm6) == 1.0
+    assert gain.resolve_gain(None, arm26) == "auto"
+    assert gain.resolve_gain(None, arm26, calibrate=False) == 1.0      # the map as it is
+    assert gain.resolve_gain("0.7", arm26) == 0.7 and gain.resolve_gain("auto", arm6) == "auto"
+    with pytest.raises(gain.GainError, match="--gain"):
+        gain.resolve_gain("-1", arm26)

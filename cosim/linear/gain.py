@@ -26,9 +26,17 @@ loop was stable but close to the onset of oscillations (Appendix "Gain and oscil
    lower by more than :data:`IMPROVEMENT_CM`) than the passing ones before, at most
    :data:`MAX_TRIES` times; the highest passing gain within :data:`IMPROVEMENT_CM` of the best
    passing try is kept — the paper's "stable but close to the onset", found by its own
-   criterion. k never rises above the margins'
-   choice. When no try passes, the one with the lowest center-out error is kept
+   criterion. When no try passes, the one with the lowest center-out error is kept
    (``confirmed`` false).
+3. **Rises** (a plant with headroom). Where the margins leave k = 1 (disk phase margin at
+   least the target there) and the trained loop holds still at k = 1, the gain first goes up
+   by 1 / :data:`STEP` while each try still holds still and reaches clearly better (by
+   :data:`IMPROVEMENT_CM`), at most :data:`MAX_RISES` times, and the last such rise is kept;
+   with none, the descent of step 2 runs. The paper's slopes are "close to the onset" for arm6
+   only: on arm26 the cortical network has 48° of margin at k = 1 and its trained loop holds
+   still up to k = 1.25, where it reaches 0.4 cm better (docs/gain.md). A rise is judged on
+   holding still and reaching, not on learning: arm26's seed 1001 never learns the cortical
+   configuration at any k, and the one that does is no better for it.
 
 The result (:class:`GainChoice`) is cached on disk (:func:`cache_dir`) under a key of the
 content hashes of the FMU, the configuration, the port map, the plant parameters, the protocol
@@ -79,16 +87,18 @@ configuration on arm6_alt at k = 1)."""
 HOLD_TAIL_S = 2.0
 STEP = 0.8
 MAX_TRIES = 4
-"""Calibration tries at most: k, 0.8 k, 0.64 k, 0.51 k (k the margins' choice)."""
+"""Calibration tries at most on the way down: k, 0.8 k, 0.64 k, 0.51 k (k the margins' choice)."""
+MAX_RISES = 2
+"""Tries above the configuration's own slopes at most: 1.25 and 1.5625 (see :func:`choose_gain`)."""
 IMPROVEMENT_CM = 0.25
 """A lower gain must reach better by more than this (mean center-out error of the calibration
 seeds) to be preferred: the paper kept the gain "close to the onset", and two seeds' mean moves
 by a few tenths of a centimetre from one multiplier to the next without a trend (spinal on arm6:
 3.56, 3.49, 3.48 cm at k = 1, 0.8, 0.64)."""
 
-ALGORITHM_VERSION = 5
+ALGORITHM_VERSION = 6
 """Part of the cache key: bump it when the choice would change for the same inputs (5: configuration
-4's ``[motor] alpha_scale`` is composed onto the map once, not twice)."""
+4's ``[motor] alpha_scale`` is composed onto the map once, not twice; 6: the rises above k = 1)."""
 
 
 class GainError(ValueError):
@@ -189,27 +199,49 @@ def choose_gain(config="spinal", *, plant_path=None, port_map=None, protocol=Non
     choice.linear = linear_gain(config, plant_path=plant_path, port_map=port_map,
                                 margin_deg=margin_deg, report=say, center=center)
     k = choice.linear["multiplier"]
-    for attempt in range(MAX_TRIES):
-        say(f"gain auto: calibration trials {attempt + 1}/{MAX_TRIES} at k = {k:.3f} "
+
+    def attempt(k: float, what: str) -> dict:
+        say(f"gain auto: calibration trials ({what}) at k = {k:.3f} "
             f"(seeds {', '.join(map(str, CALIBRATION_SEEDS))})")
         trial = calibration_trials(config, k, plant_path=plant_path, port_map=port_map,
                                    protocol=protocol, ablate=ablate)
         choice.calibration.append(trial)
-        earlier = [t["error_cm"] for t in choice.calibration[:-1] if t["passed"]]
-        if earlier and not (trial["passed"]
-                            and trial["error_cm"] < min(earlier) - IMPROVEMENT_CM):
-            break           # a lower gain no longer reaches clearly better
-        k *= STEP
-    passed = [t for t in choice.calibration if t["passed"]]
-    choice.confirmed = bool(passed)
-    if passed:              # the highest gain within IMPROVEMENT_CM of the best passing try
-        best = min(t["error_cm"] for t in passed)
-        k = max(t["multiplier"] for t in passed if t["error_cm"] <= best + IMPROVEMENT_CM)
+        return trial
+
+    first = attempt(k, "the margins' choice")
+    rises = []
+    margin_at_1 = choice.linear["disk_phase_margin_deg"]
+    if (math.isclose(k, 1.0) and margin_at_1 is not None and margin_at_1 >= margin_deg
+            and first["still"]):
+        best = first["error_cm"]        # headroom: up while the trained loop holds still and reaches better
+        for rise in range(MAX_RISES):
+            trial = attempt(k / STEP ** (rise + 1), f"rise {rise + 1}/{MAX_RISES}")
+            if not (trial["still"] and trial["error_cm"] < best - IMPROVEMENT_CM):
+                break
+            rises.append(trial)
+            best = trial["error_cm"]
+    if rises:
+        chosen = rises[-1]
     else:
-        k = min(choice.calibration, key=lambda t: t["error_cm"])["multiplier"]
-    if not passed:
-        say(f"gain auto: no calibration try passed; keeping k = {k:.3f}, whose trials had the "
-            f"lowest center-out error")
+        for step in range(1, MAX_TRIES):
+            earlier = [t["error_cm"] for t in choice.calibration
+                       if t["passed"] and t["multiplier"] <= first["multiplier"]]
+            k *= STEP
+            trial = attempt(k, f"step down {step}/{MAX_TRIES - 1}")
+            if earlier and not (trial["passed"] and trial["error_cm"] < min(earlier) - IMPROVEMENT_CM):
+                break           # a lower gain no longer reaches clearly better
+        considered = [t for t in choice.calibration if t["multiplier"] <= first["multiplier"]]
+        passed = [t for t in considered if t["passed"]]
+        if passed:              # the highest gain within IMPROVEMENT_CM of the best passing try
+            best = min(t["error_cm"] for t in passed)
+            chosen = max((t for t in passed if t["error_cm"] <= best + IMPROVEMENT_CM),
+                         key=lambda t: t["multiplier"])
+        else:
+            chosen = min(considered, key=lambda t: t["error_cm"])
+            say(f"gain auto: no calibration try passed; keeping k = {chosen['multiplier']:.3f}, "
+                f"whose trials had the lowest center-out error")
+    k = chosen["multiplier"]
+    choice.confirmed = bool(chosen["passed"])
     choice.multiplier = float(k)
     if math.isclose(k, choice.linear["multiplier"]) or choice.linear["operating_point"] is None:
         choice.disk_phase_margin_deg = choice.linear["disk_phase_margin_deg"]
@@ -339,9 +371,10 @@ def calibration_trials(config, k: float, *, plant_path=None, port_map=None, prot
             per_seed.append({"seed": seed, "learned": bool(summary["learned"]),
                              "hold_motion_m": motion,
                              "center_out_error_cm": summary["center_out_error_cm"]})
-    passed = all(s["learned"] and s["hold_motion_m"] <= OSCILLATION_LIMIT_M for s in per_seed)
+    still = all(s["hold_motion_m"] <= OSCILLATION_LIMIT_M for s in per_seed)
+    passed = still and all(s["learned"] for s in per_seed)
     error = float(np.mean([s["center_out_error_cm"] for s in per_seed]))
-    return {"multiplier": float(k), "passed": passed, "error_cm": error, "seeds": per_seed}
+    return {"multiplier": float(k), "passed": passed, "still": still, "error_cm": error, "seeds": per_seed}
 
 
 def hold_motion(run, phases, tail_s: float = HOLD_TAIL_S, last_fraction: float = 1.0) -> float:
@@ -400,14 +433,32 @@ def stderr_report(enabled: bool = True):
 def add_gain_arguments(parser, what: str = "the run") -> None:
     """``--gain`` and ``--gain-margin-target`` on a command line that runs trials (``cosim run``,
     ``sweep``, ``paper``); ``what`` says what the gain applies to in the help text."""
-    parser.add_argument("--gain", default="1",
-                        help=f"slope multiplier K of M and S_A for {what} (default 1: the "
-                             "configuration's own slopes), or 'auto': chosen once per "
+    parser.add_argument("--gain", default=None,
+                        help=f"slope multiplier K of M and S_A for {what}, or 'auto': chosen once per "
                              "configuration, plant and port map from the loop's margins and "
-                             "calibration trials (docs/gain.md; cached)")
+                             "calibration trials (docs/gain.md; cached). Default: 1 (the "
+                             "configuration's own slopes) on arm6 and with --no-calibrate, 'auto' "
+                             "on any other plant")
     parser.add_argument("--gain-margin-target", type=float, default=None, metavar="DEG",
                         help=f"disk phase margin that --gain auto aims for "
                              f"(default {DEFAULT_MARGIN_DEG:g} deg)")
+
+
+def resolve_gain(gain, plant=None, calibrate: bool = True):
+    """``--gain`` as given (:func:`parse_gain`), or its default where ``gain`` is None: 1, the
+    configurations' own slopes, on the reference plant arm6 (the paper tuned them on it) and where
+    the port map is used as it is (``calibrate`` false, ``--no-calibrate``); "auto" on any other
+    plant, whose loop gain is one of the interface terms calibrated for it (docs/gain.md, step 3).
+    ``plant``: the FMU path (None: the reference)."""
+    if gain is not None:
+        return parse_gain(gain)
+    if plant is None or not calibrate:
+        return 1.0
+    from ..core.calibration import is_reference
+    from ..core.portmap import resolve_fmu_path
+
+    path = resolve_fmu_path(plant)
+    return 1.0 if path.is_file() and is_reference(path) else "auto"
 
 
 def parse_gain(text: str):

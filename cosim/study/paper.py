@@ -815,9 +815,9 @@ def plan_from_args(args) -> PaperPlan:
                       protocol=args.protocol, protocol_overrides=overrides, keep_run_files=args.keep_run_files,
                       calibrate=not args.no_calibrate, plant_timeout=args.plant_timeout, progress=False)
     trial.load_protocol()                 # a bad protocol fails here, in one line
-    from ..linear.gain import parse_gain
+    from ..linear.gain import resolve_gain
 
-    parse_gain(args.gain)                 # a bad --gain fails here, in one line
+    gain = resolve_gain(args.gain, trial.plant, trial.calibrate)   # a bad --gain fails here, in one line
     if args.ablations.strip().lower() in ("none", ""):
         ablations = ()
     elif args.ablations.strip().lower() == "all":
@@ -832,7 +832,8 @@ def plan_from_args(args) -> PaperPlan:
                      ablation_seeds=(tuple(parse_seeds(args.ablation_seeds, "--ablation-seeds"))
                                      if ablations else ()),
                      ablations=ablations, mass=not args.no_mass, fields=not args.no_fields,
-                     short=bool(args.short or overrides), gain=args.gain, margin_deg=args.gain_margin_target)
+                     short=bool(args.short or overrides), gain=gain if gain == "auto" else f"{gain:g}",
+                     margin_deg=args.gain_margin_target)
 
 
 def main_paper(args) -> int:

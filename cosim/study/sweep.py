@@ -406,7 +406,7 @@ def ensure_plant(plant_path) -> str:
 
 
 def run_sweep(configs, seeds, out_dir, *, spec: TrialSpec | None = None, scheduler: str | None = None,
-              workers: int = 2, gain="1", margin_deg: float | None = None) -> list[dict]:
+              workers: int = 2, gain=None, margin_deg: float | None = None) -> list[dict]:
     """Run every (configuration, seed) trial not already finished; return all their summaries.
 
     ``spec``: what every trial shares (plant, port map, protocol, ablations, recording options:
@@ -416,7 +416,8 @@ def run_sweep(configs, seeds, out_dir, *, spec: TrialSpec | None = None, schedul
     again from scratch. The plant is checked, built and its interface calibrated here, once,
     before the trials (``cosim.core.trial_setup.plant_port_map``; the trials find the calibration
     in the cache). ``gain``: a fixed slope multiplier, or "auto" (``cosim.linear.gain.choose_gain``,
-    once per configuration here, before the trials, and reused for every seed; cached on disk).
+    once per configuration here, before the trials, and reused for every seed; cached on disk), or
+    None: the plant's default (``resolve_gain``: 1 on arm6, "auto" on another calibrated plant).
     """
     from ..core.folder_lock import FolderLock
     from ..core.stopping import stop_requests
@@ -430,17 +431,18 @@ def run_sweep(configs, seeds, out_dir, *, spec: TrialSpec | None = None, schedul
 def _run_sweep(configs, seeds, out_dir: Path, *, spec: TrialSpec, scheduler, workers, gain,
                margin_deg) -> list[dict]:
     from ..core.trial_setup import plant_port_map
-    from ..linear.gain import choose_gain, parse_gain, stderr_report
+    from ..linear.gain import choose_gain, parse_gain, resolve_gain, stderr_report
     from .configs import config_source, study_config
 
     names = [study_config(c) for c in configs]  # validate every configuration up front
-    gain = parse_gain(gain)
+    gain = parse_gain(gain) if gain is not None else None
     protocol = spec.load_protocol()             # a bad protocol: one line here, not in every trial
     if spec.plant is not None:      # a missing or broken plant in one line here, not in every trial
         from ..core.portmap import resolve_fmu_path, validate_plant
 
         validate_plant(resolve_fmu_path(spec.plant), spec.port_map)
     plant = ensure_plant(spec.plant)
+    gain = resolve_gain(gain, spec.plant, spec.calibrate)
     port_map = plant_port_map(spec.plant, spec.port_map, spec.plant_parameters, protocol, calibrate=spec.calibrate,
                               report=(lambda line: print(line, file=sys.stderr)) if spec.progress else None)
     port_map = str(port_map) if port_map is not None else None
