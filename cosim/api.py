@@ -113,14 +113,16 @@ def with_gain(spec: TrialSpec, gain: float | str | None = None, margin_deg: floa
 
     from .core.plant_watch import supervised
     from .core.trial_setup import plant_port_map
-    from .linear.gain import choose_gain, fixed_gain_warning, stderr_report
+    from .linear.gain import DEFAULT_AUTO_LINE, choose_gain, fixed_gain_warning, stderr_report
 
     protocol = spec.load_protocol()
     parameters = dict(load_config(spec.config).values.get("plant", {}))
     port_map = plant_port_map(spec.plant, spec.port_map, spec.plant_parameters, protocol, parameters,
                               calibrate=spec.calibrate, report=_say if spec.progress else None)
     watched = {"fmu": spec.plant, "timeout": spec.plant_timeout}
-    gain = resolve_gain(gain, spec.plant, spec.calibrate)
+    asked, gain = gain, resolve_gain(gain, spec.plant, spec.calibrate)
+    if asked is None and gain == "auto" and spec.progress:
+        _say(f"cosim: {DEFAULT_AUTO_LINE}")
     if gain == "auto":
         choice = supervised(lambda: choose_gain(spec.config, plant_path=spec.plant, port_map=port_map,
                                                 protocol=protocol, margin_deg=margin_deg, ablate=spec.ablate,

@@ -461,6 +461,11 @@ def resolve_gain(gain, plant=None, calibrate: bool = True):
     return 1.0 if path.is_file() and is_reference(path) else "auto"
 
 
+DEFAULT_AUTO_LINE = ("gain: auto, the default on a plant other than arm6 (docs/gain.md; --gain 1 keeps "
+                     "the configurations' own slopes)")
+"""What a run or sweep says once when ``--gain`` was left out and the plant's default is "auto"."""
+
+
 def parse_gain(text: str):
     """``--gain`` value: "auto" or a positive finite multiplier."""
     if str(text).strip().lower() == "auto":

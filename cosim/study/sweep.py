@@ -431,7 +431,7 @@ def run_sweep(configs, seeds, out_dir, *, spec: TrialSpec | None = None, schedul
 def _run_sweep(configs, seeds, out_dir: Path, *, spec: TrialSpec, scheduler, workers, gain,
                margin_deg) -> list[dict]:
     from ..core.trial_setup import plant_port_map
-    from ..linear.gain import choose_gain, parse_gain, resolve_gain, stderr_report
+    from ..linear.gain import DEFAULT_AUTO_LINE, choose_gain, parse_gain, resolve_gain, stderr_report
     from .configs import config_source, study_config
 
     names = [study_config(c) for c in configs]  # validate every configuration up front
@@ -442,7 +442,9 @@ def _run_sweep(configs, seeds, out_dir: Path, *, spec: TrialSpec, scheduler, wor
 
         validate_plant(resolve_fmu_path(spec.plant), spec.port_map)
     plant = ensure_plant(spec.plant)
-    gain = resolve_gain(gain, spec.plant, spec.calibrate)
+    asked, gain = gain, resolve_gain(gain, spec.plant, spec.calibrate)
+    if asked is None and gain == "auto" and spec.progress:
+        print(f"cosim: {DEFAULT_AUTO_LINE}", file=sys.stderr)
     port_map = plant_port_map(spec.plant, spec.port_map, spec.plant_parameters, protocol, calibrate=spec.calibrate,
                               report=(lambda line: print(line, file=sys.stderr)) if spec.progress else None)
     port_map = str(port_map) if port_map is not None else None
