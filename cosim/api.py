@@ -120,7 +120,7 @@ def with_gain(spec: TrialSpec, gain: float | str | None = None, margin_deg: floa
     port_map = plant_port_map(spec.plant, spec.port_map, spec.plant_parameters, protocol, parameters,
                               calibrate=spec.calibrate, report=_say if spec.progress else None)
     watched = {"fmu": spec.plant, "timeout": spec.plant_timeout}
-    asked, gain = gain, resolve_gain(gain, spec.plant, spec.calibrate)
+    asked, gain = gain, resolve_gain(gain, spec.plant, spec.calibrate, protocol)
     if asked is None and gain == "auto" and spec.progress:
         _say(f"cosim: {DEFAULT_AUTO_LINE}")
     if gain == "auto":
@@ -354,7 +354,7 @@ def sweep(configs: list[str] | str, seeds: list[int] | str, *, out, plant=None, 
                       train_targets=train_targets, presentation_s=presentation_s, center_out_reps=center_out_reps,
                       hold_s=hold_s, ablate=ablate, figures=figures, progress=progress, calibrate=calibrate,
                       plant_timeout=plant_timeout, keep_run_files=keep_run_files)
-    gain = resolve_gain(gain, base.plant, base.calibrate)      # the folders' names say it
+    gain = resolve_gain(gain, base.plant, base.calibrate, base.load_protocol())      # the folders' names say it
     summaries = run_sweep(configs, seeds, out, spec=base, scheduler=scheduler,
                           workers=2 if workers is None else workers, gain=gain, margin_deg=gain_margin_target)
     label = gain_label(gain)

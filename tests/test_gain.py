@@ -253,3 +253,18 @@ def test_the_default_gain_is_1_on_arm6_and_auto_on_another_calibrated_plant():
     assert gain.resolve_gain("0.7", arm26) == 0.7 and gain.resolve_gain("auto", arm6) == "auto"
     with pytest.raises(gain.GainError, match="--gain"):
         gain.resolve_gain("-1", arm26)
+
+
+def test_without_center_out_the_default_is_1_and_auto_is_refused_in_one_line():
+    """The calibration trials are judged by their center-out holds: a protocol without any
+    (a smoke run) keeps the configurations' slopes by default, and ``--gain auto`` says why not."""
+    from pathlib import Path
+
+    from plant_fmu.build import ensure_fmu
+
+    arm26 = ensure_fmu(Path(__file__).resolve().parents[1] / "models" / "arm26.fmu")
+    smoke = load_protocol(training_targets=1, training_presentation_s=1.0, center_out_repetitions=0)
+    assert gain.resolve_gain(None, arm26, protocol=smoke) == 1.0
+    with pytest.raises(gain.GainError, match="center-out") as error:
+        gain.choose_gain("spinal", plant_path=arm26, protocol=smoke, use_cache=False)
+    assert "\n" not in str(error.value)

@@ -175,6 +175,9 @@ def choose_gain(config="spinal", *, plant_path=None, port_map=None, protocol=Non
         raise GainError(f"--gain-margin-target must lie in (0, 90) deg, got {margin_deg:g}")
     say = report or (lambda text: None)
     protocol = protocol or load_protocol()
+    if protocol.center_out_repetitions < 1:
+        raise GainError("--gain auto judges its calibration trials by their center-out holds, and this protocol "
+                        "has none (center-out repetitions 0); give --center-out-reps 1 or more, or a fixed --gain")
     cfg = loop_config(load_config(config))
     parameters = dict(cfg.values.get("plant", {}))
     # the map as the caller gives it: new_loop and the trials compose [motor] alpha_scale onto it themselves
@@ -444,15 +447,16 @@ def add_gain_arguments(parser, what: str = "the run") -> None:
                              f"(default {DEFAULT_MARGIN_DEG:g} deg)")
 
 
-def resolve_gain(gain, plant=None, calibrate: bool = True):
+def resolve_gain(gain, plant=None, calibrate: bool = True, protocol=None):
     """``--gain`` as given (:func:`parse_gain`), or its default where ``gain`` is None: 1, the
-    configurations' own slopes, on the reference plant arm6 (the paper tuned them on it) and where
-    the port map is used as it is (``calibrate`` false, ``--no-calibrate``); "auto" on any other
+    configurations' own slopes, on the reference plant arm6 (the paper tuned them on it), where
+    the port map is used as it is (``calibrate`` false, ``--no-calibrate``) and for a ``protocol``
+    without center-out (the calibration trials are judged by its holds); "auto" on any other
     plant, whose loop gain is one of the interface terms calibrated for it (docs/gain.md, step 3).
     ``plant``: the FMU path (None: the reference)."""
     if gain is not None:
         return parse_gain(gain)
-    if plant is None or not calibrate:
+    if plant is None or not calibrate or (protocol is not None and protocol.center_out_repetitions < 1):
         return 1.0
     from ..core.calibration import is_reference
     from ..core.portmap import resolve_fmu_path

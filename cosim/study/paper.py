@@ -814,10 +814,10 @@ def plan_from_args(args) -> PaperPlan:
     trial = TrialSpec(plant=args.plant, port_map=args.port_map, plant_params=parse_assignments(args.plant_param),
                       protocol=args.protocol, protocol_overrides=overrides, keep_run_files=args.keep_run_files,
                       calibrate=not args.no_calibrate, plant_timeout=args.plant_timeout, progress=False)
-    trial.load_protocol()                 # a bad protocol fails here, in one line
+    protocol = trial.load_protocol()      # a bad protocol fails here, in one line
     from ..linear.gain import resolve_gain
 
-    gain = resolve_gain(args.gain, trial.plant, trial.calibrate)   # a bad --gain fails here, in one line
+    gain = resolve_gain(args.gain, trial.plant, trial.calibrate, protocol)   # a bad --gain fails here, in one line
     if args.ablations.strip().lower() in ("none", ""):
         ablations = ()
     elif args.ablations.strip().lower() == "all":

@@ -442,7 +442,7 @@ def _run_sweep(configs, seeds, out_dir: Path, *, spec: TrialSpec, scheduler, wor
 
         validate_plant(resolve_fmu_path(spec.plant), spec.port_map)
     plant = ensure_plant(spec.plant)
-    asked, gain = gain, resolve_gain(gain, spec.plant, spec.calibrate)
+    asked, gain = gain, resolve_gain(gain, spec.plant, spec.calibrate, protocol)
     if asked is None and gain == "auto" and spec.progress:
         print(f"cosim: {DEFAULT_AUTO_LINE}", file=sys.stderr)
     port_map = plant_port_map(spec.plant, spec.port_map, spec.plant_parameters, protocol, calibrate=spec.calibrate,
