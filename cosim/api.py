@@ -109,16 +109,12 @@ def with_gain(spec: TrialSpec, gain: float | str | None = None, margin_deg: floa
         gain = 1.0
     if gain is not None and gain != "auto" and spec.plant is None:
         return spec.replace(gain=gain, gain_choice=None)
-    from brain import load_config
-
     from .core.plant_watch import supervised
-    from .core.trial_setup import plant_port_map
+    from .core.trial_setup import spec_port_map
     from .linear.gain import DEFAULT_AUTO_LINE, choose_gain, fixed_gain_warning, stderr_report
 
     protocol = spec.load_protocol()
-    parameters = dict(load_config(spec.config).values.get("plant", {}))
-    port_map = plant_port_map(spec.plant, spec.port_map, spec.plant_parameters, protocol, parameters,
-                              calibrate=spec.calibrate, report=_say if spec.progress else None)
+    port_map = spec_port_map(spec, protocol, report=_say if spec.progress else None)
     watched = {"fmu": spec.plant, "timeout": spec.plant_timeout}
     asked, gain = gain, resolve_gain(gain, spec.plant, spec.calibrate, protocol)
     if asked is None and gain == "auto" and spec.progress:
@@ -348,7 +344,9 @@ def sweep(configs: list[str] | str, seeds: list[int] | str, *, out, plant=None, 
     from .linear.gain import resolve_gain
     from .study.sweep import gain_label, parse_seeds, run_sweep, trial_dir
 
-    configs = [c.strip() for c in configs.split(",")] if isinstance(configs, str) else list(configs)
+    configs = [c.strip() for c in (configs.split(",") if isinstance(configs, str) else configs) if str(c).strip()]
+    if not configs:
+        raise ValueError("configs names no configuration")
     seeds = parse_seeds(seeds) if isinstance(seeds, str) else sorted(set(seeds))
     base = trial_spec(plant=plant, port_map=port_map, plant_params=plant_params, protocol=protocol,
                       train_targets=train_targets, presentation_s=presentation_s, center_out_reps=center_out_reps,

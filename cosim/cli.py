@@ -221,7 +221,15 @@ def _agrees_with_spec(spec, dest: str, value) -> tuple[bool, str]:
         return held is not None and Path(given).absolute() == Path(held).absolute()
 
     if dest == "config":
-        same = same_file(value, spec.config) if str(value).endswith(".toml") else str(value) == spec.config
+        if str(value).endswith(".toml"):
+            same = same_file(value, spec.config)
+        else:               # a name, a number or NAME@VARIANT: "3" is "static"
+            from brain import load_config
+
+            try:
+                same = load_config(str(value)).name == load_config(spec.config).name
+            except ValueError:
+                same = False
         return same, f"config {spec.config}"
     if dest == "seed":
         return value == spec.seed, f"seed {spec.seed}"

@@ -85,8 +85,8 @@ def test_cosim_run_spec_reruns_it_and_refuses_what_conflicts(result, tmp_path, c
     assert json.loads(capsys.readouterr().out)["center_out_error_cm"] == result.summary["center_out_error_cm"]
     assert_same_datasets(result.run_file, tmp_path / "r2" / "run.h5")
     # an option that says what the spec says is no conflict
-    assert main(["run", "--spec", str(summary), "--seed", "3", "--train-targets", "2",
-                 "--out", str(tmp_path / "r3"), "--no-progress"]) == 0
+    assert main(["run", "--spec", str(summary), "--seed", "3", "--train-targets", "2", "--config", "3",
+                 "--out", str(tmp_path / "r3"), "--no-progress"]) == 0        # configuration 3 is static
     capsys.readouterr()
     for extra, held in ((["--seed", "4"], "seed 3"), (["--config", "spinal"], "config static"),
                         (["--center-out-reps", "2"], "center_out_repetitions 1"), (["--ablate", "dh"], "ablate []"),

@@ -83,8 +83,8 @@ def _rows():
         ("run --protocol missing", lambda t: ["run", "--protocol", t / "none.toml"], ["none.toml"], []),
         ("unknown command", lambda t: ["frobnicate"], ["invalid choice"], []),
     ]
-    for name, hint in (("text", "not a zip archive"), ("no_description", "no modelDescription.xml"),
-                       ("bad_xml", "modelDescription.xml cannot be read"),
+    for name, hint in (("text", "not an FMU (zip) archive"), ("no_description", "no modelDescription.xml"),
+                       ("bad_xml", "modelDescription.xml: cannot be read"),
                        ("bad_binary", "cannot load its binary")):
         rows.append((f"run --plant third-party FMU ({name})",
                      lambda t, name=name: ["run", "--plant", broken_fmus(t / "fmus")[name],

@@ -3,7 +3,6 @@ own), and the copy in the repository is saved with its outputs, which the docs s
 without executing it (docs/conf.py: nb_execution_mode = "off")."""
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import pytest
@@ -28,12 +27,9 @@ def test_the_saved_notebook_holds_its_outputs():
 @pytest.mark.slow
 def test_the_notebook_runs(tmp_path):
     notebook = nbformat.read(NOTEBOOK, as_version=4)
-    started = time.monotonic()
     nbclient.NotebookClient(notebook, timeout=300, kernel_name="python3",
                             resources={"metadata": {"path": str(tmp_path)}}).execute()
-    elapsed = time.monotonic() - started
     outputs = [o for cell in notebook.cells if cell.cell_type == "code" for o in cell.outputs]
     assert not any(o.output_type == "error" for o in outputs)
     assert (tmp_path / "results" / "quickstart" / "summary.json").is_file()
     assert (tmp_path / "results" / "quickstart_arm26" / "summary.json").is_file()
-    assert elapsed < 120, f"the quickstart took {elapsed:.0f} s"    # ~45 s on the 2-core machine

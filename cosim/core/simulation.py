@@ -63,8 +63,8 @@ from .trial_setup import (
     default_out_dir,
     loop_config,
     package_versions,
-    plant_port_map,
     spa_to_m_matrix,
+    spec_port_map,
     target_patterns,
     trial_network,
 )
@@ -287,14 +287,13 @@ class _Setup:
 def _set_up(spec: TrialSpec) -> _Setup:
     """Step 2: the configuration (``loop_config``), the protocol (``spec.load_protocol``), the
     configuration's own plant parameters (e.g. configuration 4's muscle gains) and the port map
-    (``plant_port_map``, then the configuration's ``[motor] alpha_scale``)."""
+    (``spec_port_map``, then the configuration's ``[motor] alpha_scale``)."""
     cfg = loop_config(load_config(spec.config))
     plant_parameters = dict(cfg.values.get("plant", {}))
     protocol = spec.load_protocol()
     if not spec.keep_run_files:      # packing a full trial's run.h5 costs ~0.9 s; the results are the same
         protocol = replace(protocol, compression="none")
-    port_map = plant_port_map(spec.plant, spec.port_map, spec.plant_parameters, protocol, plant_parameters,
-                              calibrate=spec.calibrate, report=_stderr_line if spec.progress else None)
+    port_map = spec_port_map(spec, protocol, plant_parameters, report=_stderr_line if spec.progress else None)
     return _Setup(cfg, protocol, config_port_map(cfg, port_map, spec.plant), plant_parameters)
 
 

@@ -7,6 +7,7 @@ targets exactly as a trial does.
   hold; :func:`trial_network`: the brain at slope multiplier k;
 * :func:`target_pattern` / :func:`target_patterns`: the S_P pattern of a hand target (notes §3.8);
 * :func:`plant_port_map`: the map a trial's plant runs through (``--plant-param``, calibration);
+  :func:`spec_port_map`: the same for a ``TrialSpec``;
 * :func:`spa_to_m_matrix`: the realised S_PA -> M weights (the predicted PDs).
 """
 from __future__ import annotations
@@ -129,6 +130,25 @@ def plant_port_map(plant, port_map, plant_params, protocol, plant_parameters=Non
 
 
 _REPORTED_MAPS: set = set()
+
+
+def spec_port_map(spec, protocol=None, plant_parameters=None, *, report=None):
+    """:func:`plant_port_map` of the trial ``spec`` (a ``TrialSpec``): its plant, map and
+    ``--plant-param`` values, its configuration's ``[plant]`` table (``plant_parameters``: that
+    table when the caller has read it already), calibrated unless ``spec.calibrate`` is false;
+    ``protocol``: default ``spec.load_protocol()``. A given plant is validated first
+    (``validate_plant``: a file that is no FMU, or misses a mapped variable, fails here in one line).
+    The one place a trial, a gain choice, a sweep and ``cosim paper`` resolve a plant's map."""
+    if plant_parameters is None:
+        from brain import load_config
+
+        plant_parameters = dict(load_config(spec.config).values.get("plant", {}))
+    if spec.plant is not None:
+        from .portmap import resolve_fmu_path, validate_plant
+
+        validate_plant(resolve_fmu_path(spec.plant), spec.port_map)
+    return plant_port_map(spec.plant, spec.port_map, spec.plant_parameters, protocol or spec.load_protocol(),
+                          plant_parameters, calibrate=spec.calibrate, report=report)
 
 
 def spa_to_m_matrix(net) -> np.ndarray:

@@ -224,7 +224,7 @@ def applicable_ablations(config) -> tuple[str, ...]:
     return tuple(a for a in ABLATIONS if a in found or a in ("ia_ib", "agonist_antagonist"))
 
 
-def _plan_gains(plan: PaperPlan, plant, port_map, progress: bool = True) -> dict:
+def _plan_gains(plan: PaperPlan, plant, maps: dict, progress: bool = True) -> dict:
     """(multiplier, how it was chosen) per configuration: once per configuration, reused by
     its trials, mass-change trials and ablations (so an ablation changes only what it removes)."""
     from ..linear.gain import choose_gain, parse_gain, stderr_report
@@ -234,7 +234,7 @@ def _plan_gains(plan: PaperPlan, plant, port_map, progress: bool = True) -> dict
         return {config: (gain, None) for config in plan.configs}
     gains = {}
     for config in plan.configs:
-        choice = choose_gain(config_source(config), plant_path=plant, port_map=port_map, protocol=plan.protocol,
+        choice = choose_gain(config_source(config), plant_path=plant, port_map=maps[config], protocol=plan.protocol,
                              margin_deg=plan.margin_deg, report=stderr_report(progress))
         gains[config] = (choice.multiplier, choice.as_dict())
     return gains
@@ -272,20 +272,21 @@ def plan_tasks(plan: PaperPlan, progress: bool = True) -> list[Task]:
     from brain import load_config
     from brain.spec import spinal_sites
 
-    from ..core.trial_setup import plant_port_map
+    from ..core.trial_setup import spec_port_map
     from .direction_fields import condition_name, condition_task, field_conditions
 
     dirs = _folders(plan)
     fields = asdict(plan.protocol)
     trial = plan.trial.replace(progress=False)      # the bar is the study's, not each trial's
     plant = ensure_plant(trial.plant)
-    # the direction fields and the gain choice use the plant's resolved map; the trials resolve
-    # theirs from the spec (the calibration cached here)
-    port_map = plant_port_map(trial.plant, trial.port_map, trial.plant_parameters, plan.protocol,
-                              calibrate=trial.calibrate,
-                              report=(lambda line: print(line, file=sys.stderr)) if progress else None)
-    port_map = str(port_map) if port_map is not None else None
-    gains = _plan_gains(plan, plant, port_map, progress)
+    # the direction fields and the gain choice use each configuration's resolved map; the trials
+    # resolve theirs from the spec (the calibration cached here)
+    say = (lambda line: print(line, file=sys.stderr)) if progress else None
+    maps = {}
+    for config in plan.configs:
+        resolved = spec_port_map(trial.replace(config=config_source(config)), plan.protocol, report=say)
+        maps[config] = str(resolved) if resolved is not None else None
+    gains = _plan_gains(plan, plant, maps, progress)
     label = gain_label(plan.gain)
 
     def spec(config, seed, stages, ablate, analyse, figures):
@@ -320,7 +321,7 @@ def plan_tasks(plan: PaperPlan, progress: bool = True) -> list[Task]:
             for sites in field_conditions(n_sites):
                 out_file = dirs["fields"] / config / f"{condition_name(sites)}.json"
                 tasks.append(Task(f"field-{config}-{condition_name(sites)}", condition_task,
-                                  (config_source(config), sites, str(out_file), fields, plant, port_map,
+                                  (config_source(config), sites, str(out_file), fields, plant, maps[config],
                                    plan.seeds[0]), out_file, None))
     return tasks
 

@@ -430,31 +430,29 @@ def run_sweep(configs, seeds, out_dir, *, spec: TrialSpec | None = None, schedul
 
 def _run_sweep(configs, seeds, out_dir: Path, *, spec: TrialSpec, scheduler, workers, gain,
                margin_deg) -> list[dict]:
-    from ..core.trial_setup import plant_port_map
+    from ..core.trial_setup import spec_port_map
     from ..linear.gain import DEFAULT_AUTO_LINE, choose_gain, parse_gain, resolve_gain, stderr_report
     from .configs import config_source, study_config
 
     names = [study_config(c) for c in configs]  # validate every configuration up front
     gain = parse_gain(gain) if gain is not None else None
     protocol = spec.load_protocol()             # a bad protocol: one line here, not in every trial
-    if spec.plant is not None:      # a missing or broken plant in one line here, not in every trial
-        from ..core.portmap import resolve_fmu_path, validate_plant
-
-        validate_plant(resolve_fmu_path(spec.plant), spec.port_map)
+    trial = spec.replace(progress=False)            # the bar is the sweep's, not each trial's
+    say = (lambda line: print(line, file=sys.stderr)) if spec.progress else None
+    # each configuration's map resolved here, once (a broken plant fails in one line, not in every
+    # trial; the trials find the calibration in the cache)
+    maps = {name: spec_port_map(trial.replace(config=config_source(name)), protocol, report=say) for name in names}
     plant = ensure_plant(spec.plant)
     asked, gain = gain, resolve_gain(gain, spec.plant, spec.calibrate, protocol)
-    if asked is None and gain == "auto" and spec.progress:
-        print(f"cosim: {DEFAULT_AUTO_LINE}", file=sys.stderr)
-    port_map = plant_port_map(spec.plant, spec.port_map, spec.plant_parameters, protocol, calibrate=spec.calibrate,
-                              report=(lambda line: print(line, file=sys.stderr)) if spec.progress else None)
-    port_map = str(port_map) if port_map is not None else None
-    trial = spec.replace(progress=False)            # the bar is the sweep's, not each trial's
+    if asked is None and gain == "auto" and say:
+        say(f"cosim: {DEFAULT_AUTO_LINE}")
     tasks = []
     for name in names:
         chosen = trial.replace(config=config_source(name), gain=gain, gain_choice=None) if gain != "auto" else None
         for seed in seeds:
             folder = trial_dir(out_dir, name, seed, spec.ablate, gain_label(gain))
             if chosen is None and not (folder / DONE_FILE).is_file():
+                port_map = str(maps[name]) if maps[name] is not None else None
                 picked = choose_gain(config_source(name), plant_path=plant, port_map=port_map, protocol=protocol,
                                      margin_deg=margin_deg, ablate=spec.ablate, report=stderr_report(spec.progress))
                 chosen = trial.replace(config=config_source(name), gain=picked.multiplier,
