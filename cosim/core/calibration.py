@@ -480,6 +480,9 @@ def map_with_parameters(fmu_path, port_map, parameters: dict) -> Path:
     fmu_path = resolve_fmu_path(fmu_path)
     if not fmu_path.is_file():
         raise PlantError(f"no FMU at {fmu_path}; build it with `cosim build-fmu` or check the path")
+    from .portmap import validate_plant
+
+    validate_plant(fmu_path, port_map)  # a file that is no FMU: one line, before its parameters are read
     pm = load_port_map(port_map, fmu_path)
     checked = check_parameters(parameters, read_model_description(str(fmu_path)), fmu_path,
                                where="--plant-param: ")

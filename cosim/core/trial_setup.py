@@ -97,31 +97,27 @@ def default_out_dir(config, seed: int) -> Path:
     return Path("results") / f"{name}_seed{seed}"
 
 
-def plant_port_map(plant, port_map, plant_params, protocol, plant_parameters=None, *, calibrate: bool = True,
+def plant_port_map(plant, port_map, user_parameters, protocol, config_parameters=None, *, calibrate: bool = True,
                    report=None):
     """The port map a plant runs through, before a configuration's own ``[motor] alpha_scale``
     (``cosim.core.portmap.config_port_map``): ``port_map`` (None: the FMU's default map), with
-    ``plant_params`` (``--plant-param``) joined to its ``[parameters]``
+    ``user_parameters`` (``--plant-param``, NAME -> value) joined to its ``[parameters]``
     (``cosim.core.calibration.map_with_parameters``: checked against the FMU, one line naming a bad
     one; written once per content in the user cache, so every process of a study opens the plant
     with them), then, with ``calibrate``, the calibrated map when the plant needs one
-    (``cosim.core.calibration.auto_calibrated``: cached; ``plant_parameters``: a configuration's
-    ``[plant]`` table; ``protocol``: whose workspace is measured). A trial of a ``TrialSpec``, the
-    gain choice and ``cosim linear`` / ``calibrate`` all resolve their plant here. ``report(line)``
-    is told of a calibration once per process and map."""
+    (``cosim.core.calibration.auto_calibrated``: cached; ``config_parameters``: a configuration's
+    ``[plant]`` table, set on the plant beside the map's; ``protocol``: whose workspace is
+    measured). A trial of a ``TrialSpec`` (:func:`spec_port_map`), the gain choice and ``cosim
+    linear`` / ``calibrate`` all resolve their plant here. ``report(line)`` is told of a
+    calibration once per process and map."""
     from .calibration import auto_calibrated, map_with_parameters
 
-    if plant_params:
-        if plant is not None and Path(plant).is_file():
-            from .portmap import resolve_fmu_path, validate_plant
-
-            # a file that is no FMU (not a zip, no modelDescription.xml): one line, before its parameters are read
-            validate_plant(resolve_fmu_path(plant), port_map)
-        port_map = str(map_with_parameters(plant, port_map, dict(plant_params)))
+    if user_parameters:
+        port_map = str(map_with_parameters(plant, port_map, dict(user_parameters)))
     if not calibrate:
         return port_map
     lines: list[str] = []
-    calibrated = auto_calibrated(plant, port_map, plant_parameters, protocol, report=lines.append)
+    calibrated = auto_calibrated(plant, port_map, config_parameters, protocol, report=lines.append)
     if report is not None and lines and calibrated not in _REPORTED_MAPS:
         for line in lines:
             report(line)
