@@ -23,10 +23,12 @@ if TYPE_CHECKING:       # for the annotations only
     import pandas
     import xarray
 
-FIGURE_NAMES = {"fig2": "fig2_training.png", "fig3": "fig3_center_out.png", "fig4": "fig4_reach_profiles.png",
-                "training": "fig2_training.png", "center_out": "fig3_center_out.png",
-                "reach_profiles": "fig4_reach_profiles.png"}
-"""Short names of a run's figures (``Result.figure``), beside their file names."""
+def _figure_names(filename: str) -> tuple[str, ...]:
+    """The names ``Result.figure`` takes for a figure file ``figN_words.png``: the file name,
+    ``figN_words``, ``figN`` and ``words``."""
+    stem = filename.removesuffix(".png")
+    number, _, words = stem.partition("_")
+    return filename, stem, number, words
 
 
 def _say(line: str) -> None:
@@ -220,9 +222,11 @@ class Result:
         """
         from .views.figures import FIGURES, FigureSkipped, make_figures
 
-        filename = FIGURE_NAMES.get(name, name)
-        if filename not in FIGURES:
-            raise ValueError(f"no figure named {name!r}; known: {', '.join([*FIGURE_NAMES, *FIGURES])}")
+        found = [filename for filename in FIGURES if name in _figure_names(filename)]
+        if not found:
+            known = [n for filename in FIGURES for n in _figure_names(filename)]
+            raise ValueError(f"no figure named {name!r}; known: {', '.join(known)}")
+        filename = found[0]
         path = self.path / filename
         if path.is_file():
             return path
