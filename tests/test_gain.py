@@ -268,3 +268,27 @@ def test_without_center_out_the_default_is_1_and_auto_is_refused_in_one_line():
     with pytest.raises(gain.GainError, match="center-out") as error:
         gain.choose_gain("spinal", plant_path=arm26, protocol=smoke, use_cache=False)
     assert "\n" not in str(error.value)
+
+
+def test_a_failed_margins_step_leaves_the_choice_to_the_trials(monkeypatch, tmp_path):
+    """A loop the margins step cannot linearise (LinearisationError) is judged by the calibration
+    trials from k = 1, without rises (no margin says there is headroom)."""
+    from cosim.linear.brain_model import LinearisationError
+
+    monkeypatch.setenv("COSIM_CACHE_DIR", str(tmp_path))
+
+    def fails(*args, **kwargs):
+        raise LinearisationError("no rest at the center")
+
+    asked = []
+
+    def trials(config, k, **kwargs):
+        asked.append(round(k, 4))
+        return {"multiplier": k, "passed": True, "still": True, "error_cm": 3.0 + k, "seeds": []}
+
+    monkeypatch.setattr(gain, "linear_gain", fails)
+    monkeypatch.setattr(gain, "calibration_trials", trials)
+    choice = gain.choose_gain("spinal", use_cache=False)
+    assert asked == [1.0, 0.8]          # no rise; 0.8 is not better by IMPROVEMENT_CM
+    assert choice.multiplier == 1.0 and choice.linear["notes"] == ["no rest at the center"]
+    assert choice.disk_phase_margin_deg is None

@@ -168,6 +168,7 @@ def choose_gain(config="spinal", *, plant_path=None, port_map=None, protocol=Non
     from ..core.plant import Plant
     from ..core.protocols import load_protocol
     from ..core.trial_setup import loop_config
+    from .brain_model import LinearisationError
     from .operating import OperatingPointError
 
     margin_deg = DEFAULT_MARGIN_DEG if margin_deg is None else float(margin_deg)
@@ -199,8 +200,12 @@ def choose_gain(config="spinal", *, plant_path=None, port_map=None, protocol=Non
     wall = time.perf_counter()
     choice = GainChoice(multiplier=1.0, margin_deg=float(margin_deg), key=key)
     center = tuple(protocol.center)
-    choice.linear = linear_gain(config, plant_path=plant_path, port_map=port_map,
-                                margin_deg=margin_deg, report=say, center=center)
+    try:
+        choice.linear = linear_gain(config, plant_path=plant_path, port_map=port_map,
+                                    margin_deg=margin_deg, report=say, center=center)
+    except LinearisationError as error:     # e.g. a plant whose loop cannot be identified: the trials judge
+        say(f"gain auto: the margins step failed ({error}); calibration trials from k = 1")
+        choice.linear = _skipped_margins([str(error)])
     k = choice.linear["multiplier"]
 
     def attempt(k: float, what: str) -> dict:
@@ -308,9 +313,7 @@ def linear_gain(config, *, plant_path=None, port_map=None, margin_deg: float = D
         if margin is None:          # the margins cannot say anything: calibration from k = 1
             say("gain auto: the loop rests at the center at none of these multipliers; the "
                 "margins step is skipped")
-            return {"multiplier": 1.0, "disk_phase_margin_deg": None, "onset_multiplier": None,
-                    "onset_frequency_hz": None, "operating_point": None, "notes": notes,
-                    "evaluations": len(search.failures), "drift_hz": DRIFT_HZ}
+            return _skipped_margins(notes, len(search.failures))
         result = {"multiplier": k0, "disk_phase_margin_deg": margin, "onset_multiplier": None,
                   "onset_frequency_hz": None, "notes": notes}
         if margin < margin_deg:
@@ -338,6 +341,13 @@ def linear_gain(config, *, plant_path=None, port_map=None, margin_deg: float = D
     if not result["multiplier"] > 0:
         raise LinearisationError("the margins step found no positive multiplier")
     return result
+
+
+def _skipped_margins(notes: list, evaluations: int = 0) -> dict:
+    """Step 1's record where the margins cannot say anything: k = 1, no margin (no rises)."""
+    return {"multiplier": 1.0, "disk_phase_margin_deg": None, "onset_multiplier": None,
+            "onset_frequency_hz": None, "operating_point": None, "notes": list(notes),
+            "evaluations": evaluations, "drift_hz": DRIFT_HZ}
 
 
 def calibration_trials(config, k: float, *, plant_path=None, port_map=None, protocol=None,
