@@ -139,6 +139,10 @@ def test_calibrated_map_is_complete_and_marks_what_it_was_computed_for(tmp_path,
     assert np.exp(np.mean(np.log(balance))) == pytest.approx(1.0, rel=1e-9)   # the balance keeps the authority
     for before, after, b in zip(original.inputs, parsed.inputs, balance):
         assert after.scale == pytest.approx(factor * b * before.scale, rel=1e-15)
+    # what it chose is in [calibration] too (summary.json and `cosim sweep`'s table read it there)
+    chosen = cal.calibration_table(parsed)
+    assert chosen["motor_factor"] == factor and chosen["balance_factors"] == balance
+    assert chosen["seconds"] == pytest.approx(result.seconds, abs=0.05)
     assert not cal.needs_calibration(arm26, parsed, {})
     assert cal.needs_calibration(arm26, parsed, {"m_fore": 1.2})      # computed for other parameters
     assert cal.needs_calibration(ensure_fmu(variant_fmu_path("arm6_alt")), parsed, {})   # and for another FMU
@@ -210,6 +214,10 @@ def test_port_map_parameters_table_is_validated_and_applied(tmp_path, arm26):
     unknown.write_text(text + "\n[calibration]\nfmu_sha256 = \"x\"\nsalt = 1\n")
     with pytest.raises(Exception, match="calibration.salt"):
         Plant(arm26, unknown)
+    short = tmp_path / "short.toml"
+    short.write_text(text + "\n[calibration]\nfmu_sha256 = \"x\"\nbalance_factors = [1.0, 2.0]\n")
+    with pytest.raises(Exception, match="calibration.balance_factors.*6 positive numbers"):
+        Plant(arm26, short)
     good = tmp_path / "good.toml"
     good.write_text(text + "\n[parameters]\nm_fore = 1.6\n")
     with Plant(arm26, good) as plant:

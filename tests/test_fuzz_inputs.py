@@ -123,7 +123,8 @@ def _extra_port_maps():
     data["geometry"]["link_lengths"] = [0.3, 0.3]
     data["parameters"] = {"m_fore": 1.2, "q_shoulder_start": 0.3}
     data["calibration"] = {"version": 1, "fmu_sha256": "0" * 64, "key": "0" * 64,
-                           "plant_parameters": {"m_fore": 1.2}}
+                           "plant_parameters": {"m_fore": 1.2}, "motor_factor": 1.2,
+                           "balance_factors": [0.9, 1.1, 1.0, 1.0, 0.95, 1.05], "seconds": 2.6}
     return [("arm6.toml + [parameters], [calibration]", data)]
 
 

@@ -60,6 +60,25 @@ def test_sweep_on_local_cluster_and_resume(tmp_path, capsys):
     assert summary["seed"] == 2 and summary["simulated_s"] == pytest.approx(2 + 8)
     table = seed_table(both)
     assert "| spinal | 2 |" in table and "| static | 2 |" in table
+    # what the trials ran on, above the tables, and each configuration's gain in the second one
+    lines = table.splitlines()
+    assert lines[0].startswith("plant ") and "arm6.fmu" in lines[0]
+    assert lines[1] == "calibration: none (the reference plant, or a map used as it is)"
+    assert lines[-1].startswith("| static | 2 | ") and lines[-1].endswith(" 1 |")
+
+
+def test_the_sweep_table_names_the_calibration_and_the_chosen_gains():
+    base = {"learned": True, "error_last4_m": 0.05, "failed_reaches": 0, "center_out_error_cm": 3.0,
+            "wall_s": 3.0, "plant": "models/arm26.fmu", "port_map": "cal.toml", "plant_parameters": {},
+            "calibration": {"version": 3, "fmu_sha256": "x", "motor_factor": 1.2095,
+                            "balance_factors": [0.94, 1.05, 0.93, 0.98, 0.95, 1.17], "seconds": 2.6}}
+    rows = [{**base, "config": "cortical", "seed": 1,
+             "gain": {"multiplier": 1.25, "mode": "auto", "confirmed": False, "seconds": 21.4}},
+            {**base, "config": "spinal", "seed": 1, "gain": {"multiplier": 1.0, "mode": "fixed"}}]
+    lines = seed_table(rows).splitlines()
+    assert lines[1] == ("calibration: algorithm 3; motor factor 1.2095; torque balance 0.940, 1.050, 0.930, "
+                        "0.980, 0.950, 1.170; computed in 2.6 s")
+    assert lines[-2].endswith("| 1.25 (auto, not confirmed, 21 s) |") and lines[-1].endswith("| 1 |")
 
 
 def test_a_configuration_given_as_a_file_runs_under_its_own_name(tmp_path):

@@ -396,9 +396,15 @@ def calibrated_map_text(port_map: PortMap, calibration: Calibration, fmu_sha256:
     header = "\n".join(["Port map calibrated by `cosim calibrate` (cosim.core.calibration); what it chose and why:",
                         *report_lines(calibration),
                         "Ia and II below are the original map's entries with the affine maps composed onto them."])
+    chosen = {}
+    if calibration.alpha:       # what it chose, for summary.json and `cosim sweep`'s table
+        chosen["motor_factor"] = float(calibration.alpha["factor"])
+        if "balance" in calibration.alpha:
+            chosen["balance_factors"] = [float(b) for b in calibration.alpha["balance"]["factors"]]
     return port_map_toml(apply(port_map, calibration), header=header, calibration={
         "version": ALGORITHM_VERSION, "fmu_sha256": fmu_sha256,
-        "plant_parameters": dict(calibration.plant_parameters), "key": calibration.key})
+        "plant_parameters": dict(calibration.plant_parameters), "key": calibration.key, **chosen,
+        "seconds": round(float(calibration.seconds), 1)})
 
 
 def cache_key(fmu_path, port_map: PortMap, port_map_text: str, plant_parameters: dict, protocol) -> str:
@@ -498,7 +504,8 @@ def map_with_parameters(fmu_path, port_map, parameters: dict) -> Path:
 
 def calibration_table(port_map: PortMap) -> dict:
     """A map's ``[calibration]`` as a plain dict (its nested plant parameters a dict again)."""
-    return {k: dict(v) if isinstance(v, tuple) else v for k, v in port_map.calibration}
+    return {k: dict(v) if k == "plant_parameters" else list(v) if isinstance(v, tuple) else v
+            for k, v in port_map.calibration}
 
 
 def _write_atomic(target: Path, text: str) -> None:

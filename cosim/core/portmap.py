@@ -64,7 +64,7 @@ _TOP_LEVEL_KEYS = ("format", "description")
 # tables that are not signal sections: FMU parameters the map sets, and what `cosim calibrate` chose
 _PARAMETERS = "parameters"
 _CALIBRATION = "calibration"
-_CALIBRATION_KEYS = ("version", "fmu_sha256", "plant_parameters", "key")
+_CALIBRATION_KEYS = ("version", "fmu_sha256", "plant_parameters", "key", "motor_factor", "balance_factors", "seconds")
 _ENTRY_KEYS = ("variable", "variables", "scale", "offset")
 
 
@@ -334,7 +334,8 @@ def _parse_parameters(table, problems: list[Problem]) -> tuple[tuple[str, float 
 
 
 def _parse_calibration(table, problems: list[Problem]) -> tuple[tuple[str, object], ...]:
-    """``[calibration]``, written by ``cosim calibrate``: the FMU and parameters it was computed for."""
+    """``[calibration]``, written by ``cosim calibrate``: the FMU and parameters it was computed for,
+    and what it chose (``motor_factor``, ``balance_factors``) in how many ``seconds``."""
     if not isinstance(table, dict):
         problems.append(Problem("error", _CALIBRATION, "must be a table", "written by `cosim calibrate`"))
         return ()
@@ -350,14 +351,19 @@ def _parse_calibration(table, problems: list[Problem]) -> tuple[tuple[str, objec
                           ("key", lambda v: isinstance(v, str), "a string"),
                           ("plant_parameters", lambda v: isinstance(v, dict) and all(
                               isinstance(x, bool) or is_finite_number(x) for x in v.values()),
-                           "a table of FMU parameter names and numbers or booleans")):
+                           "a table of FMU parameter names and numbers or booleans"),
+                          ("motor_factor", lambda v: is_finite_number(v) and v > 0, "a positive number"),
+                          ("balance_factors", lambda v: isinstance(v, list) and len(v) == N_MUSCLES and all(
+                              is_finite_number(x) and x > 0 for x in v), f"a list of {N_MUSCLES} positive numbers"),
+                          ("seconds", lambda v: is_finite_number(v) and v >= 0, "a number of seconds")):
         if key in table and not ok(table[key]):
             problems.append(Problem("error", f"{_CALIBRATION}.{key}", f"{table[key]!r} is not {what}",
                                     "rerun `cosim calibrate`, which writes it"))
     if any(p.where.startswith(f"{_CALIBRATION}.") for p in problems):
         return ()
-    # hashable (a PortMap is): a nested table becomes its sorted (key, value) pairs
-    return tuple(sorted((k, tuple(sorted(v.items())) if isinstance(v, dict) else v) for k, v in table.items()))
+    # hashable (a PortMap is): a nested table becomes its sorted (key, value) pairs, a list a tuple
+    return tuple(sorted((k, tuple(sorted(v.items())) if isinstance(v, dict) else tuple(v) if isinstance(v, list)
+                         else v) for k, v in table.items()))
 
 
 def _toml_value(value) -> str:

@@ -473,26 +473,67 @@ def _describe_trial(task: Task, summary: dict) -> str:
             f"{float('nan') if co is None else co:.2f} cm")
 
 
+def _gain_text(gain) -> str:
+    """A summary's ``gain`` record as the per-configuration table shows it: "1", "1.25 (auto, 21 s)"."""
+    if not isinstance(gain, dict):
+        return "-" if gain is None else f"{float(gain):g}"
+    text = f"{float(gain['multiplier']):.4g}"
+    if gain.get("mode") == "auto":
+        confirmed = "" if gain.get("confirmed") else ", not confirmed"
+        text += f" (auto{confirmed}, {float(gain.get('seconds') or 0.0):.0f} s)"
+    return text
+
+
+def _setup_lines(rows: list[dict]) -> list[str]:
+    """What the trials ran on, above the tables: the plant, its parameters, the port map and what the
+    calibration chose (``[calibration]`` of the map: motor factor, torque balance, seconds)."""
+    plants = {(str(s.get("plant")), str(s.get("port_map")), json.dumps(s.get("plant_parameters") or {}, sort_keys=True))
+              for s in rows}
+    if len(plants) != 1:
+        return []
+    plant, port_map, parameters = plants.pop()
+    lines = [f"plant {plant}; port map {port_map}; plant parameters {parameters}"]
+    cal = rows[0].get("calibration") or {}
+    if not cal:
+        lines.append("calibration: none (the reference plant, or a map used as it is)")
+    else:
+        chosen = [f"algorithm {cal.get('version')}"]
+        if "motor_factor" in cal:
+            chosen.append(f"motor factor {float(cal['motor_factor']):.4f}")
+        if "balance_factors" in cal:
+            chosen.append("torque balance " + ", ".join(f"{float(b):.3f}" for b in cal["balance_factors"]))
+        if "seconds" in cal:
+            chosen.append(f"computed in {float(cal['seconds']):.1f} s")
+        lines.append("calibration: " + "; ".join(chosen))
+    return [*lines, ""]
+
+
 def seed_table(summaries: list[dict]) -> str:
-    """A Markdown table: one row per trial, then mean ± sd per configuration."""
+    """A Markdown table: one row per trial, then mean ± sd per configuration; for trials that carry
+    their setup (``cosim sweep``'s summaries), the plant and its calibration above, and each
+    configuration's slope gain k (and how it was chosen) in the second table."""
     import numpy as np
 
     rows = sorted(summaries, key=lambda s: (s["config"], s["seed"]))
-    lines = ["| config | seed | learned | last-4 error (cm) | failed reaches | center-out error (cm) | wall (s) |",
-             "|---|---|---|---|---|---|---|"]
+    with_setup = bool(rows) and all("gain" in s for s in rows)
+    lines = _setup_lines(rows) if with_setup else []
+    lines += ["| config | seed | learned | last-4 error (cm) | failed reaches | center-out error (cm) | wall (s) |",
+              "|---|---|---|---|---|---|---|"]
     for s in rows:
         co = s.get("center_out_error_cm")
         lines.append(f"| {s['config']} | {s['seed']} | {'yes' if s['learned'] else 'NO'} | "
                      f"{100 * s['error_last4_m']:.1f} | {s['failed_reaches']} | "
                      f"{'-' if co is None else f'{co:.2f}'} | {s['wall_s']:.1f} |")
-    lines += ["", "| config | n | learned | failed reaches (mean ± sd) | center-out error cm (mean ± sd) |",
-              "|---|---|---|---|---|"]
+    gain_head, gain_rule = (" gain k |", "---|") if with_setup else ("", "")
+    lines += ["", f"| config | n | learned | failed reaches (mean ± sd) | center-out error cm (mean ± sd) |{gain_head}",
+              f"|---|---|---|---|---|{gain_rule}"]
     for config in sorted({s["config"] for s in rows}):
         group = [s for s in rows if s["config"] == config]
         fr = np.array([s["failed_reaches"] for s in group], dtype=float)
         co = np.array([s["center_out_error_cm"] for s in group
                        if s.get("center_out_error_cm") is not None], dtype=float)
         co_text = f"{co.mean():.2f} ± {co.std():.2f}" if co.size else "-"
+        gain_cell = f" {_gain_text(group[0]['gain'])} |" if with_setup else ""
         lines.append(f"| {config} | {len(group)} | {sum(bool(s['learned']) for s in group)}/{len(group)} | "
-                     f"{fr.mean():.1f} ± {fr.std():.1f} | {co_text} |")
+                     f"{fr.mean():.1f} ± {fr.std():.1f} | {co_text} |{gain_cell}")
     return "\n".join(lines)
