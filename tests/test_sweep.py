@@ -246,28 +246,3 @@ def test_results_come_in_the_order_of_the_tasks_not_the_order_they_finished_in(t
              for k, seconds in enumerate([1.0, 0.0, 0.0])]
     outcome = run_tasks(tasks, workers=2, progress=False)
     assert list(outcome.results) == ["t0", "t1", "t2"] == outcome.ran
-
-
-def test_auto_gains_are_chosen_on_the_workers_once_and_read_back(tmp_path, monkeypatch):
-    """``--gain auto`` in a sweep: one choice per configuration, run as a task on the sweep's
-    workers and written to the gain cache; every trial of the configuration carries it, and a
-    later sweep with another seed reads it back from the cache instead of choosing again."""
-    from cosim.linear import gain
-
-    monkeypatch.setenv("COSIM_CACHE_DIR", str(tmp_path / "cache"))
-    spec = TrialSpec(protocol_overrides=SHORT, figures=False, progress=False)
-    out = tmp_path / "sweep"
-    first = run_sweep(["spinal", "cortical"], [1, 2], out, spec=spec, workers=2, gain="auto")
-    by_config = {}
-    for s in first:
-        assert s["gain"]["mode"] == "auto" and s["gain"]["cache"]["hit"] is False
-        by_config.setdefault(s["config"], set()).add(s["gain"]["multiplier"])
-    assert all(len(ks) == 1 for ks in by_config.values())         # one choice per configuration
-    for name, (k,) in by_config.items():
-        stored = gain.choice_file(name, protocol=spec.load_protocol())
-        assert json.loads(stored.read_text())["multiplier"] == k
-    assert (trial_dir(out, "cortical", 1, gain="auto") / DONE_FILE).is_file()
-    again = run_sweep(["spinal", "cortical"], [1, 2, 3], out, spec=spec, workers=1, gain="auto")
-    third = [s for s in again if s["seed"] == 3]
-    assert {s["config"]: s["gain"]["multiplier"] for s in third} == {n: k for n, (k,) in by_config.items()}
-    assert all(s["gain"]["cache"]["hit"] is True for s in third)

@@ -163,8 +163,11 @@ def choose_gain(config="spinal", *, plant_path=None, port_map=None, protocol=Non
     ``ablate``: ablations of the calibration trials (the margins step linearises the intact
     network; ``cosim paper`` chooses for the intact configuration and reuses it for its
     ablations, so an ablation changes only what it removes)."""
+    from brain import load_config
 
+    from ..core.plant import Plant
     from ..core.protocols import load_protocol
+    from ..core.trial_setup import loop_config
     from .brain_model import LinearisationError
     from .operating import OperatingPointError
 
@@ -176,9 +179,14 @@ def choose_gain(config="spinal", *, plant_path=None, port_map=None, protocol=Non
     if protocol.center_out_repetitions < 1:
         raise GainError("--gain auto judges its calibration trials by their center-out holds, and this protocol "
                         "has none (center-out repetitions 0); give --center-out-reps 1 or more, or a fixed --gain")
-    path = choice_file(config, plant_path=plant_path, port_map=port_map, protocol=protocol,
-                       margin_deg=margin_deg, ablate=ablate)
-    key = path.stem
+    cfg = loop_config(load_config(config))
+    parameters = dict(cfg.values.get("plant", {}))
+    # the map as the caller gives it: new_loop and the trials compose [motor] alpha_scale onto it themselves
+    probe = Plant(plant_path, port_map, parameters=parameters)
+    fmu_path, port_source = probe.fmu_path, probe.port_map.source
+    probe.close()
+    key = cache_key(cfg, fmu_path, port_source, parameters, protocol, margin_deg, ablate)
+    path = cache_dir() / f"{key}.json"
     if use_cache and path.is_file():
         try:
             cached = json.loads(path.read_text())
@@ -265,28 +273,6 @@ def choose_gain(config="spinal", *, plant_path=None, port_map=None, protocol=Non
     say(f"gain auto: k = {k:.3f} ({margin_text} before training; {verdict} by {tries} "
         f"calibration tr{'y' if tries == 1 else 'ies'}; {choice.seconds:.0f} s)")
     return choice
-
-
-def choice_file(config, *, plant_path=None, port_map=None, protocol=None, margin_deg: float | None = None,
-                ablate=()) -> Path:
-    """The cache file of :func:`choose_gain`'s choice for these inputs (it may not exist yet): its
-    name is the key of the FMU's bytes, the configuration, the map's text, the parameters, the
-    protocol, the margin target, the ablations and :data:`ALGORITHM_VERSION`."""
-    from brain import load_config
-
-    from ..core.plant import Plant
-    from ..core.protocols import load_protocol
-    from ..core.trial_setup import loop_config
-
-    margin_deg = DEFAULT_MARGIN_DEG if margin_deg is None else float(margin_deg)
-    cfg = loop_config(load_config(config))
-    parameters = dict(cfg.values.get("plant", {}))
-    # the map as the caller gives it: new_loop and the trials compose [motor] alpha_scale onto it themselves
-    probe = Plant(plant_path, port_map, parameters=parameters)
-    fmu_path, port_source = probe.fmu_path, probe.port_map.source
-    probe.close()
-    key = cache_key(cfg, fmu_path, port_source, parameters, protocol or load_protocol(), margin_deg, ablate)
-    return cache_dir() / f"{key}.json"
 
 
 def _search(config, plant_path, port_map, center=(0.3, 0.3), seed: int = CALIBRATION_SEEDS[0]):

@@ -416,8 +416,7 @@ def run_sweep(configs, seeds, out_dir, *, spec: TrialSpec | None = None, schedul
     again from scratch. The plant is checked, built and its interface calibrated here, once,
     before the trials (``cosim.core.trial_setup.plant_port_map``; the trials find the calibration
     in the cache). ``gain``: a fixed slope multiplier, or "auto" (``cosim.linear.gain.choose_gain``,
-    once per configuration, as tasks on the same workers before the trials, and reused for every
-    seed; cached on disk), or
+    once per configuration here, before the trials, and reused for every seed; cached on disk), or
     None: the plant's default (``resolve_gain``: 1 on arm6, "auto" on another calibrated plant).
     """
     from ..core.folder_lock import FolderLock
@@ -432,7 +431,7 @@ def run_sweep(configs, seeds, out_dir, *, spec: TrialSpec | None = None, schedul
 def _run_sweep(configs, seeds, out_dir: Path, *, spec: TrialSpec, scheduler, workers, gain,
                margin_deg) -> list[dict]:
     from ..core.trial_setup import spec_port_map
-    from ..linear.gain import DEFAULT_AUTO_LINE, parse_gain, resolve_gain
+    from ..linear.gain import DEFAULT_AUTO_LINE, choose_gain, parse_gain, resolve_gain, stderr_report
     from .configs import config_source, study_config
 
     names = [study_config(c) for c in configs]  # validate every configuration up front
@@ -447,73 +446,25 @@ def _run_sweep(configs, seeds, out_dir: Path, *, spec: TrialSpec, scheduler, wor
     asked, gain = gain, resolve_gain(gain, spec.plant, spec.calibrate, protocol)
     if asked is None and gain == "auto" and say:
         say(f"cosim: {DEFAULT_AUTO_LINE}")
-    folders = {(name, seed): trial_dir(out_dir, name, seed, spec.ablate, gain_label(gain))
-               for name in names for seed in seeds}
-    with task_client(scheduler, workers) as client:
-        choices = {}
-        if gain == "auto":
-            choices = _gain_choices([n for n in names if any(not (folders[n, s] / DONE_FILE).is_file() for s in seeds)],
-                                    plant, maps, protocol, margin_deg, spec, client)
-        tasks = []
-        for name in names:
-            if gain != "auto":
-                chosen = trial.replace(config=config_source(name), gain=gain, gain_choice=None)
-            elif name in choices:
-                chosen = trial.replace(config=config_source(name), gain=choices[name]["multiplier"],
-                                       gain_choice=choices[name])
-            else:                   # every trial of it has finished: read back, not rerun
-                chosen = trial.replace(config=config_source(name))
-            for seed in seeds:
-                folder = folders[name, seed]
-                tasks.append(Task(f"trial-{folder.name}", _run_task, (chosen.replace(seed=seed), str(folder)),
-                                  folder / DONE_FILE, folder))
-        outcome = run_tasks(tasks, progress=spec.progress, desc="trials", describe=_describe_trial, client=client)
+    tasks = []
+    for name in names:
+        chosen = trial.replace(config=config_source(name), gain=gain, gain_choice=None) if gain != "auto" else None
+        for seed in seeds:
+            folder = trial_dir(out_dir, name, seed, spec.ablate, gain_label(gain))
+            if chosen is None and not (folder / DONE_FILE).is_file():
+                port_map = str(maps[name]) if maps[name] is not None else None
+                picked = choose_gain(config_source(name), plant_path=plant, port_map=port_map, protocol=protocol,
+                                     margin_deg=margin_deg, ablate=spec.ablate, report=stderr_report(spec.progress))
+                chosen = trial.replace(config=config_source(name), gain=picked.multiplier,
+                                       gain_choice=picked.as_dict())
+            task_spec = (chosen or trial.replace(config=config_source(name))).replace(seed=seed)
+            tasks.append(Task(f"trial-{folder.name}", _run_task, (task_spec, str(folder)), folder / DONE_FILE, folder))
+    outcome = run_tasks(tasks, scheduler=scheduler, workers=workers, progress=spec.progress,
+                        desc="trials", describe=_describe_trial)
     if outcome.failed:
         raise TaskError(f"{len(outcome.failed)} of {len(tasks)} trials failed: "
                         + "; ".join(f"{k}: {v}" for k, v in outcome.failed.items()))
     return [outcome.results[t.key] for t in tasks]
-
-
-def _gain_choices(names, plant, maps, protocol, margin_deg, spec: TrialSpec, client) -> dict:
-    """``--gain auto``'s choice for each configuration in ``names``, as tasks on the sweep's workers
-    (one configuration per worker at a time: each choice runs its calibration trials one after the
-    other); a choice already in the gain cache is read back. Returns name -> ``GainChoice.as_dict()``."""
-    from ..linear.gain import choice_file
-    from .configs import config_source
-
-    tasks = []
-    for name in names:
-        port_map = str(maps[name]) if maps[name] is not None else None
-        args = (config_source(name), plant, port_map, protocol, margin_deg, tuple(spec.ablate))
-        done = choice_file(config_source(name), plant_path=plant, port_map=port_map, protocol=protocol,
-                           margin_deg=margin_deg, ablate=spec.ablate)
-        tasks.append(Task(f"gain-{name}", _choose_gain_task, args, done, None))
-    outcome = run_tasks(tasks, progress=spec.progress, desc="gain choices", client=client,
-                        describe=lambda task, choice: f"{task.key[5:]}: k = {choice['multiplier']:.3f}")
-    if outcome.failed:
-        raise TaskError(f"{len(outcome.failed)} of {len(tasks)} gain choices failed: "
-                        + "; ".join(f"{k}: {v}" for k, v in outcome.failed.items()))
-    choices = {}
-    for name, task in zip(names, tasks):
-        choice = dict(outcome.results[task.key])
-        choice["cache"] = {"file": str(task.done_file), "hit": task.key in outcome.skipped}
-        choices[name] = choice
-        if spec.progress:
-            verdict = "confirmed" if choice.get("confirmed") else "NOT confirmed"
-            took = "from the cache" if choice["cache"]["hit"] else f"{float(choice.get('seconds') or 0.0):.0f} s"
-            tries = len(choice.get("calibration") or [])
-            print(f"gain auto: {name} k = {choice['multiplier']:.3f} ({verdict} by {tries} calibration tries; {took})",
-                  file=sys.stderr)
-    return choices
-
-
-def _choose_gain_task(config, plant, port_map, protocol, margin_deg, ablate) -> dict:
-    """One configuration's gain choice in a worker (``cosim.linear.gain.choose_gain``; it writes
-    its cache file, the task's done file)."""
-    from ..linear.gain import choose_gain
-
-    return choose_gain(config, plant_path=plant, port_map=port_map, protocol=protocol, margin_deg=margin_deg,
-                       ablate=ablate).as_dict()
 
 
 def _describe_trial(task: Task, summary: dict) -> str:
