@@ -104,21 +104,18 @@ def with_gain(spec: TrialSpec, gain: float | str | None = None, margin_deg: floa
     for the spec's plant (``resolve_gain``). A number on a plant other than the default is checked
     first: one line on stderr where the loop is predicted to oscillate (``fixed_gain_warning``).
     Both simulate the plant, supervised like a trial."""
-    from .linear.gain import parse_gain, resolve_gain
+    from .linear.gain import resolve_gain
 
-    gain = parse_gain(gain) if gain is not None else None
-    if gain is None and spec.plant is None:
-        gain = 1.0
-    if gain is not None and gain != "auto" and spec.plant is None:
+    protocol = spec.load_protocol()
+    asked, gain = gain, resolve_gain(gain, spec.plant, spec.calibrate, protocol)
+    if gain != "auto" and spec.plant is None:
         return spec.replace(gain=gain, gain_choice=None)
     from .core.plant_watch import supervised
     from .core.trial_setup import spec_port_map
     from .linear.gain import DEFAULT_AUTO_LINE, choose_gain, fixed_gain_warning, stderr_report
 
-    protocol = spec.load_protocol()
     port_map = spec_port_map(spec, protocol, report=_say if spec.progress else None)
     watched = {"fmu": spec.plant, "timeout": spec.plant_timeout}
-    asked, gain = gain, resolve_gain(gain, spec.plant, spec.calibrate, protocol)
     if asked is None and gain == "auto" and spec.progress:
         _say(f"cosim: {DEFAULT_AUTO_LINE}")
     if gain == "auto":
