@@ -278,3 +278,29 @@ def test_a_quiet_run_does_not_hide_the_calibration_line_from_a_later_one(arm26, 
     assert len(lines) == 1 and "read from the cache" in lines[0]
     trial_setup.plant_port_map(arm26, None, {}, protocol, report=lines.append)
     assert len(lines) == 1
+
+
+def test_the_reference_is_measured_once_and_read_back_exactly(monkeypatch):
+    """The reference's side of a calibration depends on the workspace only: measured once into the
+    cache, then read back bit for bit (a calibration from the memo is the one measured); a damaged
+    entry is measured again."""
+    protocol = load_protocol()
+    points = cal.workspace_points(protocol)
+    first = cal.reference_measurements(points, protocol.center)
+    stored = list(cal.cache_dir().glob("reference-*.json"))          # the test's own cache (private_cache)
+    assert len(stored) == 1
+
+    def no_probe(*args, **kwargs):
+        raise AssertionError("the reference was measured again")
+
+    with monkeypatch.context() as mp:
+        mp.setattr(cal, "_rest_afferents", no_probe)
+        mp.setattr(cal, "motor_response", no_probe)
+        again = cal.reference_measurements(points, protocol.center)
+    assert again["poses"] == first["poses"] and again["drift"] == first["drift"]
+    assert np.array_equal(again["rest"], first["rest"]) and np.array_equal(again["response"], first["response"])
+    assert again["balance"]["factors"] == list(first["balance"]["factors"])
+    stored[0].write_text('{"poses": [')                       # damaged: measured again
+    assert np.array_equal(cal.reference_measurements(points, protocol.center)["rest"], first["rest"])
+    other = cal.reference_measurements(points[:5], protocol.center)   # another workspace: its own entry
+    assert len(other["poses"]) == 5 and len(list(cal.cache_dir().glob("reference-*.json"))) == 2

@@ -26,7 +26,9 @@ The calibrated map (a complete port map with a comment block of what was chosen 
 cached in the user cache under a key of the FMU's bytes, the map's text, the plant parameters,
 the protocol's workspace and :data:`ALGORITHM_VERSION`; ``cosim run --plant X.fmu`` with a map
 that carries no ``[calibration]`` for that FMU computes or reads it (:func:`auto_calibrated`).
-The reference plant itself is never calibrated: its map is the identity by definition.
+The reference plant itself is never calibrated: its map is the identity by definition. Its own
+measurements, which depend on the workspace only, are made once and cached too
+(:func:`reference_measurements`).
 """
 from __future__ import annotations
 
@@ -240,6 +242,39 @@ def balance_factors(fmu_path, port_map: PortMap, parameters, poses) -> dict:
             "drift_before": before.reshape(shape).tolist(), "drift_after": current.reshape(shape).tolist()}
 
 
+def reference_measurements(points, center) -> dict:
+    """The reference plant's side of a calibration over the workspace ``points`` (hand positions)
+    and the protocol's ``center``: ``poses`` and ``rest`` afferents (:func:`_rest_afferents`),
+    ``response`` (:func:`motor_response` per pose), ``balance`` (its own :func:`balance_factors`)
+    and ``drift`` (:func:`hand_drift`). Nothing of the plant being calibrated enters them, so they
+    are measured once and kept in the user cache (``calibration/reference-<key>.json``, keyed on
+    the reference FMU's bytes, the points, the center, the probes' constants and
+    :data:`ALGORITHM_VERSION`); a damaged entry is measured again."""
+    ref = reference_fmu()
+    payload = {"fmu": file_sha256(ref), "points": [[float(x) for x in p] for p in points],
+               "center": [float(x) for x in center], "version": ALGORITHM_VERSION,
+               "probes": [ALPHA_PROBE, ALPHA_PROBE_S, list(BALANCE_ALPHAS), BALANCE_S, BALANCE_ITERATIONS,
+                          BALANCE_STEP, BALANCE_RIDGE, DRIFT_ALPHA, DRIFT_S]}
+    key = hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+    path = cache_dir() / f"reference-{key[:32]}.json"
+    try:
+        stored = json.loads(path.read_text())
+        return {"poses": [tuple(q) for q in stored["poses"]], "rest": np.array(stored["rest"]),
+                "response": np.array(stored["response"]), "balance": stored["balance"],
+                "drift": float(stored["drift"])}
+    except (OSError, ValueError, KeyError, TypeError):
+        pass                    # not measured yet, or damaged: measured again and rewritten
+    poses, rest = _rest_afferents(ref, DEFAULT_PORT_MAP, {}, points)
+    measured = {"poses": [tuple(float(x) for x in q) for q in poses], "rest": rest,
+                "response": np.array([motor_response(ref, DEFAULT_PORT_MAP, {}, q) for q in poses]),
+                "balance": balance_factors(ref, load_port_map(DEFAULT_PORT_MAP, ref), {}, poses),
+                "drift": hand_drift(ref, DEFAULT_PORT_MAP, {}, center)}
+    from .jsonsafe import json_ready
+
+    _write_atomic(path, json.dumps(json_ready(measured)))
+    return measured
+
+
 def motor_factor(plant_response: np.ndarray, reference_response: np.ndarray) -> tuple[float, np.ndarray]:
     """The factor c on every motor input's scale, and the ratios r_p,i it comes from:
     r_p,i = |R_ref,p,i| / |R_p,i| (how much less muscle i moves this arm per unit α from pose p than
@@ -263,7 +298,8 @@ def calibrate(fmu_path, port_map=None, plant_parameters=None, protocol=None) -> 
     pm = load_port_map(port_map, fmu_path)
     points = workspace_points(protocol)
     poses, plant_rows = _rest_afferents(fmu_path, pm, parameters, points)
-    ref_poses, ref_rows = _rest_afferents(reference_fmu(), DEFAULT_PORT_MAP, {}, points)
+    ref = reference_measurements(points, protocol.center)
+    ref_rows = ref["rest"]
     afferents = {}
     for kind in CALIBRATED_AFFERENTS:
         cols = [AFFERENT_NAMES.index(f"{kind}_{i}") for i in range(N_MUSCLES)]
@@ -285,7 +321,7 @@ def calibrate(fmu_path, port_map=None, plant_parameters=None, protocol=None) -> 
     unbalanced = None        # the map with the motor factor and without the torque balance
     if pm.kinematics and {"q_shoulder", "q_elbow"} <= {sig.name for sig in pm.kinematics}:
         plant_response = np.array([motor_response(fmu_path, pm, parameters, q) for q in poses])
-        reference_response = np.array([motor_response(reference_fmu(), DEFAULT_PORT_MAP, {}, q) for q in ref_poses])
+        reference_response = ref["response"]
         size = np.linalg.norm(plant_response, axis=-1)
         if not np.all(size > 1e-9):
             k, i = np.unravel_index(int(np.argmin(size)), size.shape)
@@ -299,7 +335,7 @@ def calibrate(fmu_path, port_map=None, plant_parameters=None, protocol=None) -> 
                              "reference_response": reference_response.tolist()}
         unbalanced = apply(pm, calibration)
         balance = balance_factors(fmu_path, unbalanced, parameters, poses)
-        reference = balance_factors(reference_fmu(), load_port_map(DEFAULT_PORT_MAP, reference_fmu()), {}, ref_poses)
+        reference = ref["balance"]
         calibration.alpha["balance"] = {
             **balance, "plant_factors": balance["factors"], "reference_factors": reference["factors"],
             "factors": (np.asarray(balance["factors"]) / np.asarray(reference["factors"])).tolist()}
@@ -309,7 +345,7 @@ def calibrate(fmu_path, port_map=None, plant_parameters=None, protocol=None) -> 
         "alpha": DRIFT_ALPHA, "seconds": DRIFT_S, "plant_m": plant_m,
         "unbalanced_m": plant_m if unbalanced is None else hand_drift(fmu_path, unbalanced, parameters,
                                                                        protocol.center),
-        "reference_m": hand_drift(reference_fmu(), DEFAULT_PORT_MAP, {}, protocol.center)}
+        "reference_m": ref["drift"]}
     calibration.seconds = time.perf_counter() - started
     return calibration
 
