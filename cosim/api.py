@@ -107,17 +107,15 @@ def with_gain(spec: TrialSpec, gain: float | str | None = None, margin_deg: floa
     from .linear.gain import resolve_gain
 
     protocol = spec.load_protocol()
-    asked, gain = gain, resolve_gain(gain, spec.plant, spec.calibrate, protocol)
+    gain = resolve_gain(gain, spec.plant, spec.calibrate, protocol, report=_say if spec.progress else None)
     if gain != "auto" and spec.plant is None:
         return spec.replace(gain=gain, gain_choice=None)
     from .core.plant_watch import supervised
     from .core.trial_setup import spec_port_map
-    from .linear.gain import DEFAULT_AUTO_LINE, choose_gain, fixed_gain_warning, stderr_report
+    from .linear.gain import choose_gain, fixed_gain_warning, stderr_report
 
     port_map = spec_port_map(spec, protocol, report=_say if spec.progress else None)
     watched = {"fmu": spec.plant, "timeout": spec.plant_timeout}
-    if asked is None and gain == "auto" and spec.progress:
-        _say(f"cosim: {DEFAULT_AUTO_LINE}")
     if gain == "auto":
         choice = supervised(lambda: choose_gain(spec.config, plant_path=spec.plant, port_map=port_map,
                                                 protocol=protocol, margin_deg=margin_deg, ablate=spec.ablate,
@@ -353,7 +351,8 @@ def sweep(configs: list[str] | str, seeds: list[int] | str, *, out, plant=None, 
                       train_targets=train_targets, presentation_s=presentation_s, center_out_reps=center_out_reps,
                       hold_s=hold_s, ablate=ablate, figures=figures, progress=progress, calibrate=calibrate,
                       plant_timeout=plant_timeout, keep_run_files=keep_run_files)
-    gain = resolve_gain(gain, base.plant, base.calibrate, base.load_protocol())      # the folders' names say it
+    gain = resolve_gain(gain, base.plant, base.calibrate, base.load_protocol(),      # the folders' names say it
+                        report=_say if progress else None)
     summaries = run_sweep(configs, seeds, out, spec=base, scheduler=scheduler,
                           workers=2 if workers is None else workers, gain=gain, margin_deg=gain_margin_target)
     label = gain_label(gain)

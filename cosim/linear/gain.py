@@ -457,13 +457,14 @@ def add_gain_arguments(parser, what: str = "the run") -> None:
                              f"(default {DEFAULT_MARGIN_DEG:g} deg)")
 
 
-def resolve_gain(gain, plant=None, calibrate: bool = True, protocol=None):
+def resolve_gain(gain, plant=None, calibrate: bool = True, protocol=None, *, report=None):
     """``--gain`` as given (:func:`parse_gain`), or its default where ``gain`` is None: 1, the
     configurations' own slopes, on the reference plant arm6 (the paper tuned them on it), where
     the port map is used as it is (``calibrate`` false, ``--no-calibrate``) and for a ``protocol``
     without center-out (the calibration trials are judged by its holds); "auto" on any other
     plant, whose loop gain is one of the interface terms calibrated for it (docs/gain.md, step 3).
-    ``plant``: the FMU path (None: the reference)."""
+    ``plant``: the FMU path (None: the reference). ``report(line)`` is told :data:`DEFAULT_AUTO_LINE`
+    when the default is "auto"."""
     if gain is not None:
         return parse_gain(gain)
     if plant is None or not calibrate or (protocol is not None and protocol.center_out_repetitions < 1):
@@ -472,7 +473,11 @@ def resolve_gain(gain, plant=None, calibrate: bool = True, protocol=None):
     from ..core.portmap import resolve_fmu_path
 
     path = resolve_fmu_path(plant)
-    return 1.0 if path.is_file() and is_reference(path) else "auto"
+    if path.is_file() and is_reference(path):
+        return 1.0
+    if report is not None:
+        report(f"cosim: {DEFAULT_AUTO_LINE}")
+    return "auto"
 
 
 DEFAULT_AUTO_LINE = ("gain: auto, the default on a plant other than arm6 (docs/gain.md; --gain 1 keeps "

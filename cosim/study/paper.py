@@ -833,8 +833,7 @@ def plan_from_args(args) -> PaperPlan:
                      ablation_seeds=(tuple(parse_seeds(args.ablation_seeds, "--ablation-seeds"))
                                      if ablations else ()),
                      ablations=ablations, mass=not args.no_mass, fields=not args.no_fields,
-                     short=bool(args.short or overrides), gain=gain if gain == "auto" else f"{gain:g}",
-                     margin_deg=args.gain_margin_target)
+                     short=bool(args.short or overrides), gain=gain_label(gain), margin_deg=args.gain_margin_target)
 
 
 def main_paper(args) -> int:

@@ -431,7 +431,7 @@ def run_sweep(configs, seeds, out_dir, *, spec: TrialSpec | None = None, schedul
 def _run_sweep(configs, seeds, out_dir: Path, *, spec: TrialSpec, scheduler, workers, gain,
                margin_deg) -> list[dict]:
     from ..core.trial_setup import spec_port_map
-    from ..linear.gain import DEFAULT_AUTO_LINE, choose_gain, parse_gain, resolve_gain, stderr_report
+    from ..linear.gain import choose_gain, parse_gain, resolve_gain, stderr_report
     from .configs import config_source, study_config
 
     names = [study_config(c) for c in configs]  # validate every configuration up front
@@ -443,9 +443,7 @@ def _run_sweep(configs, seeds, out_dir: Path, *, spec: TrialSpec, scheduler, wor
     # trial; the trials find the calibration in the cache)
     maps = {name: spec_port_map(trial.replace(config=config_source(name)), protocol, report=say) for name in names}
     plant = ensure_plant(spec.plant)
-    asked, gain = gain, resolve_gain(gain, spec.plant, spec.calibrate, protocol)
-    if asked is None and gain == "auto" and say:
-        say(f"cosim: {DEFAULT_AUTO_LINE}")
+    gain = resolve_gain(gain, spec.plant, spec.calibrate, protocol, report=say)
     tasks = []
     for name in names:
         chosen = trial.replace(config=config_source(name), gain=gain, gain_choice=None) if gain != "auto" else None
