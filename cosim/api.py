@@ -107,7 +107,8 @@ def with_gain(spec: TrialSpec, gain: float | str | None = None, margin_deg: floa
     from .linear.gain import resolve_gain
 
     protocol = spec.load_protocol()
-    gain = resolve_gain(gain, spec.plant, spec.calibrate, protocol, report=_say if spec.progress else None)
+    gain = resolve_gain(gain, spec.plant, spec.calibrate, protocol, plant_parameters=dict(spec.plant_params),
+                         port_map=spec.port_map, report=_say if spec.progress else None)
     if gain != "auto" and spec.plant is None:
         return spec.replace(gain=gain, gain_choice=None)
     from .core.plant_watch import supervised
@@ -352,6 +353,7 @@ def sweep(configs: list[str] | str, seeds: list[int] | str, *, out, plant=None, 
                       hold_s=hold_s, ablate=ablate, figures=figures, progress=progress, calibrate=calibrate,
                       plant_timeout=plant_timeout, keep_run_files=keep_run_files)
     gain = resolve_gain(gain, base.plant, base.calibrate, base.load_protocol(),      # the folders' names say it
+                        plant_parameters=dict(base.plant_params), port_map=base.port_map,
                         report=_say if progress else None)
     summaries = run_sweep(configs, seeds, out, spec=base, scheduler=scheduler,
                           workers=2 if workers is None else workers, gain=gain, margin_deg=gain_margin_target)

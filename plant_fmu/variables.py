@@ -517,6 +517,17 @@ def _build_table(muscle_model: str = "viscoelastic") -> list[Variable]:
                         f"{'Proximal' if end == 'prox' else 'Distal'} insertion point {axis} of muscle {i} "
                         f"({MUSCLE_NAMES[i]}) in the reference pose, fixed to the "
                         f"{segments[i]}"))
+        # The segment lengths the points above are given for: with other L_upper, L_fore the points
+        # move with their segments (an arm scaled, not muscles detached from it).
+        v += [
+            _real_param("insertion_L_upper", 0.3, "m",
+                        "Upper-arm length the insertion points are given for: upper-arm points slide along "
+                        "the upper arm by L_upper / insertion_L_upper, forearm points keep their offset from "
+                        "the elbow", "positive"),
+            _real_param("insertion_L_fore", 0.3, "m",
+                        "Forearm length the insertion points are given for: forearm points slide along the "
+                        "forearm by L_fore / insertion_L_fore", "positive"),
+        ]
     # Integrator (adaptive Dormand-Prince 5(4), RMS error norm as in SciPy's RK45).
     v += [
         _real_param("rel_tol", 1e-8, None, "Relative tolerance of the Dormand-Prince 5(4) integrator",
@@ -589,30 +600,11 @@ class PlantVariant:
     muscle_model: str = "viscoelastic"
 
 
-def _scaled_insertion_points(L1: float, L2: float) -> dict[str, float]:
-    """Reference-pose insertion points moved with their segments when L1, L2 replace the arm6 0.3 m:
-    upper-arm points slide along the upper arm in proportion to L1; forearm points keep their offset
-    across the forearm and slide along it in proportion to L2, from the elbow at (L1, 0)."""
-    L1_ref, L2_ref = BY_NAME["L_upper"].start, BY_NAME["L_fore"].start
-    out = {}
-    for end, segments in (("prox", PROXIMAL_SEGMENTS), ("dist", DISTAL_SEGMENTS)):
-        for i, segment in enumerate(segments):
-            x, y = BY_NAME[f"insertion_{end}_x_{i}"].start, BY_NAME[f"insertion_{end}_y_{i}"].start
-            if segment == "upper arm":
-                x = x * L1 / L1_ref
-            elif segment == "forearm":
-                x, y = L1 + (x - L1_ref), y * L2 / L2_ref
-            out[f"insertion_{end}_x_{i}"] = round(x, 9)
-            out[f"insertion_{end}_y_{i}"] = round(y, 9)
-    return out
-
-
 def _alt_start_values() -> tuple[tuple[str, float], ...]:
     L1, L2 = 0.28, 0.34
     gain_factor = 1.3
     values = {"L_upper": L1, "L_fore": L2, "m_upper": 1.4, "m_fore": 0.8}
     values.update({f"muscle_gain_{i}": round(gain_factor * g, 6) for i, g in enumerate(_MUSCLE_GAIN)})
-    values.update(_scaled_insertion_points(L1, L2))
     return tuple(values.items())
 
 

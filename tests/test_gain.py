@@ -251,6 +251,9 @@ def test_the_default_gain_is_1_on_arm6_and_auto_on_another_calibrated_plant():
     assert gain.resolve_gain(None, arm26) == "auto"
     assert gain.resolve_gain(None, arm26, calibrate=False) == 1.0      # the map as it is
     assert gain.resolve_gain("0.7", arm26) == 0.7 and gain.resolve_gain("auto", arm6) == "auto"
+    # arm6 with other parameters is another arm: calibrated (needs_calibration), so auto by default
+    assert gain.resolve_gain(None, arm6, plant_parameters={"L_upper": 0.34}) == "auto"
+    assert gain.resolve_gain(None, None, plant_parameters={"m_fore": 1.2}) == "auto"
     with pytest.raises(gain.GainError, match="--gain"):
         gain.resolve_gain("-1", arm26)
 

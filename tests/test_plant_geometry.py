@@ -40,6 +40,29 @@ def test_rest_pose_puts_hand_at_0p3_0p3():
     assert geometry["muscles"][4][0] == pytest.approx((0.20, 0.02), abs=1e-15)
 
 
+def test_insertion_points_move_with_their_segments_when_the_lengths_change():
+    """--plant-param L_upper / L_fore scale the arm: upper-arm points slide along the upper arm,
+    forearm points keep their offset across the forearm from the elbow and slide along it (given
+    for insertion_L_upper = insertion_L_fore = 0.3 m); trunk points stay. Without this a longer upper
+    arm would leave the forearm's insertions behind the elbow."""
+    L1, L2 = 0.36, 0.27
+    with Plant() as plant:
+        given = plant.geometry()["muscles"]
+    with Plant(parameters={"L_upper": L1, "L_fore": L2}) as plant:
+        moved = plant.geometry()["muscles"]
+        elbow_moment_arms = plant.get(*names("moment_arm_elbow"))
+    on = {0: ("trunk", "forearm"), 1: ("trunk", "upper"), 2: ("trunk", "upper"), 3: ("trunk", "forearm"),
+          4: ("upper", "forearm"), 5: ("upper", "forearm")}          # notes 1.2
+    for i, segments in on.items():
+        for end, segment in enumerate(segments):
+            x, y = given[i][end]
+            expected = {"trunk": (x, y), "upper": (x * L1 / 0.3, y),
+                        "forearm": (L1 + (x - 0.3), y * L2 / 0.3)}[segment]
+            assert moved[i][end] == pytest.approx(expected, abs=1e-15), (i, end)
+    # the elbow's flexors still flex it and its extensors extend it
+    np.testing.assert_array_equal(np.sign(elbow_moment_arms), np.sign(NOTES_MOMENT_ARMS_ELBOW))
+
+
 def test_rest_lengths_match_notes():
     with Plant() as plant:
         rest = plant.get(*names("rest_length"))

@@ -457,30 +457,34 @@ def add_gain_arguments(parser, what: str = "the run") -> None:
                              f"(default {DEFAULT_MARGIN_DEG:g} deg)")
 
 
-def resolve_gain(gain, plant=None, calibrate: bool = True, protocol=None, *, report=None):
+def resolve_gain(gain, plant=None, calibrate: bool = True, protocol=None, *, plant_parameters=None, port_map=None,
+                 report=None):
     """``--gain`` as given (:func:`parse_gain`), or its default where ``gain`` is None: 1, the
-    configurations' own slopes, on the reference plant arm6 (the paper tuned them on it), where
-    the port map is used as it is (``calibrate`` false, ``--no-calibrate``) and for a ``protocol``
-    without center-out (the calibration trials are judged by its holds); "auto" on any other
-    plant, whose loop gain is one of the interface terms calibrated for it (docs/gain.md, step 3).
-    ``plant``: the FMU path (None: the reference). ``report(line)`` is told :data:`DEFAULT_AUTO_LINE`
-    when the default is "auto"."""
+    configurations' own slopes, on the reference plant arm6 as built (the paper tuned them on it),
+    where the port map is used as it is (``calibrate`` false, ``--no-calibrate``) and for a
+    ``protocol`` without center-out (the calibration trials are judged by its holds); "auto" on any
+    other plant, whose loop gain is one of the interface terms calibrated for it (docs/gain.md,
+    step 3), arm6 with other ``plant_parameters`` (``--plant-param``) or a ``port_map`` with a
+    ``[parameters]`` table included: that is another arm, calibrated like one
+    (``cosim.core.calibration.needs_calibration``). ``plant``: the FMU path (None: the reference).
+    ``report(line)`` is told :data:`DEFAULT_AUTO_LINE` when the default is "auto"."""
     if gain is not None:
         return parse_gain(gain)
-    if plant is None or not calibrate or (protocol is not None and protocol.center_out_repetitions < 1):
+    if not calibrate or (protocol is not None and protocol.center_out_repetitions < 1):
         return 1.0
     from ..core.calibration import is_reference
-    from ..core.portmap import resolve_fmu_path
+    from ..core.portmap import load_port_map, resolve_fmu_path
 
     path = resolve_fmu_path(plant)
-    if path.is_file() and is_reference(path):
+    if path.is_file() and is_reference(path) and not plant_parameters \
+            and not (port_map is not None and load_port_map(port_map, path).parameters):
         return 1.0
     if report is not None:
         report(f"cosim: {DEFAULT_AUTO_LINE}")
     return "auto"
 
 
-DEFAULT_AUTO_LINE = ("gain: auto, the default on a plant other than arm6 (docs/gain.md; --gain 1 keeps "
+DEFAULT_AUTO_LINE = ("gain: auto, the default on a plant other than arm6 as built (docs/gain.md; --gain 1 keeps "
                      "the configurations' own slopes)")
 """What a run or sweep says once when ``--gain`` was left out and the plant's default is "auto"."""
 

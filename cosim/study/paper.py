@@ -818,7 +818,9 @@ def plan_from_args(args) -> PaperPlan:
     protocol = trial.load_protocol()      # a bad protocol fails here, in one line
     from ..linear.gain import resolve_gain
 
-    gain = resolve_gain(args.gain, trial.plant, trial.calibrate, protocol)   # a bad --gain fails here, in one line
+    # a bad --gain fails here, in one line
+    gain = resolve_gain(args.gain, trial.plant, trial.calibrate, protocol,
+                        plant_parameters=dict(trial.plant_params), port_map=trial.port_map)
     if args.ablations.strip().lower() in ("none", ""):
         ablations = ()
     elif args.ablations.strip().lower() == "all":

@@ -443,7 +443,8 @@ def _run_sweep(configs, seeds, out_dir: Path, *, spec: TrialSpec, scheduler, wor
     # trial; the trials find the calibration in the cache)
     maps = {name: spec_port_map(trial.replace(config=config_source(name)), protocol, report=say) for name in names}
     plant = ensure_plant(spec.plant)
-    gain = resolve_gain(gain, spec.plant, spec.calibrate, protocol, report=say)
+    gain = resolve_gain(gain, spec.plant, spec.calibrate, protocol, plant_parameters=dict(spec.plant_params),
+                        port_map=spec.port_map, report=say)
     tasks = []
     for name in names:
         chosen = trial.replace(config=config_source(name), gain=gain, gain_choice=None) if gain != "auto" else None

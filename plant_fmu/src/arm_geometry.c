@@ -10,16 +10,24 @@
 
 #include "model.h"
 
-/* Reference-pose point -> coordinates in its segment's frame. The forearm frame has its x axis
- * along the forearm and its origin at the elbow; in the reference pose that axis is world +y. */
-static void to_local(Arm6Segment segment, double L1, const double p[2], double out[2]) {
+/* Reference-pose point -> coordinates in its segment's frame. The points are given for an arm with
+ * segments L1_ref, L2_ref (insertion_L_upper, insertion_L_fore): in the reference pose the upper arm
+ * lies along +x, the forearm along +y from the elbow at (L1_ref, 0). On an arm with other lengths the
+ * points move with their segments: along the upper arm by along_upper = L1 / L1_ref, along the
+ * forearm by along_fore = L2 / L2_ref, keeping their offsets across the segment (at L = L_ref both
+ * factors are exactly 1 and the points are the given ones). */
+static void to_local(Arm6Segment segment, double L1_ref, double along_upper, double along_fore, const double p[2],
+                     double out[2]) {
     switch (segment) {
     case ARM6_SEGMENT_FORE:
-        out[0] = p[1];
-        out[1] = -(p[0] - L1);
+        out[0] = p[1] * along_fore;
+        out[1] = -(p[0] - L1_ref);
+        break;
+    case ARM6_SEGMENT_UPPER:
+        out[0] = p[0] * along_upper;
+        out[1] = p[1];
         break;
     case ARM6_SEGMENT_TRUNK:
-    case ARM6_SEGMENT_UPPER:
     default:
         out[0] = p[0];
         out[1] = p[1];
@@ -29,13 +37,15 @@ static void to_local(Arm6Segment segment, double L1, const double p[2], double o
 
 /* Insertion points in their segment's frame, from the reference-pose parameters. */
 void arm6_prepare_geometry(Arm6Model *m) {
-    const double L1 = m->real[ARM6_VR_L_UPPER];
+    const double L1_ref = m->real[ARM6_VR_INSERTION_L_UPPER];
+    const double along_upper = m->real[ARM6_VR_L_UPPER] / L1_ref;
+    const double along_fore = m->real[ARM6_VR_L_FORE] / m->real[ARM6_VR_INSERTION_L_FORE];
     int i;
     for (i = 0; i < ARM6_N_MUSCLES; ++i) {
         const double prox[2] = {m->real[ARM6_VR_INSERTION_PROX_X(i)], m->real[ARM6_VR_INSERTION_PROX_Y(i)]};
         const double dist[2] = {m->real[ARM6_VR_INSERTION_DIST_X(i)], m->real[ARM6_VR_INSERTION_DIST_Y(i)]};
-        to_local(arm6_proximal_segment[i], L1, prox, m->prox_local[i]);
-        to_local(arm6_distal_segment[i], L1, dist, m->dist_local[i]);
+        to_local(arm6_proximal_segment[i], L1_ref, along_upper, along_fore, prox, m->prox_local[i]);
+        to_local(arm6_distal_segment[i], L1_ref, along_upper, along_fore, dist, m->dist_local[i]);
     }
 }
 
