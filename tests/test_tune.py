@@ -131,3 +131,22 @@ def test_search_improves_and_resumes_from_a_cut_journal_to_the_same_best(tmp_pat
     with pytest.raises(tune.JournalError, match="line 4 is damaged"):
         tune.run_tune(space, damaged, budget=27, algorithm="ga", seed=3, workers=1, progress=False, resume=True)
     assert np.isfinite(first.best["score"])
+
+
+def test_the_rerun_command_keeps_the_plant_its_map_and_the_slopes_the_candidates_had(tmp_path):
+    """best.toml's rerun: the space's plant and map (best_portmap.toml where interface terms were
+    searched) and --gain 1, since on a plant other than arm6 the default would be auto."""
+    import shlex
+
+    from cosim.cli import build_parser
+
+    text = CHEAP.replace('config = "spinal"', 'config = "spinal"\nplant = "models/arm26.fmu"\n'
+                                              'port_map = "models/portmaps/arm26.toml"')
+    space = tune.load_space(space_file(tmp_path, text))
+    out = tmp_path / "a folder"                                  # quoted in the command
+    for tuned, expected_map in ((False, space.port_map), (True, str(out / "best_portmap.toml"))):
+        words = shlex.split(tune.rerun_command(space, out, tuned))
+        assert words[:2] == ["cosim", "run"]
+        args = build_parser("run").parse_args(words[1:])
+        assert (args.config, args.plant, args.port_map, args.gain) == (
+            str(out / "best.toml"), space.plant, expected_map, "1")

@@ -618,25 +618,45 @@ def _run_tune(space: Space, out_dir: Path, *, budget, algorithm, seed, workers, 
     best = min(ok, key=lambda e: e["score"])
     result = TuneResult(best=best, evaluations=evaluations, generations=generations, out_dir=out_dir,
                         wall_s=time.perf_counter() - started, ran=counts["ran"], reused=counts["reused"])
-    write_outputs(space, result, base_map, header)
+    rerun = write_outputs(space, result, base_map, header)
     if say:
         say(f"cosim tune: best score {100 * best['score']:.2f} cm after {len(evaluations)} evaluations "
-            f"({counts['ran']} run now, {counts['reused']} from the journal) -> {out_dir / 'best.toml'}")
+            f"({counts['ran']} run now, {counts['reused']} from the journal) -> {out_dir / 'best.toml'}; "
+            f"in full: {rerun}")
     return result
 
 
-def write_outputs(space: Space, result: TuneResult, base_map, header: dict) -> None:
-    """best.toml (and best_portmap.toml), best.json, convergence.png, parameters.png, report.md."""
+def rerun_command(space: Space, out: Path, tuned_map: bool) -> str:
+    """The ``cosim run`` of the best candidate in full: its configuration, the space's plant and the
+    map it ran through (``best_portmap.toml`` where interface terms were searched), and ``--gain 1``:
+    candidates are scored at the configuration's own slopes (the slopes may be what is searched),
+    while a plant other than arm6 defaults to ``--gain auto``, which would move them."""
+    from shlex import quote
+
+    parts = ["cosim run", f"--config {quote(str(out / 'best.toml'))}"]
+    if space.plant is not None:
+        parts.append(f"--plant {quote(str(space.plant))}")
+    if tuned_map:
+        parts.append(f"--port-map {quote(str(out / 'best_portmap.toml'))}")
+    elif space.port_map is not None:
+        parts.append(f"--port-map {quote(str(space.port_map))}")
+    return " ".join(parts + ["--gain 1"])
+
+
+def write_outputs(space: Space, result: TuneResult, base_map, header: dict) -> str:
+    """best.toml (and best_portmap.toml), best.json, convergence.png, parameters.png, report.md;
+    returns the command that reruns the best candidate in full (:func:`rerun_command`)."""
     from ..core.calibration import _write_atomic, calibration_table
     from ..core.portmap import port_map_toml
 
     out = result.out_dir
     best = result.best
     cfg, plant = candidate_config(space, best["values"])
-    note = (f"# Best candidate of `cosim tune {space.path}` (score {100 * best['score']:.3f} cm, evaluation "
-            f"{best['key']}); cosim run --config {out / 'best.toml'} reruns it\n")
-    _write_atomic(out / "best.toml", note + cfg.source_text)
     tuned_map = candidate_port_map(base_map, best["values"])
+    rerun = rerun_command(space, out, tuned_map is not base_map)
+    note = (f"# Best candidate of `cosim tune {space.path}` (score {100 * best['score']:.3f} cm, evaluation "
+            f"{best['key']}); {rerun} reruns it in full\n")
+    _write_atomic(out / "best.toml", note + cfg.source_text)
     if tuned_map is not base_map:
         _write_atomic(out / "best_portmap.toml", port_map_toml(tuned_map, header=note.strip("# \n"),
                                                                calibration=calibration_table(base_map)))
@@ -657,7 +677,7 @@ def write_outputs(space: Space, result: TuneResult, base_map, header: dict) -> N
              f"{'on' if space.objective.noise else 'off'}; score = mean hand-target distance over each "
              "presentation's second half.", "",
              f"**Best: {100 * best['score']:.3f} cm** ({best['key']}), {len(result.evaluations)} evaluations "
-             f"({summary['failed']} failed), {result.wall_s:.0f} s.", "",
+             f"({summary['failed']} failed), {result.wall_s:.0f} s. In full: `{rerun}`.", "",
              "| parameter | low | high | best |", "|---|---|---|---|"]
     lines += [f"| {p.key} | {p.low:g} | {p.high:g} | {best['values'][p.key]:.6g} |" for p in space.parameters]
     lines += ["", "| phase | generation | best so far (cm) | generation's median (cm) |", "|---|---|---|---|"]
@@ -665,6 +685,7 @@ def write_outputs(space: Space, result: TuneResult, base_map, header: dict) -> N
               for g in result.generations]
     lines += ["", "![convergence](convergence.png)", "", "![parameters](parameters.png)", ""]
     _write_atomic(out / "report.md", "\n".join(lines))
+    return rerun
 
 
 def _figures(space: Space, result: TuneResult) -> None:
