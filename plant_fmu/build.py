@@ -217,6 +217,18 @@ def ensure_fmu(fmu_path: Path | None = None, variant: str | None = None) -> Path
     return build_fmu(fmu_path, force=False, variant=variant)
 
 
+def resolve_fmu_path(fmu_path: str | Path | None) -> Path:
+    """The FMU file a plant argument names: None is ``models/arm6.fmu``; our own plants
+    (``models/arm6.fmu``, ``models/arm6_alt.fmu``, ``models/arm26.fmu``) are built first when missing
+    or stale; any other path is the user's, as it is."""
+    if fmu_path is None:
+        return ensure_fmu()
+    path = Path(fmu_path)
+    if built_variant(path) is not None:
+        return ensure_fmu(path)
+    return path
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m plant_fmu.build", description=__doc__.splitlines()[0])
     parser.add_argument("fmu", nargs="?", type=Path, default=None, help=f"output path (default {DEFAULT_FMU_PATH})")

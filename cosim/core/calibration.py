@@ -467,7 +467,7 @@ def _map_text(port_map: PortMap) -> str:
 def needs_calibration(fmu_path, port_map: PortMap, plant_parameters: dict) -> bool:
     """False for the reference plant and for a map whose ``[calibration]`` was computed for this
     FMU's bytes and these plant parameters; True otherwise."""
-    from .plant import resolve_fmu_path
+    from plant_fmu.build import resolve_fmu_path
 
     fmu_path = resolve_fmu_path(fmu_path)
     cal = dict(port_map.calibration)
@@ -482,7 +482,8 @@ def calibrate_to_file(fmu_path, port_map=None, plant_parameters=None, protocol=N
                       use_cache: bool = True) -> tuple[Path, Calibration | None]:
     """The calibrated map's path (``out``, else the cache's file) and the calibration (None when it
     was read from the cache). Writes atomically; an existing ``out`` is the caller's to refuse."""
-    from .plant import resolve_fmu_path
+    from plant_fmu.build import resolve_fmu_path
+
     from .protocols import load_protocol
 
     fmu_path = resolve_fmu_path(fmu_path)
@@ -516,7 +517,8 @@ def map_with_parameters(fmu_path, port_map, parameters: dict) -> Path:
     (``portmaps/``), so worker processes open the plant with the same values."""
     from fmpy import read_model_description
 
-    from .plant import resolve_fmu_path
+    from plant_fmu.build import resolve_fmu_path
+
     from .plant_parameters import check_parameters
 
     fmu_path = resolve_fmu_path(fmu_path)
@@ -560,7 +562,7 @@ def auto_calibrated(fmu_path, port_map=None, plant_parameters=None, protocol=Non
     """The port map a run should use: ``port_map`` itself when it needs no calibration
     (:func:`needs_calibration`), else the cached or freshly computed calibrated map's path.
     ``report`` (a callable taking one line) is told which, in one line."""
-    from .plant import resolve_fmu_path
+    from plant_fmu.build import resolve_fmu_path
 
     if fmu_path is None:
         return port_map

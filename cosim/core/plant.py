@@ -33,7 +33,7 @@ from fmpy.fmi2 import (
     fmi2Real,
 )
 
-from plant_fmu.build import built_variant
+from plant_fmu.build import built_variant, resolve_fmu_path
 
 from .fmi_layout import (
     DO_STEP_FAILED,
@@ -57,7 +57,6 @@ from .portmap import (  # noqa: F401 - the names are part of this module's API
     PortMap,
     Signal,
     load_port_map,
-    resolve_fmu_path,
     validate_plant,
     warn_about,
 )

@@ -313,6 +313,8 @@ def config_port_map(cfg, port_map=None, fmu_path=None):
     if not factors or all(f == 1.0 for f in factors):
         return port_map
     if fmu_path is not None:
+        from plant_fmu.build import resolve_fmu_path
+
         fmu_path = resolve_fmu_path(fmu_path)
     return with_alpha_scale(load_port_map(port_map, fmu_path), factors)
 
@@ -779,16 +781,3 @@ def main_validate(args) -> int:
         print(f"cosim validate-plant: {len(report.errors)} error(s)", file=sys.stderr)
         return 2
     return 0
-
-
-def resolve_fmu_path(fmu_path: str | Path | None) -> Path:
-    """The FMU file; our own plants (``models/arm6.fmu``, ``models/arm6_alt.fmu``) are built first
-    when missing or stale."""
-    from plant_fmu.build import built_variant, ensure_fmu
-
-    if fmu_path is None:
-        return ensure_fmu()
-    path = Path(fmu_path)
-    if built_variant(path) is not None:
-        return ensure_fmu(path)
-    return path

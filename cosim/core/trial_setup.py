@@ -140,7 +140,9 @@ def spec_port_map(spec, protocol=None, plant_parameters=None, *, report=None):
 
         plant_parameters = dict(load_config(spec.config).values.get("plant", {}))
     if spec.plant is not None:
-        from .portmap import resolve_fmu_path, validate_plant
+        from plant_fmu.build import resolve_fmu_path
+
+        from .portmap import validate_plant
 
         validate_plant(resolve_fmu_path(spec.plant), spec.port_map)
     return plant_port_map(spec.plant, spec.port_map, spec.plant_parameters, protocol or spec.load_protocol(),

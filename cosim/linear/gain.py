@@ -472,8 +472,10 @@ def resolve_gain(gain, plant=None, calibrate: bool = True, protocol=None, *, pla
         return parse_gain(gain)
     if not calibrate or (protocol is not None and protocol.center_out_repetitions < 1):
         return 1.0
+    from plant_fmu.build import resolve_fmu_path
+
     from ..core.calibration import is_reference
-    from ..core.portmap import load_port_map, resolve_fmu_path
+    from ..core.portmap import load_port_map
 
     path = resolve_fmu_path(plant)
     if path.is_file() and is_reference(path) and not plant_parameters \

@@ -509,8 +509,9 @@ def run_tune(space: Space, out_dir, *, budget: int = 200, algorithm: str = "ga+p
 
 def _run_tune(space: Space, out_dir: Path, *, budget, algorithm, seed, workers, scheduler, resume,
               progress, overwrite) -> TuneResult:
+    from plant_fmu.build import resolve_fmu_path
+
     from ..core.calibration import auto_calibrated
-    from ..core.plant import resolve_fmu_path
     from ..core.portmap import load_port_map
     from .sweep import Task, ensure_plant, run_tasks, task_client
 
