@@ -431,20 +431,20 @@ def run_sweep(configs, seeds, out_dir, *, spec: TrialSpec | None = None, schedul
 def _run_sweep(configs, seeds, out_dir: Path, *, spec: TrialSpec, scheduler, workers, gain,
                margin_deg) -> list[dict]:
     from ..core.trial_setup import spec_port_map
-    from ..linear.gain import choose_gain, parse_gain, resolve_gain, stderr_report
+    from ..linear.gain import choose_gain, resolve_gain, stderr_report
     from .configs import config_source, study_config
 
     names = [study_config(c) for c in configs]  # validate every configuration up front
-    gain = parse_gain(gain) if gain is not None else None
     protocol = spec.load_protocol()             # a bad protocol: one line here, not in every trial
     trial = spec.replace(progress=False)            # the bar is the sweep's, not each trial's
     say = (lambda line: print(line, file=sys.stderr)) if spec.progress else None
+    # a bad --gain fails here, before any calibration
+    gain = resolve_gain(gain, spec.plant, spec.calibrate, protocol, plant_parameters=dict(spec.plant_params),
+                        port_map=spec.port_map, report=say)
     # each configuration's map resolved here, once (a broken plant fails in one line, not in every
     # trial; the trials find the calibration in the cache)
     maps = {name: spec_port_map(trial.replace(config=config_source(name)), protocol, report=say) for name in names}
     plant = ensure_plant(spec.plant)
-    gain = resolve_gain(gain, spec.plant, spec.calibrate, protocol, plant_parameters=dict(spec.plant_params),
-                        port_map=spec.port_map, report=say)
     tasks = []
     for name in names:
         chosen = trial.replace(config=config_source(name), gain=gain, gain_choice=None) if gain != "auto" else None
