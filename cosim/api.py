@@ -75,11 +75,12 @@ def run(config: str = "spinal", seed: int = 1, *, out=None, plant=None, port_map
     ``overwrite`` or ``resume``). ``plant``, ``port_map``, ``plant_params``: another plant FMU, its
     port map and FMU parameters (docs/plant_swap.md); ``gain``: the slope multiplier k of M and
     S_A, or ``"auto"`` (chosen from the loop's margins and calibration trials, docs/gain.md;
-    ``gain_margin_target`` in degrees; default None: 1 on arm6 or with ``calibrate`` false, "auto"
-    on any other plant); ``protocol`` and the four protocol options: the protocol file and what to change in
-    it; ``ablate``: elements of the model to remove; ``figures``: Figs. 2-4; ``animate``: two clips;
-    ``progress``: a progress bar on stderr; ``calibrate``: the calibrated interface of a plant
-    other than arm6; ``plant_timeout``: the bound on one call of a supervised plant (s).
+    ``gain_margin_target`` in degrees; default None: 1 on arm6 as built (no plant parameters) or
+    with ``calibrate`` false, "auto" on any other plant); ``protocol`` and the four protocol
+    options: the protocol file and what to change in it; ``ablate``: elements of the model to
+    remove; ``figures``: Figs. 2-4; ``animate``: two clips; ``progress``: a progress bar on stderr;
+    ``calibrate``: the calibrated interface of a plant other than arm6; ``plant_timeout``: the
+    bound on one call of a supervised plant (s).
 
     The same arguments and seed give a bit-identical ``run.h5``. Errors are exceptions with one
     line of text (a bad configuration, a missing FMU, a folder that holds a run, ...).

@@ -450,8 +450,8 @@ def add_gain_arguments(parser, what: str = "the run") -> None:
                         help=f"slope multiplier K of M and S_A for {what}, or 'auto': chosen once per "
                              "configuration, plant and port map from the loop's margins and "
                              "calibration trials (docs/gain.md; cached). Default: 1 (the "
-                             "configuration's own slopes) on arm6 and with --no-calibrate, 'auto' "
-                             "on any other plant")
+                             "configuration's own slopes) on arm6 as built and with --no-calibrate, "
+                             "'auto' on any other plant or parameters")
     parser.add_argument("--gain-margin-target", type=float, default=None, metavar="DEG",
                         help=f"disk phase margin that --gain auto aims for "
                              f"(default {DEFAULT_MARGIN_DEG:g} deg)")

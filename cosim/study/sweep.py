@@ -417,7 +417,8 @@ def run_sweep(configs, seeds, out_dir, *, spec: TrialSpec | None = None, schedul
     before the trials (``cosim.core.trial_setup.plant_port_map``; the trials find the calibration
     in the cache). ``gain``: a fixed slope multiplier, or "auto" (``cosim.linear.gain.choose_gain``,
     once per configuration here, before the trials, and reused for every seed; cached on disk), or
-    None: the plant's default (``resolve_gain``: 1 on arm6, "auto" on another calibrated plant).
+    None: the plant's default (``resolve_gain``: 1 on arm6 as built, "auto" on another plant or on
+    arm6 with other parameters).
     """
     from ..core.folder_lock import FolderLock
     from ..core.stopping import stop_requests
