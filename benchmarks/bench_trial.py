@@ -93,28 +93,18 @@ def split_of_the_compiled_loop(cfg, seed: int, n: int, plant_parameters) -> tupl
     return brain, plant
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--config", default="spinal")
-    parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--seconds", type=float, default=None,
-                        help="simulate only this long (default: the whole protocol)")
-    parser.add_argument("--plasticity-interval", type=float, default=None,
-                        help="override the configuration's timing.plasticity_interval [s] (e.g. 0.010)")
-    parser.add_argument("--no-helper-threads", action="store_true",
-                        help="draw the noise and write the rows in the simulation's thread (as the study "
-                             "runners' workers do; default: in threads of their own, as cosim run does)")
-    args = parser.parse_args()
-    overrides = ({} if args.plasticity_interval is None
-                 else {"timing__plasticity_interval": args.plasticity_interval})
-
+def trial_split(config: str = "spinal", seed: int = 1, seconds: float | None = None,
+                plasticity_interval: float | None = None, threads: bool = True) -> dict:
+    """Run one trial (the protocol, or its first ``seconds``) as ``cosim run`` does and return its
+    wall time and the split per exchange (s): ``compiled loop``, ``noise``, ``recording``,
+    ``master loop, rest``, and the compiled loop's parts timed alone (``brain kernel``, ``plant``)."""
+    overrides = {} if plasticity_interval is None else {"timing__plasticity_interval": plasticity_interval}
     protocol = load_protocol()
-    cfg = loop_config(with_overrides(load_config(args.config), **overrides))
+    cfg = loop_config(with_overrides(load_config(config), **overrides))
     parameters = cfg.values.get("plant", {})
     plant = Plant(start_pose=START_POSE, parameters=parameters)
-    threads = not args.no_helper_threads
-    net = Network(cfg, seed=args.seed, noise_ahead=threads)
-    schedule = build_schedule(protocol, np.random.default_rng([args.seed, 0x7A46E7]))
+    net = Network(cfg, seed=seed, noise_ahead=threads)
+    schedule = build_schedule(protocol, np.random.default_rng([seed, 0x7A46E7]))
     patterns = target_patterns(net, schedule, plant)
     # compile (or load from numba's cache) outside the timed region: one exchange, then undone
     state, plant_state = net.get_state(), plant.get_state()
@@ -122,7 +112,7 @@ def main() -> None:
     net.set_state(state)
     plant.set_state(plant_state)
 
-    budget = args.seconds if args.seconds is not None else protocol.duration_s
+    budget = seconds if seconds is not None else protocol.duration_s
     with tempfile.TemporaryDirectory() as tmp:
         writer = RunWriter(Path(tmp) / "run.h5", meta={"bench": True},
                            unit_names=list(net.unit_names),
@@ -140,48 +130,66 @@ def main() -> None:
         clock = FlushClock(protocol.checkpoint_every_wall_s)   # flushes as cosim run makes them
         simulated = 0.0
         start = time.perf_counter()
-        for pres in schedule:
-            if simulated >= budget - 1e-9:
-                break
-            if pres.phase != "train":
-                net.set_noise(False)
-            net.set_sp_target(patterns[pres.target_xy])
-            seconds = min(pres.duration_s, budget - simulated)
-            n_blocks = round(seconds / net.block_dt)
-            for _ in range(math.ceil(n_blocks / 2000)):
-                chunk = min(2000, n_blocks)
-                loop.run(chunk, target_xy=pres.target_xy, sp=patterns[pres.target_xy])
-                n_blocks -= chunk
-                if clock.due():
-                    flush()
-                    clock.mark()
-            simulated += seconds
-        wall = time.perf_counter() - start
-        loop_module._exchange_blocks = timers["compiled loop"].method
+        try:
+            for pres in schedule:
+                if simulated >= budget - 1e-9:
+                    break
+                if pres.phase != "train":
+                    net.set_noise(False)
+                net.set_sp_target(patterns[pres.target_xy])
+                chunk_s = min(pres.duration_s, budget - simulated)
+                n_blocks = round(chunk_s / net.block_dt)
+                for _ in range(math.ceil(n_blocks / 2000)):
+                    chunk = min(2000, n_blocks)
+                    loop.run(chunk, target_xy=pres.target_xy, sp=patterns[pres.target_xy])
+                    n_blocks -= chunk
+                    if clock.due():
+                        flush()
+                        clock.mark()
+                simulated += chunk_s
+            wall = time.perf_counter() - start
+        finally:
+            loop_module._exchange_blocks = timers["compiled loop"].method
         writer.close()
     plant.close()
 
     exchanges = simulated / net.block_dt
     timers["recording"].seconds += flush.seconds
-    interval = cfg.values["timing"]["plasticity_interval"]
-    print(f"configuration {args.config}, seed {args.seed}, plasticity interval {1e3 * interval:g} ms: "
-          f"{'helper threads, ' if threads else 'one thread, '}"
+    split = {name: timer.seconds / exchanges for name, timer in timers.items()}
+    split["master loop, rest"] = wall / exchanges - sum(split.values())
+    split["brain kernel"], split["plant"] = split_of_the_compiled_loop(cfg, seed, 20000, parameters)
+    return {"config": config, "seed": seed, "simulated_s": simulated, "wall_s": wall, "exchanges": exchanges,
+            "plasticity_interval": cfg.values["timing"]["plasticity_interval"], "threads": threads,
+            "per_exchange": split}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", default="spinal")
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--seconds", type=float, default=None,
+                        help="simulate only this long (default: the whole protocol)")
+    parser.add_argument("--plasticity-interval", type=float, default=None,
+                        help="override the configuration's timing.plasticity_interval [s] (e.g. 0.010)")
+    parser.add_argument("--no-helper-threads", action="store_true",
+                        help="draw the noise and write the rows in the simulation's thread (as the study "
+                             "runners' workers do; default: in threads of their own, as cosim run does)")
+    args = parser.parse_args()
+    r = trial_split(args.config, args.seed, args.seconds, args.plasticity_interval,
+                    threads=not args.no_helper_threads)
+    simulated, wall, split, exchanges = r["simulated_s"], r["wall_s"], r["per_exchange"], r["exchanges"]
+    print(f"configuration {args.config}, seed {args.seed}, plasticity interval {1e3 * r['plasticity_interval']:g} ms: "
+          f"{'helper threads, ' if r['threads'] else 'one thread, '}"
           f"{simulated:.0f} simulated s in {wall:.2f} s wall = {simulated / wall:.0f}x real time "
           f"({1e3 * wall / simulated:.2f} ms per simulated s)")
-    accounted = 0.0
-    for name, timer in timers.items():
-        accounted += timer.seconds
-        print(f"  {name:<18s} {timer.seconds:6.2f} s  {1e6 * timer.seconds / exchanges:6.1f} us/exchange"
-              f"  {100 * timer.seconds / wall:5.1f} %")
-    rest = wall - accounted
-    print(f"  {'master loop, rest':<18s} {rest:6.2f} s  {1e6 * rest / exchanges:6.1f} us/exchange"
-          f"  {100 * rest / wall:5.1f} %")
-    brain, plant_alone = split_of_the_compiled_loop(cfg, args.seed, 20000, parameters)
-    compiled = timers["compiled loop"].seconds / exchanges
-    print(f"  its parts, each timed alone on inputs of its own: brain kernel {1e6 * brain:.1f} us, plant (set, "
-          f"doStep, get, record) {1e6 * plant_alone:.1f} us; together {1e6 * (brain + plant_alone):.1f} us, "
-          f"against {1e6 * compiled:.1f} us per exchange in the loop")
-
+    for name in ("compiled loop", "noise", "recording", "master loop, rest"):
+        seconds = split[name] * exchanges
+        print(f"  {name:<18s} {seconds:6.2f} s  {1e6 * split[name]:6.1f} us/exchange"
+              f"  {100 * seconds / wall:5.1f} %")
+    print(f"  its parts, each timed alone on inputs of its own: brain kernel {1e6 * split['brain kernel']:.1f} us, "
+          f"plant (set, doStep, get, record) {1e6 * split['plant']:.1f} us; together "
+          f"{1e6 * (split['brain kernel'] + split['plant']):.1f} us, "
+          f"against {1e6 * split['compiled loop']:.1f} us per exchange in the loop")
 
 if __name__ == "__main__":
     main()
