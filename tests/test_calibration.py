@@ -21,7 +21,14 @@ from cosim.cli import main
 from cosim.core import calibration as cal
 from cosim.core.plant import Plant
 from cosim.core.plant_parameters import PlantParameterError, parse_assignments
-from cosim.core.portmap import DEFAULT_PORT_MAP, PORTMAP_DIR, config_port_map, load_port_map, parse_port_map
+from cosim.core.portmap import (
+    AFFERENT_NAMES,
+    DEFAULT_PORT_MAP,
+    PORTMAP_DIR,
+    config_port_map,
+    load_port_map,
+    parse_port_map,
+)
 from cosim.core.protocols import load_protocol
 from cosim.paths import file_sha256
 from plant_fmu.build import ensure_fmu, variant_fmu_path
@@ -73,6 +80,31 @@ def test_calibration_undoes_a_known_affine_map_of_the_reference_afferents(tmp_pa
     calibrated = cal.apply(load_port_map(path, arm6), result)
     for signal in calibrated.afferents[6:]:
         assert signal.scale == pytest.approx(1.0, rel=1e-12) and signal.offset == pytest.approx(0.0, abs=1e-12)
+
+
+def test_spindle_maps_are_matched_at_the_same_joint_angles(arm26, monkeypatch):
+    """arm26's muscle lengths are functions of the joint angles alone (its moment arms are
+    polynomials in q), so its spindles at given angles do not depend on its segment lengths: the
+    spindle maps, matched at the reference's joint poses (AFFERENT_POSES), are the same for a 15 %
+    longer arm, to round-off. Matched at each plant's own pose for the workspace's hand positions
+    (algorithm 3), they were not: the longer arm's elbow moves less over the same 10 cm ring
+    (the monoarticular triceps' II scale 1.54 at the default lengths)."""
+    monkeypatch.setattr(cal, "motor_response", lambda *a, **k: np.ones((6, 2)))     # not what is tested
+    monkeypatch.setattr(cal, "balance_factors", lambda *a, **k: {"factors": [1.0] * 6})
+    monkeypatch.setattr(cal, "hand_drift", lambda *a, **k: 0.0)
+    default = cal.calibrate(arm26)
+    longer = cal.calibrate(arm26, plant_parameters={"L_upper": 0.36, "L_fore": 0.38})
+    assert longer.poses != default.poses                # the motor probes' poses are each arm's own
+    for kind in ("Ia", "II"):
+        np.testing.assert_allclose(longer.afferents[kind]["scale"], default.afferents[kind]["scale"], rtol=1e-9)
+        np.testing.assert_allclose(longer.afferents[kind]["offset"], default.afferents[kind]["offset"], atol=1e-9)
+    # and the poses are the reference's: arm6's hand on the workspace, not arm26's
+    protocol = load_protocol()
+    ref = cal.reference_measurements(cal.workspace_points(protocol), protocol.center)
+    rows = cal._rest_rows(arm26, load_port_map(None, arm26), {}, ref["poses"])
+    ii = [AFFERENT_NAMES.index(f"II_{i}") for i in range(6)]
+    expected = np.stack([rows[:, ii].min(0), rows[:, ii].max(0)], 1)
+    np.testing.assert_allclose(default.afferents["II"]["plant_range"], expected, rtol=1e-12)
 
 
 def test_motor_factor_restores_the_reference_authority(tmp_path, arm6):
@@ -294,7 +326,8 @@ def test_the_reference_is_measured_once_and_read_back_exactly(monkeypatch):
         raise AssertionError("the reference was measured again")
 
     with monkeypatch.context() as mp:
-        mp.setattr(cal, "_rest_afferents", no_probe)
+        mp.setattr(cal, "_rest_rows", no_probe)
+        mp.setattr(cal, "_workspace_poses", no_probe)
         mp.setattr(cal, "motor_response", no_probe)
         again = cal.reference_measurements(points, protocol.center)
     assert again["poses"] == first["poses"] and again["drift"] == first["drift"]

@@ -5,18 +5,23 @@ the *reference*): its A units' thresholds and S_A's slopes expect each afferent 
 arm6's range while the hand moves over the task's workspace. Another arm's spindles move over
 other ranges: on arm26 (MotorNet's arm) the biarticular II afferents change 2-3 times as much per
 radian as arm6's, the deltoids' half as much (docs/plant_swap.md, "Calibration"). The
-calibration measures both plants at rest with the hand on the workspace's poses (the protocol's
-center and its center-out targets, through each plant's own inverse kinematics) and maps each
-spindle afferent (Ia and II) of each muscle affinely so that its range over those poses is the
+calibration measures both plants at rest at the *same joint angles*, the reference's poses with its
+hand on the workspace (the protocol's center and its center-out targets), and maps each spindle
+afferent (Ia and II) of each muscle affinely so that its range over those poses is the
 reference's:
 
     a_brain = s (a_map) + o,   s = (max_ref - min_ref) / (max_plant - min_plant),  o = min_ref - s min_plant
 
 (a_map: the afferent through the user's map, so a map's own scale and offset are kept and
-composed). The S_P target patterns are read through the same map, so targets and feedback stay
-consistent. The motor inputs get one common factor on their scales (:func:`motor_factor`: the
-geometric mean, over muscles and over the same workspace poses, of how much less this arm moves
-per unit α than arm6), then per-muscle factors of geometric mean 1 that balance the joint torques
+composed). Joint angles, not hand positions (:data:`AFFERENT_POSES`): a spindle senses its
+muscle's length, a function of the joints, and the training targets are drawn in joint angles (the
+protocol's ranges), so the maps must hold over the training box as they do on arm6; matched at hand
+positions, a longer arm's center-out ring spans a smaller elbow range, the maps come out steeper
+per radian and a muscle's signal ends before the far training targets. The S_P target patterns are
+read through the same map, so targets and feedback stay consistent. The motor inputs get one
+common factor on their scales (:func:`motor_factor`: the geometric mean, over muscles and over
+the workspace's hand positions, each plant at its own pose for them, of how much less this arm
+moves per unit α than arm6), then per-muscle factors of geometric mean 1 that balance the joint torques
 of equal α over the workspace (:func:`balance_factors`: co-contraction holds the arm still, as
 it nearly does on arm6). Ib is left as the map has it, and the report says how the plant
 responds to co-contraction (the hand's drift under equal α, :data:`DRIFT_S`), the symptom of a
@@ -54,8 +59,17 @@ from .portmap import (
     port_map_toml,
 )
 
-ALGORITHM_VERSION = 3
+ALGORITHM_VERSION = 4
 """Part of the cache key and of ``[calibration]``: bump it when the same inputs would give another map."""
+
+AFFERENT_POSES = "reference joint angles"
+"""Where the spindle maps are matched (algorithm 4): the reference's joint poses at the workspace
+points, the plant set to the same angles (the motor factor and the torque balance stay at the
+plant's own poses for those hand positions: the center-out task is scored in hand space).
+Measured on arm26 (seeds 1-10, the default gain, docs/plant_swap.md): spinal 9/10, 3.07 cm;
+cortical 10/10, 3.11; static 10/10, 2.55; synergistic seeds 1-5 4/5, 3.76 (algorithm 3, the
+plant's own poses: 9/10 2.90, 9/10 2.89, 10/10 2.46, 3/5 3.51); arm26 15 % longer, spinal seeds
+1-5 4/5 against 1/5."""
 
 CALIBRATED_AFFERENTS = ("Ia", "II")
 """The afferents whose workspace range is matched to the reference's (Ib is 0 at rest)."""
@@ -145,8 +159,9 @@ def workspace_points(protocol) -> list[tuple[float, float]]:
                                         float(cy + protocol.center_out_radius * np.sin(a))) for a in angles]
 
 
-def _rest_afferents(fmu_path, port_map, parameters, points):
-    from .plant import Plant, rest_afferents
+def _workspace_poses(fmu_path, port_map, parameters, points) -> list[tuple]:
+    """The plant's joint angles with the hand at each of ``points`` (its own inverse kinematics)."""
+    from .plant import Plant
 
     with Plant(fmu_path, port_map, parameters=parameters, instance_name="calibration") as plant:
         poses = [plant.inverse_kinematics(*p) for p in points]
@@ -154,8 +169,21 @@ def _rest_afferents(fmu_path, port_map, parameters, points):
         if not np.all(np.isfinite(q)):
             raise CalibrationError(f"{fmu_path}: the workspace point ({x:.3f}, {y:.3f}) m is out of the "
                                    "arm's reach; move the protocol's center or use longer segments")
-    rows = np.array([rest_afferents(q, fmu_path, parameters=parameters, port_map=port_map) for q in poses])
-    return poses, rows
+    return poses
+
+
+def _rest_rows(fmu_path, port_map, parameters, poses) -> np.ndarray:
+    """The afferents (18 per pose, through ``port_map``) at rest at each of ``poses``."""
+    from .plant import rest_afferents
+
+    rows = []
+    for q in poses:
+        try:
+            rows.append(rest_afferents(tuple(q), fmu_path, parameters=parameters, port_map=port_map))
+        except PlantError as error:
+            raise CalibrationError(f"{fmu_path}: cannot rest at the joint angles ({q[0]:.3f}, {q[1]:.3f}) rad "
+                                   f"the spindle maps are matched at: {error}") from None
+    return np.array(rows)
 
 
 def _pose(fmu_path, port_map, parameters, hand_xy) -> tuple:
@@ -244,7 +272,8 @@ def balance_factors(fmu_path, port_map: PortMap, parameters, poses) -> dict:
 
 def reference_measurements(points, center) -> dict:
     """The reference plant's side of a calibration over the workspace ``points`` (hand positions)
-    and the protocol's ``center``: ``poses`` and ``rest`` afferents (:func:`_rest_afferents`),
+    and the protocol's ``center``: ``poses`` (:func:`_workspace_poses`) and ``rest`` afferents there
+    (:func:`_rest_rows`),
     ``response`` (:func:`motor_response` per pose), ``balance`` (its own :func:`balance_factors`)
     and ``drift`` (:func:`hand_drift`). Nothing of the plant being calibrated enters them, so they
     are measured once and kept in the user cache (``calibration/reference-<key>.json``, keyed on
@@ -264,7 +293,8 @@ def reference_measurements(points, center) -> dict:
                 "drift": float(stored["drift"])}
     except (OSError, ValueError, KeyError, TypeError):
         pass                    # not measured yet, or damaged: measured again and rewritten
-    poses, rest = _rest_afferents(ref, DEFAULT_PORT_MAP, {}, points)
+    poses = _workspace_poses(ref, DEFAULT_PORT_MAP, {}, points)
+    rest = _rest_rows(ref, DEFAULT_PORT_MAP, {}, poses)
     measured = {"poses": [tuple(float(x) for x in q) for q in poses], "rest": rest,
                 "response": np.array([motor_response(ref, DEFAULT_PORT_MAP, {}, q) for q in poses]),
                 "balance": balance_factors(ref, load_port_map(DEFAULT_PORT_MAP, ref), {}, poses),
@@ -297,9 +327,10 @@ def calibrate(fmu_path, port_map=None, plant_parameters=None, protocol=None) -> 
     parameters = dict(plant_parameters or {})
     pm = load_port_map(port_map, fmu_path)
     points = workspace_points(protocol)
-    poses, plant_rows = _rest_afferents(fmu_path, pm, parameters, points)
+    poses = _workspace_poses(fmu_path, pm, parameters, points)
     ref = reference_measurements(points, protocol.center)
     ref_rows = ref["rest"]
+    plant_rows = _rest_rows(fmu_path, pm, parameters, ref["poses"])     # AFFERENT_POSES
     afferents = {}
     for kind in CALIBRATED_AFFERENTS:
         cols = [AFFERENT_NAMES.index(f"{kind}_{i}") for i in range(N_MUSCLES)]
@@ -383,8 +414,9 @@ def report_lines(calibration: Calibration) -> list[str]:
              "plant parameters: " + (json.dumps(calibration.plant_parameters) if calibration.plant_parameters
                                      else "defaults"),
              f"workspace: {len(calibration.points)} hand positions (protocol center and center-out targets)",
-             "spindle afferents, per muscle 0..5: range at rest over the workspace, plant -> reference, "
-             "and the affine map s a + o that matches them:"]
+             "spindle afferents, per muscle 0..5: range at rest over the reference's joint angles for those "
+             "positions (both plants at the same angles), plant -> reference, and the affine map s a + o that "
+             "matches them:"]
     for kind, entry in calibration.afferents.items():
         plant = " ".join(f"[{lo:.3f},{hi:.3f}]" for lo, hi in entry["plant_range"])
         ref = " ".join(f"[{lo:.3f},{hi:.3f}]" for lo, hi in entry["reference_range"])
