@@ -85,7 +85,7 @@ def test_calibration_undoes_a_known_affine_map_of_the_reference_afferents(tmp_pa
 def test_spindle_maps_are_matched_at_the_same_joint_angles(arm26, monkeypatch):
     """arm26's muscle lengths are functions of the joint angles alone (its moment arms are
     polynomials in q), so its spindles at given angles do not depend on its segment lengths: the
-    spindle maps, matched at the reference's joint poses (AFFERENT_POSES), are the same for a 15 %
+    spindle maps, matched at the reference's joint poses (Calibration.spindle_poses), are the same for a 15 %
     longer arm, to round-off. Matched at each plant's own pose for the workspace's hand positions
     (algorithm 3), they were not: the longer arm's elbow moves less over the same 10 cm ring
     (the monoarticular triceps' II scale 1.54 at the default lengths)."""
@@ -101,6 +101,7 @@ def test_spindle_maps_are_matched_at_the_same_joint_angles(arm26, monkeypatch):
     # and the poses are the reference's: arm6's hand on the workspace, not arm26's
     protocol = load_protocol()
     ref = cal.reference_measurements(cal.workspace_points(protocol), protocol.center)
+    assert default.spindle_poses == [list(q) for q in ref["poses"]]
     rows = cal._rest_rows(arm26, load_port_map(None, arm26), {}, ref["poses"])
     ii = [AFFERENT_NAMES.index(f"II_{i}") for i in range(6)]
     expected = np.stack([rows[:, ii].min(0), rows[:, ii].max(0)], 1)

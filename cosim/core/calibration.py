@@ -13,7 +13,8 @@ reference's:
     a_brain = s (a_map) + o,   s = (max_ref - min_ref) / (max_plant - min_plant),  o = min_ref - s min_plant
 
 (a_map: the afferent through the user's map, so a map's own scale and offset are kept and
-composed). Joint angles, not hand positions (:data:`AFFERENT_POSES`): a spindle senses its
+composed). Joint angles, not hand positions (``Calibration.spindle_poses``; algorithm 4, measured in
+docs/plant_swap.md): a spindle senses its
 muscle's length, a function of the joints, and the training targets are drawn in joint angles (the
 protocol's ranges), so the maps must hold over the training box as they do on arm6; matched at hand
 positions, a longer arm's center-out ring spans a smaller elbow range, the maps come out steeper
@@ -61,15 +62,6 @@ from .portmap import (
 
 ALGORITHM_VERSION = 4
 """Part of the cache key and of ``[calibration]``: bump it when the same inputs would give another map."""
-
-AFFERENT_POSES = "reference joint angles"
-"""Where the spindle maps are matched (algorithm 4): the reference's joint poses at the workspace
-points, the plant set to the same angles (the motor factor and the torque balance stay at the
-plant's own poses for those hand positions: the center-out task is scored in hand space).
-Measured on arm26 (seeds 1-10, the default gain, docs/plant_swap.md): spinal 9/10, 3.07 cm;
-cortical 10/10, 3.11; static 10/10, 2.55; synergistic seeds 1-5 4/5, 3.76 (algorithm 3, the
-plant's own poses: 9/10 2.90, 9/10 2.89, 10/10 2.46, 3/5 3.51); arm26 15 % longer, spinal seeds
-1-5 4/5 against 1/5."""
 
 CALIBRATED_AFFERENTS = ("Ia", "II")
 """The afferents whose workspace range is matched to the reference's (Ib is 0 at rest)."""
@@ -127,6 +119,8 @@ class Calibration:
     afferents: dict                  # "Ia"/"II" -> {"scale": [6], "offset": [6], "plant_range": [[lo, hi]]*6,
                                      #                "reference_range": [[lo, hi]]*6}
     alpha: dict = field(default_factory=dict)   # "factor", "ratios" [P][6], "plant/reference_response" [P][6][2]
+    spindle_poses: list = field(default_factory=list)   # (q1, q2) both plants rest at for the spindle maps:
+                                                        # the reference's poses for the workspace points
     drift: dict = field(default_factory=dict)   # plant and reference: hand drift (m) under equal α
     seconds: float = 0.0
     key: str = ""
@@ -330,7 +324,9 @@ def calibrate(fmu_path, port_map=None, plant_parameters=None, protocol=None) -> 
     poses = _workspace_poses(fmu_path, pm, parameters, points)
     ref = reference_measurements(points, protocol.center)
     ref_rows = ref["rest"]
-    plant_rows = _rest_rows(fmu_path, pm, parameters, ref["poses"])     # AFFERENT_POSES
+    # the spindles at the reference's joint angles, not at this arm's poses for the same hand positions:
+    # a muscle's length is a function of the joints, and the training targets are drawn in joint angles
+    plant_rows = _rest_rows(fmu_path, pm, parameters, ref["poses"])
     afferents = {}
     for kind in CALIBRATED_AFFERENTS:
         cols = [AFFERENT_NAMES.index(f"{kind}_{i}") for i in range(N_MUSCLES)]
@@ -348,7 +344,7 @@ def calibrate(fmu_path, port_map=None, plant_parameters=None, protocol=None) -> 
                            "reference_range": np.stack([ref_lo, ref_hi], 1).tolist()}
     calibration = Calibration(fmu=str(fmu_path), port_map_source=pm.source, plant_parameters=parameters,
                               poses=[list(map(float, q)) for q in poses], points=[list(p) for p in points],
-                              afferents=afferents)
+                              afferents=afferents, spindle_poses=[list(map(float, q)) for q in ref["poses"]])
     unbalanced = None        # the map with the motor factor and without the torque balance
     if pm.kinematics and {"q_shoulder", "q_elbow"} <= {sig.name for sig in pm.kinematics}:
         plant_response = np.array([motor_response(fmu_path, pm, parameters, q) for q in poses])
