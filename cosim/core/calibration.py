@@ -13,20 +13,20 @@ reference's:
     a_brain = s (a_map) + o,   s = (max_ref - min_ref) / (max_plant - min_plant),  o = min_ref - s min_plant
 
 (a_map: the afferent through the user's map, so a map's own scale and offset are kept and
-composed). Joint angles, not hand positions (``Calibration.spindle_poses``; algorithm 4, measured in
-docs/plant_swap.md): a spindle senses its
-muscle's length, a function of the joints, and the training targets are drawn in joint angles (the
-protocol's ranges), so the maps must hold over the training box as they do on arm6; matched at hand
-positions, a longer arm's center-out ring spans a smaller elbow range, the maps come out steeper
-per radian and a muscle's signal ends before the far training targets. The S_P target patterns are
-read through the same map, so targets and feedback stay consistent. The motor inputs get one
-common factor on their scales (:func:`motor_factor`: the geometric mean, over muscles and over
-the workspace's hand positions, each plant at its own pose for them, of how much less this arm
-moves per unit α than arm6), then per-muscle factors of geometric mean 1 that balance the joint torques
-of equal α over the workspace (:func:`balance_factors`: co-contraction holds the arm still, as
-it nearly does on arm6). Ib is left as the map has it, and the report says how the plant
-responds to co-contraction (the hand's drift under equal α, :data:`DRIFT_S`), the symptom of a
-plant that lacks joint impedance, which no interface term can supply (docs/plant_swap.md).
+composed). Joint angles, not hand positions (``Calibration.spindle_poses``; algorithm 4, measured
+in docs/plant_swap.md): a spindle senses its muscle's length, a function of the joints, and the
+training targets are drawn in joint angles (the protocol's ranges), so the maps must hold over the
+training box as they do on arm6; matched at hand positions, a longer arm's center-out ring spans a
+smaller elbow range, the maps come out steeper per radian and a muscle's signal ends before the far
+training targets. The S_P target patterns are read through the same map, so targets and feedback
+stay consistent. The motor inputs get one common factor on their scales (:func:`motor_factor`: the
+geometric mean, over muscles and over the workspace's hand positions, each plant at its own pose
+for them, of how much less this arm moves per unit α than arm6), then per-muscle factors of
+geometric mean 1 that balance the joint torques of equal α over the workspace
+(:func:`balance_factors`: co-contraction holds the arm still, as it nearly does on arm6). Ib is
+left as the map has it, and the report says how the plant responds to co-contraction (the hand's
+drift under equal α, :data:`DRIFT_S`), the symptom of a plant that lacks joint impedance, which no
+interface term can supply (docs/plant_swap.md).
 
 The calibrated map (a complete port map with a comment block of what was chosen and why) is
 cached in the user cache under a key of the FMU's bytes, the map's text, the plant parameters,
