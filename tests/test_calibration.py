@@ -111,14 +111,46 @@ def test_spindle_maps_are_matched_at_the_same_joint_angles(arm26, monkeypatch):
 def test_motor_factor_restores_the_reference_authority(tmp_path, arm6):
     """Inputs halved by the map: each muscle moves the arm about half as far per unit α from every
     workspace pose, and the common factor (geometric mean over muscles and poses) is 2. Exactly 2
-    at the center, where the arm rests; off it the passive motion the probe starts with mixes in
-    (measured: ratios 1.89-2.15), and the geometric mean over the poses cancels it (1.999)."""
+    at the center; off it a single muscle's response is not quite proportional to its input
+    (measured: ratios 1.86-2.13), and the geometric mean over the poses cancels it (1.999), so
+    the fixed point needs no second pass on this plant."""
     result = cal.calibrate(arm6, arm6_map(tmp_path, alpha_scale=0.5))
     ratios = np.asarray(result.alpha["ratios"])
     assert ratios.shape == (len(result.points), 6)
     np.testing.assert_allclose(ratios[0], 2.0, rtol=0.005)
     np.testing.assert_allclose(ratios, 2.0, rtol=0.1)
     assert result.alpha["factor"] == pytest.approx(2.0, rel=0.005)
+    assert len(result.alpha["iterations"]) == 1 and abs(np.log(result.alpha["residual"])) <= cal.MOTOR_TOLERANCE
+
+
+def test_motor_factor_is_a_fixed_point_on_a_plant_not_linear_in_its_input(arm26):
+    """arm26's Hill muscles move the arm more per unit of input the harder they are driven (the
+    force-velocity curve steepens at low activation), so the first pass's factor leaves the
+    calibrated arm moving less per unit α than the reference (measured: 1.349 first, 1.379 at the
+    fixed point). Through the calibrated map, balance included, each muscle from each workspace
+    pose must move the arm as far per unit α as the reference's, in the geometric mean, to the
+    iteration's tolerance (the balance has geometric mean 1; measured 0.9996)."""
+    result = cal.calibrate(arm26)
+    factors = result.alpha["iterations"]
+    assert len(factors) >= 2 and factors[-1] / factors[0] > 1.01
+    calibrated = cal.apply(load_port_map(None, arm26), result)
+    response = np.array([cal.motor_response(arm26, calibrated, {}, q) for q in result.poses])
+    left, _ = cal.motor_factor(response, np.asarray(result.alpha["reference_response"]))
+    assert abs(np.log(left)) <= 2 * cal.MOTOR_TOLERANCE
+
+
+def test_motor_probe_leaves_out_the_motion_of_a_passive_spring(arm26):
+    """At a pose away from arm26's passive joint rest (0, π/2) the arm moves with every α at 0
+    (0.022 and 0.029 rad in the probe's 0.3 s). The probe's response is the muscle's part alone, so
+    it stays about the same per unit α for a drive ten times smaller (measured: within 0.7-1.35
+    per muscle); with the spring's drift left in, the smaller drive's would be its 1.8 rad per
+    unit α, 10-40 times every muscle's own response."""
+    pose = (0.6, 1.0)
+    before, after = cal._held(arm26, None, {}, pose, np.zeros(6), cal.ALPHA_PROBE_S)
+    assert np.linalg.norm(after["q"] - before["q"]) > 0.02
+    probe = np.linalg.norm(cal.motor_response(arm26, None, {}, pose), axis=1)
+    small = np.linalg.norm(cal.motor_response(arm26, None, {}, pose, alpha=cal.ALPHA_PROBE / 10), axis=1)
+    np.testing.assert_allclose(small / probe, 1.0, atol=0.5)
 
 
 def test_torque_balance_takes_back_a_known_flexor_bias(tmp_path, arm6):

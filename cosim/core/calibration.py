@@ -38,8 +38,10 @@ measurements, which depend on the workspace only, are made once and cached too
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
+import math
 import os
 import tempfile
 import time
@@ -60,7 +62,7 @@ from .portmap import (
     port_map_toml,
 )
 
-ALGORITHM_VERSION = 4
+ALGORITHM_VERSION = 5
 """Part of the cache key and of ``[calibration]``: bump it when the same inputs would give another map."""
 
 CALIBRATED_AFFERENTS = ("Ia", "II")
@@ -78,6 +80,16 @@ change across the poses (on arm26 the ratio to arm6 goes from 0.85 to 1.42 betwe
 the loop has to work at all of them. Measured on arm26, seeds 1-10: the center's factor (1.397,
 algorithm 1) left spinal 9/10 and synergistic 7/10 with runaways to 17-29 cm; the workspace's
 (1.210) gives 10/10, 2.94 ± 0.34 cm and 7/10, 3.44 ± 0.71 cm (docs/plant_swap.md)."""
+
+MOTOR_TOLERANCE = 0.01
+MOTOR_ITERATIONS = 6
+"""The motor factor is a fixed point (calibration algorithm 5): the probe is run again through the
+map with the factor applied, and the factor multiplied by the new geometric-mean ratio, until that
+ratio is within MOTOR_TOLERANCE of 1 (at most MOTOR_ITERATIONS repeats). A plant whose response is
+linear in its input (arm6 and its variants) is done after the first pass; arm26's is not: its Hill
+muscles' force-velocity curve steepens at low activation (Kistemaker's b_rel falls below a = 0.3),
+so a muscle driven harder moves the arm more per unit of input, and the first pass's factor (1.210)
+left the calibrated arm moving 13 % less per unit α than the reference (docs/plant_swap.md)."""
 
 BALANCE_ALPHAS = (0.3, 0.6)
 BALANCE_S = 1.0
@@ -118,7 +130,9 @@ class Calibration:
     points: list                     # hand (x, y) of each pose
     afferents: dict                  # "Ia"/"II" -> {"scale": [6], "offset": [6], "plant_range": [[lo, hi]]*6,
                                      #                "reference_range": [[lo, hi]]*6}
-    alpha: dict = field(default_factory=dict)   # "factor", "ratios" [P][6], "plant/reference_response" [P][6][2]
+    alpha: dict = field(default_factory=dict)   # "factor", "iterations" (the fixed point's factors), "residual",
+                                                # "ratios" [P][6] and "plant/reference_response" [P][6][2] of
+                                                # the first pass, "balance"
     spindle_poses: list = field(default_factory=list)   # (q1, q2) both plants rest at for the spindle maps:
                                                         # the reference's poses for the workspace points
     drift: dict = field(default_factory=dict)   # plant and reference: hand drift (m) under equal α
@@ -214,11 +228,15 @@ def hand_drift(fmu_path, port_map, parameters, center, *, alpha: float = DRIFT_A
 def motor_response(fmu_path, port_map, parameters, pose, *, alpha: float = ALPHA_PROBE,
                    seconds: float = ALPHA_PROBE_S) -> np.ndarray:
     """Δq (rad) of the joints after ``seconds`` of each muscle alone at brain α = ``alpha`` from
-    rest at ``pose`` (joint angles), per unit α, (6, 2) (NaN where the map gives no joint angles)."""
+    rest at ``pose`` (joint angles), less the Δq with every α at 0 (a pose away from a passive
+    spring's rest drifts by itself: arm26 away from (0, π/2)), per unit α, (6, 2) (NaN where the map
+    gives no joint angles)."""
+    before, after = _held(fmu_path, port_map, parameters, pose, np.zeros(N_MUSCLES), seconds)
+    passive = after["q"] - before["q"]
     out = np.full((N_MUSCLES, 2), np.nan)
     for i in range(N_MUSCLES):
         before, after = _held(fmu_path, port_map, parameters, pose, alpha * np.eye(N_MUSCLES)[i], seconds)
-        out[i] = (after["q"] - before["q"]) / alpha
+        out[i] = (after["q"] - before["q"] - passive) / alpha
     return out
 
 
@@ -311,6 +329,25 @@ def motor_factor(plant_response: np.ndarray, reference_response: np.ndarray) -> 
     return float(np.exp(np.mean(np.log(ratios)))), ratios
 
 
+def fixed_point_motor_factor(fmu_path, port_map: PortMap, calibration: Calibration, parameters, poses,
+                             reference_response: np.ndarray, factor: float) -> tuple[list[float], float]:
+    """The motor factors of the fixed-point iteration (:data:`MOTOR_TOLERANCE`) from the first
+    pass's ``factor``, the last one being the calibration's, and the geometric-mean ratio
+    reference / plant left through the map with it (within the tolerance of 1 unless the
+    iterations ran out). ``calibration`` carries the afferent maps (the probe reads joint angles
+    only; they are applied so that the map is the one the brain will see)."""
+    factors = [float(factor)]
+    residual = math.nan
+    for _ in range(MOTOR_ITERATIONS):
+        scaled = apply(port_map, dataclasses.replace(calibration, alpha={"factor": factors[-1]}))
+        response = np.array([motor_response(fmu_path, scaled, parameters, q) for q in poses])
+        residual, _ = motor_factor(response, reference_response)
+        if abs(math.log(residual)) <= MOTOR_TOLERANCE:
+            break
+        factors.append(factors[-1] * residual)
+    return factors, float(residual)
+
+
 def calibrate(fmu_path, port_map=None, plant_parameters=None, protocol=None) -> Calibration:
     """The interface terms of ``fmu_path`` (through ``port_map``) against the reference plant
     (module docstring); raises :class:`CalibrationError` naming the afferent that cannot be mapped."""
@@ -357,8 +394,10 @@ def calibrate(fmu_path, port_map=None, plant_parameters=None, protocol=None) -> 
                                    f"{ALPHA_PROBE:g} from the hand at ({points[k][0]:.3f}, {points[k][1]:.3f}) m); "
                                    "check the port map's inputs")
         factor, ratios = motor_factor(plant_response, reference_response)
-        calibration.alpha = {"factor": factor, "ratios": ratios.tolist(),
-                             "plant_response": plant_response.tolist(),
+        factors, residual = fixed_point_motor_factor(fmu_path, pm, calibration, parameters, poses,
+                                                     reference_response, factor)
+        calibration.alpha = {"factor": factors[-1], "ratios": ratios.tolist(), "iterations": factors,
+                             "residual": residual, "plant_response": plant_response.tolist(),
                              "reference_response": reference_response.tolist()}
         unbalanced = apply(pm, calibration)
         balance = balance_factors(fmu_path, unbalanced, parameters, poses)
@@ -429,7 +468,14 @@ def report_lines(calibration: Calibration) -> list[str]:
                   f"  ratio reference / plant, geometric mean over the workspace, per muscle: "
                   f"{_fmt(np.exp(np.log(ratios).mean(0)))}",
                   f"  the same, per workspace position (muscles pooled): {_fmt(np.exp(np.log(ratios).mean(1)))}",
-                  f"  factor on every input scale (geometric mean over muscles and workspace): {a['factor']:.4f}"]
+                  f"  first pass: factor on every input scale (geometric mean over muscles and workspace) "
+                  f"{a['iterations'][0]:.4f}",
+                  f"  fixed point (the probe repeated through the map until the ratio is within "
+                  f"{100 * MOTOR_TOLERANCE:g} % of 1; the response need not be linear in alpha): "
+                  f"{' -> '.join(f'{f:.4f}' for f in a['iterations'])}, ratio left {a['residual']:.4f}"
+                  + ("" if abs(math.log(a["residual"])) <= MOTOR_TOLERANCE else
+                     f" (not converged in {MOTOR_ITERATIONS} repeats)"),
+                  f"  factor on every input scale: {a['factor']:.4f}"]
         if "balance" in a:
             b = a["balance"]
             before, after = (np.abs(np.asarray(b[k])).max(axis=0) for k in ("drift_before", "drift_after"))
