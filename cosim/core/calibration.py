@@ -21,7 +21,9 @@ smaller elbow range, the maps come out steeper per radian and a muscle's signal 
 training targets. The S_P target patterns are read through the same map, so targets and feedback
 stay consistent. The motor inputs get one common factor on their scales (:func:`motor_factor`: the
 geometric mean, over muscles and over the workspace's hand positions, each plant at its own pose
-for them, of how much less this arm moves per unit α than arm6), then per-muscle factors of
+for them, of how much less this arm moves per unit α than arm6, the arm's own passive motion left
+out; a fixed point, :func:`fixed_point_motor_factor`, because a Hill muscle's response is not
+linear in its input; algorithm 5), then per-muscle factors of
 geometric mean 1 that balance the joint torques of equal α over the workspace
 (:func:`balance_factors`: co-contraction holds the arm still, as it nearly does on arm6). Ib is
 left as the map has it, and the report says how the plant responds to co-contraction (the hand's
