@@ -90,8 +90,9 @@ map with the factor applied, and the factor multiplied by the new geometric-mean
 ratio is within MOTOR_TOLERANCE of 1 (at most MOTOR_ITERATIONS repeats). A plant whose response is
 linear in its input (arm6 and its variants) is done after the first pass; arm26's is not: its Hill
 muscles' force-velocity curve steepens at low activation (Kistemaker's b_rel falls below a = 0.3),
-so a muscle driven harder moves the arm more per unit of input, and the first pass's factor (1.210)
-left the calibrated arm moving 13 % less per unit α than the reference (docs/plant_swap.md)."""
+so a muscle driven harder moves the arm more per unit of input: the first pass (1.349) leaves the
+calibrated arm 2 % short of the reference per unit α, the fixed point is 1.379; algorithm 4's single
+pass, whose probe also counted the arm's passive motion, left it 13 % short (docs/plant_swap.md)."""
 
 BALANCE_ALPHAS = (0.3, 0.6)
 BALANCE_S = 1.0
