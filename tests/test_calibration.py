@@ -139,6 +139,17 @@ def test_motor_factor_is_a_fixed_point_on_a_plant_not_linear_in_its_input(arm26)
     assert abs(np.log(left)) <= 2 * cal.MOTOR_TOLERANCE
 
 
+def test_report_says_when_the_motor_factor_did_not_converge(arm26, monkeypatch):
+    """With no repeat allowed arm26's first pass is kept (1.349, 2 % short of the reference through
+    the map): the ratio reported is that factor's, and the report says it is outside the tolerance."""
+    monkeypatch.setattr(cal, "MOTOR_ITERATIONS", 0)
+    result = cal.calibrate(arm26)
+    assert len(result.alpha["iterations"]) == 1 and abs(np.log(result.alpha["residual"])) > cal.MOTOR_TOLERANCE
+    assert result.alpha["factor"] == result.alpha["iterations"][0]
+    line = next(x for x in cal.report_lines(result) if "fixed point" in x)
+    assert line.endswith("(not within it after 0 repeats)")
+
+
 def test_motor_probe_leaves_out_the_motion_of_a_passive_spring(arm26):
     """At a pose away from arm26's passive joint rest (0, π/2) the arm moves with every α at 0
     (0.022 and 0.029 rad in the probe's 0.3 s). The probe's response is the muscle's part alone, so
@@ -207,6 +218,9 @@ def test_calibrated_map_is_complete_and_marks_what_it_was_computed_for(tmp_path,
     # what it chose is in [calibration] too (summary.json and `cosim sweep`'s table read it there)
     chosen = cal.calibration_table(parsed)
     assert chosen["motor_factor"] == factor and chosen["balance_factors"] == balance
+    steps = " -> ".join(f"{f:.4f}" for f in result.alpha["iterations"])
+    assert f"fixed point (the probe repeated through the map" in text and steps in text   # the report says how
+    assert "not within it" not in text
     assert chosen["seconds"] == pytest.approx(result.seconds, abs=0.05)
     assert not cal.needs_calibration(arm26, parsed, {})
     assert cal.needs_calibration(arm26, parsed, {"m_fore": 1.2})      # computed for other parameters

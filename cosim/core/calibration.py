@@ -87,7 +87,8 @@ MOTOR_TOLERANCE = 0.01
 MOTOR_ITERATIONS = 6
 """The motor factor is a fixed point (calibration algorithm 5): the probe is run again through the
 map with the factor applied, and the factor multiplied by the new geometric-mean ratio, until that
-ratio is within MOTOR_TOLERANCE of 1 (at most MOTOR_ITERATIONS repeats). A plant whose response is
+ratio is within MOTOR_TOLERANCE of 1 (at most MOTOR_ITERATIONS new factors; the ratio reported is
+always the last factor's). A plant whose response is
 linear in its input (arm6 and its variants) is done after the first pass; arm26's is not: its Hill
 muscles' force-velocity curve steepens at low activation (Kistemaker's b_rel falls below a = 0.3),
 so a muscle driven harder moves the arm more per unit of input: the first pass (1.349) leaves the
@@ -340,12 +341,11 @@ def fixed_point_motor_factor(fmu_path, port_map: PortMap, calibration: Calibrati
     iterations ran out). ``calibration`` carries the afferent maps (the probe reads joint angles
     only; they are applied so that the map is the one the brain will see)."""
     factors = [float(factor)]
-    residual = math.nan
-    for _ in range(MOTOR_ITERATIONS):
+    for repeat in range(MOTOR_ITERATIONS + 1):
         scaled = apply(port_map, dataclasses.replace(calibration, alpha={"factor": factors[-1]}))
         response = np.array([motor_response(fmu_path, scaled, parameters, q) for q in poses])
-        residual, _ = motor_factor(response, reference_response)
-        if abs(math.log(residual)) <= MOTOR_TOLERANCE:
+        residual, _ = motor_factor(response, reference_response)    # of the last factor, always
+        if abs(math.log(residual)) <= MOTOR_TOLERANCE or repeat == MOTOR_ITERATIONS:
             break
         factors.append(factors[-1] * residual)
     return factors, float(residual)
@@ -477,7 +477,8 @@ def report_lines(calibration: Calibration) -> list[str]:
                   f"{100 * MOTOR_TOLERANCE:g} % of 1; the response need not be linear in alpha): "
                   f"{' -> '.join(f'{f:.4f}' for f in a['iterations'])}, ratio left {a['residual']:.4f}"
                   + ("" if abs(math.log(a["residual"])) <= MOTOR_TOLERANCE else
-                     f" (not converged in {MOTOR_ITERATIONS} repeats)"),
+                     f" (not within it after {len(a['iterations']) - 1} repeat"
+                     f"{'' if len(a['iterations']) == 2 else 's'})"),
                   f"  factor on every input scale: {a['factor']:.4f}"]
         if "balance" in a:
             b = a["balance"]
