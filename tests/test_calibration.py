@@ -219,7 +219,7 @@ def test_calibrated_map_is_complete_and_marks_what_it_was_computed_for(tmp_path,
     chosen = cal.calibration_table(parsed)
     assert chosen["motor_factor"] == factor and chosen["balance_factors"] == balance
     steps = " -> ".join(f"{f:.4f}" for f in result.alpha["iterations"])
-    assert f"fixed point (the probe repeated through the map" in text and steps in text   # the report says how
+    assert "fixed point (the probe repeated through the map" in text and steps in text   # the report says how
     assert "not within it" not in text
     assert chosen["seconds"] == pytest.approx(result.seconds, abs=0.05)
     assert not cal.needs_calibration(arm26, parsed, {})
