@@ -102,7 +102,8 @@ BALANCE_STEP = 0.1
 BALANCE_RIDGE = 0.1
 """The torque balance of equal α (:func:`balance_factors`): every muscle at the same brain α
 (each of BALANCE_ALPHAS, the tonic co-contraction of the learning configurations: spinal 0.3-0.5,
-mixed 0.6-0.7 on arm26) for BALANCE_S from rest at each workspace pose; per-muscle factors b_i with
+mixed 0.6-0.7 on arm26 before the balance; 0.2-0.4 with it, and a balance at 0.2 and 0.4 measured no
+better, docs/plant_swap.md) for BALANCE_S from rest at each workspace pose; per-muscle factors b_i with
 geometric mean 1 are chosen so that the joints stay where they are. Gauss-Newton on log b, a
 finite-difference Jacobian of step BALANCE_STEP, a ridge of BALANCE_RIDGE times the mean squared
 singular value that picks the smallest change among the many balanced ones (6 muscles, 2 joints).
