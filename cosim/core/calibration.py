@@ -334,6 +334,11 @@ def motor_factor(plant_response: np.ndarray, reference_response: np.ndarray) -> 
     return float(np.exp(np.mean(np.log(ratios)))), ratios
 
 
+def _within_tolerance(ratio: float) -> bool:
+    """Whether a motor ratio reference / plant is within :data:`MOTOR_TOLERANCE` of 1."""
+    return abs(math.log(ratio)) <= MOTOR_TOLERANCE
+
+
 def fixed_point_motor_factor(fmu_path, port_map: PortMap, calibration: Calibration, parameters, poses,
                              reference_response: np.ndarray, factor: float) -> tuple[list[float], float]:
     """The motor factors of the fixed-point iteration (:data:`MOTOR_TOLERANCE`) from the first
@@ -346,7 +351,7 @@ def fixed_point_motor_factor(fmu_path, port_map: PortMap, calibration: Calibrati
         scaled = apply(port_map, dataclasses.replace(calibration, alpha={"factor": factors[-1]}))
         response = np.array([motor_response(fmu_path, scaled, parameters, q) for q in poses])
         residual, _ = motor_factor(response, reference_response)    # of the last factor, always
-        if abs(math.log(residual)) <= MOTOR_TOLERANCE or repeat == MOTOR_ITERATIONS:
+        if _within_tolerance(residual) or repeat == MOTOR_ITERATIONS:
             break
         factors.append(factors[-1] * residual)
     return factors, float(residual)
@@ -477,7 +482,7 @@ def report_lines(calibration: Calibration) -> list[str]:
                   f"  fixed point (the probe repeated through the map until the ratio is within "
                   f"{100 * MOTOR_TOLERANCE:g} % of 1; the response need not be linear in alpha): "
                   f"{' -> '.join(f'{f:.4f}' for f in a['iterations'])}, ratio left {a['residual']:.4f}"
-                  + ("" if abs(math.log(a["residual"])) <= MOTOR_TOLERANCE else
+                  + ("" if _within_tolerance(a["residual"]) else
                      f" (not within it after {len(a['iterations']) - 1} repeat"
                      f"{'' if len(a['iterations']) == 2 else 's'})"),
                   f"  factor on every input scale: {a['factor']:.4f}"]
